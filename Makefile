@@ -3,8 +3,7 @@ PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV ?= .venv
 BIN := $(VENV)/bin
 # The pure core: no I/O, no clock. mypy --strict runs on exactly these files.
-CORE := wmr_drive/kinematics.py wmr_drive/odometry.py wmr_drive/trajectories.py wmr_drive/tracking.py \
-        wmr_drive/controllers wmr_drive/limits.py wmr_drive/supervisor.py wmr_drive/angles.py
+CORE := wmr_drive/core
 
 .PHONY: venv run test lint typecheck clean paper
 

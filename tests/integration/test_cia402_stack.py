@@ -24,7 +24,7 @@ import pytest
 
 from sim_bus.cia402_sim import DriveState
 from tests.integration.hub_helpers import Frame, Observer, sim_hub_process, start, stop
-from wmr_drive.app import simulate
+from wmr_drive.cli.app import simulate
 from wmr_drive.config import Config, load
 
 REPO = Path(__file__).resolve().parents[2]

@@ -16,7 +16,7 @@ from typing import Any
 import can
 import pytest
 
-from wmr_drive.app import simulate
+from wmr_drive.cli.app import simulate
 from wmr_drive.config import Config, load
 
 REPO = Path(__file__).resolve().parents[2]

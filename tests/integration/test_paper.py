@@ -16,8 +16,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from wmr_drive import cli
-from wmr_drive.paper import GROUPS
+from wmr_drive.cli import main as cli
+from wmr_drive.tools.paper import GROUPS
 
 HAS_MATPLOTLIB = importlib.util.find_spec("matplotlib") is not None
 needs_matplotlib = pytest.mark.skipif(not HAS_MATPLOTLIB, reason="matplotlib (the `plot` extra) is not installed")

@@ -24,7 +24,7 @@ from typing import Any
 
 import pytest
 
-from wmr_drive.app import Daemon, simulate
+from wmr_drive.cli.app import Daemon, simulate
 from wmr_drive.config import Config, load
 
 REPO = Path(__file__).resolve().parents[2]
@@ -213,7 +213,7 @@ def wait_until(predicate: Callable[[], bool], timeout_s: float) -> bool:
 def test_the_realtime_daemon_keeps_100_hz_over_a_pty_at_115200_baud_and_survives_an_unplug(tmp_path: Path) -> None:
     from sim_bus.roboclaw_sim import PtyRoboclawServer, RoboclawSimRobot
     from wmr_drive.backends.roboclaw import sim_params_from
-    from wmr_drive.runner import RealtimeRunner
+    from wmr_drive.runtime.runners import RealtimeRunner
 
     link = str(tmp_path / "ttyRoboclaw")
     # a generous feedback timeout: this test is about rate and the fault path, and the machine is shared

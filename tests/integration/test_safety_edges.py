@@ -9,12 +9,12 @@ from typing import Any
 
 import pytest
 
-from wmr_drive.app import simulate
-from wmr_drive.commands import CoreCommands
+from wmr_drive.cli.app import simulate
 from wmr_drive.config import Config, load
-from wmr_drive.daemon_api import CommandError
-from wmr_drive.telemetry_schema import RejectedCommand, decode_trajectory
-from wmr_drive.trajectories import TrajectoryError, parse_trajectory
+from wmr_drive.core.trajectories import TrajectoryError, parse_trajectory
+from wmr_drive.runtime.api import CommandError
+from wmr_drive.runtime.commands import CoreCommands
+from wmr_drive.telemetry.schema import RejectedCommand, decode_trajectory
 
 REPO = Path(__file__).resolve().parents[2]
 DIAGONAL = {"kind": "line", "start": [0, 0], "end": [10, 10], "speed": 0.1}
@@ -81,8 +81,8 @@ def test_stop_during_start_up_cancels_the_queued_trajectory() -> None:
 def test_a_control_loop_stall_longer_than_the_limit_is_a_fault() -> None:
     # Lock-step cycles are 10 ms apart; an on_cycle hook cannot stretch time, so drive the core
     # directly: one cycle 0.3 s after the previous one.
-    from wmr_drive.app import Daemon, LockstepClock
     from wmr_drive.backends.can_family import lockstep_sim
+    from wmr_drive.cli.app import Daemon, LockstepClock
 
     cfg = config()
     clock = LockstepClock()
@@ -127,8 +127,8 @@ def test_a_cancelled_command_is_neither_applied_nor_fatal_to_the_loop() -> None:
 
 
 def test_a_command_that_times_out_is_withdrawn_and_never_applied_later() -> None:
-    from wmr_drive.app import Daemon, LockstepClock
     from wmr_drive.backends.can_family import lockstep_sim
+    from wmr_drive.cli.app import Daemon, LockstepClock
 
     cfg = config()
     clock = LockstepClock()

@@ -28,8 +28,8 @@ from typing import Any
 
 import zenoh
 
-from wmr_drive.daemon_api import CommandError, CycleSample, StatusSnapshot
-from wmr_drive.zenoh_session import client_mapping, close_session, open_session
+from wmr_drive.runtime.api import CommandError, CycleSample, StatusSnapshot
+from wmr_drive.telemetry.session import client_mapping, close_session, open_session
 
 HERE = Path(__file__).resolve()
 REPO = HERE.parents[2]
@@ -264,7 +264,7 @@ def client(port: int) -> Iterator[zenoh.Session]:
 def run_cli(module: str, *args: str, timeout_s: float = 20.0) -> subprocess.CompletedProcess[str]:
     """`python -m wmr_drive.<module> args...`, captured."""
     return subprocess.run(
-        [sys.executable, "-m", f"wmr_drive.{module}", *args], capture_output=True, text=True,
+        [sys.executable, "-m", f"wmr_drive.cli.{module}", *args], capture_output=True, text=True,
         timeout=timeout_s, cwd=REPO,
     )
 
@@ -273,7 +273,7 @@ def run_cli(module: str, *args: str, timeout_s: float = 20.0) -> subprocess.Comp
 
 
 def _serve(argv: list[str]) -> int:
-    from wmr_drive.telemetry import TelemetryServer
+    from wmr_drive.telemetry.server import TelemetryServer
 
     p = argparse.ArgumentParser()
     p.add_argument("--port", type=int, required=True)

@@ -24,7 +24,7 @@ import pytest
 import zenoh
 
 from tests.system.telemetry_helpers import free_port
-from wmr_drive.zenoh_session import client_mapping, close_session, open_session
+from wmr_drive.telemetry.session import client_mapping, close_session, open_session
 
 REPO = Path(__file__).resolve().parents[2]
 PREFIX = "wmr/sim1"

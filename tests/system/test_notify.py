@@ -13,7 +13,7 @@ from collections.abc import Iterator
 
 import pytest
 
-from wmr_drive.notify import Notifier, WatchdogFeeder, counter_advanced
+from wmr_drive.runtime.notify import Notifier, WatchdogFeeder, counter_advanced
 
 
 class FakeManager:

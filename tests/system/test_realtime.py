@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from wmr_drive.realtime import apply_realtime
+from wmr_drive.runtime.realtime import apply_realtime
 
 REPO = Path(__file__).resolve().parents[2]
 linux_only = pytest.mark.skipif(not hasattr(os, "sched_setscheduler"), reason="needs Linux scheduling")
@@ -97,7 +97,7 @@ def _without_realtime_rights() -> None:
 
 @linux_only
 def test_a_refusing_system_yields_one_warning_naming_both_unit_settings() -> None:
-    code = "from wmr_drive.realtime import apply_realtime; print(repr(apply_realtime(50)))"
+    code = "from wmr_drive.runtime.realtime import apply_realtime; print(repr(apply_realtime(50)))"
     result = subprocess.run(
         [sys.executable, "-c", code],
         cwd=REPO,
@@ -138,7 +138,7 @@ def test_the_units_rlimits_alone_grant_fifo_and_locked_memory() -> None:
     if not (hard_limits_suffice or _has_capability(_CAP_SYS_RESOURCE)):
         pytest.skip("cannot raise the rlimits to the unit's values here (no CAP_SYS_RESOURCE)")
     code = (
-        "import os; from wmr_drive.realtime import apply_realtime; r = apply_realtime(50); "
+        "import os; from wmr_drive.runtime.realtime import apply_realtime; r = apply_realtime(50); "
         "print(repr((r, os.sched_getscheduler(0) == os.SCHED_FIFO, os.sched_getparam(0).sched_priority)))"
     )
     result = subprocess.run(

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from wmr_drive.record import COLUMNS
+from wmr_drive.cli.record import COLUMNS
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import telemetry_helpers as th
@@ -47,7 +47,7 @@ def test_monitor_once_exits_non_zero_when_the_robot_is_absent(port: int) -> None
 
 def test_monitor_text_mode_shows_pose_and_state_until_sigint(port: int) -> None:
     proc = subprocess.Popen(
-        [sys.executable, "-m", "wmr_drive.monitor", *conn(port), "--interval", "0.2"],
+        [sys.executable, "-m", "wmr_drive.cli.monitor", *conn(port), "--interval", "0.2"],
         stdout=subprocess.PIPE, text=True, cwd=th.REPO,
     )
     try:
@@ -88,7 +88,7 @@ def test_send_exits_4_when_nothing_listens() -> None:
 def test_record_writes_the_documented_columns_until_sigint(port: int, tmp_path: Path) -> None:
     out = tmp_path / "run.csv"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "wmr_drive.record", *conn(port), "cli", "--out", str(out)],
+        [sys.executable, "-m", "wmr_drive.cli.record", *conn(port), "cli", "--out", str(out)],
         stderr=subprocess.PIPE, text=True, cwd=th.REPO,
     )
     try:

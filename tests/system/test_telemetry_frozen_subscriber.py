@@ -20,8 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from wmr_drive.telemetry import TelemetryServer
-from wmr_drive.zenoh_session import close_session, open_session
+from wmr_drive.telemetry.server import TelemetryServer
+from wmr_drive.telemetry.session import close_session, open_session
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import telemetry_helpers as th

@@ -12,8 +12,8 @@ import pytest
 
 pytest.importorskip("pycdr2")
 
-from wmr_drive.daemon_api import CycleSample
-from wmr_drive.ros2_odom import encode_odometry, odom_key, stamp_of
+from wmr_drive.runtime.api import CycleSample
+from wmr_drive.telemetry.ros2 import encode_odometry, odom_key, stamp_of
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import telemetry_helpers as th

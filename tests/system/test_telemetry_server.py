@@ -14,7 +14,7 @@ from typing import Any
 import pytest
 import zenoh
 
-from wmr_drive.zenoh_session import close_session, open_session
+from wmr_drive.telemetry.session import close_session, open_session
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import telemetry_helpers as th

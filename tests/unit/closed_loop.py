@@ -16,12 +16,12 @@ from typing import Any
 import numpy as np
 
 from sim_bus.plant import Plant, WheelParams
-from wmr_drive.controllers import make_controller
-from wmr_drive.kinematics import DiffDriveGeometry
-from wmr_drive.limits import Limiter
-from wmr_drive.odometry import Odometry
-from wmr_drive.tracking import TrackingErrors, tracking_errors
-from wmr_drive.trajectories import Reference, Trajectory, parse_trajectory
+from wmr_drive.core.controllers import make_controller
+from wmr_drive.core.kinematics import DiffDriveGeometry
+from wmr_drive.core.limits import Limiter
+from wmr_drive.core.odometry import Odometry
+from wmr_drive.core.tracking import TrackingErrors, tracking_errors
+from wmr_drive.core.trajectories import Reference, Trajectory, parse_trajectory
 
 DT_S = 0.01
 NOMINAL_RADIUS_M = 0.11  # paper Table I

@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from wmr_drive.controllers import CONTROLLER_NAMES, DEFAULT_GAINS, Controller, make_controller
-from wmr_drive.controllers.proposed import ProposedController
-from wmr_drive.kinematics import DiffDriveGeometry
-from wmr_drive.limits import Limiter, measurement_fault
-from wmr_drive.tracking import TrackingErrors
-from wmr_drive.trajectories import Reference, hold_at, parse_trajectory
+from wmr_drive.core.controllers import CONTROLLER_NAMES, DEFAULT_GAINS, Controller, make_controller
+from wmr_drive.core.controllers.proposed import ProposedController
+from wmr_drive.core.kinematics import DiffDriveGeometry
+from wmr_drive.core.limits import Limiter, measurement_fault
+from wmr_drive.core.tracking import TrackingErrors
+from wmr_drive.core.trajectories import Reference, hold_at, parse_trajectory
 
 R, LA = 0.11, 0.32
 GEO = DiffDriveGeometry(R, LA)

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from wmr_drive.angles import unwrap_delta, unwrap_near, wrap_to_pi
-from wmr_drive.kinematics import DiffDriveGeometry
+from wmr_drive.core.angles import unwrap_delta, unwrap_near, wrap_to_pi
+from wmr_drive.core.kinematics import DiffDriveGeometry
 
 PAPER = DiffDriveGeometry(0.11, 0.32)  # Table I: R = 0.11 m, l_a = 0.32 m
 

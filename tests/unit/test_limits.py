@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from wmr_drive.kinematics import DiffDriveGeometry
-from wmr_drive.limits import Limiter
+from wmr_drive.core.kinematics import DiffDriveGeometry
+from wmr_drive.core.limits import Limiter
 
 GEO = DiffDriveGeometry(0.11, 0.32)
 DT = 0.01

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from sim_bus.plant import Plant, WheelParams
-from wmr_drive.kinematics import DiffDriveGeometry
-from wmr_drive.odometry import Odometry, UnwrappedCounter
+from wmr_drive.core.kinematics import DiffDriveGeometry
+from wmr_drive.core.odometry import Odometry, UnwrappedCounter
 
 R, LA = 0.11, 0.32
 GEO = DiffDriveGeometry(R, LA)

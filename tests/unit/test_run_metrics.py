@@ -1,4 +1,4 @@
-"""wmr_drive.run_metrics on hand-built logs with hand-derived answers."""
+"""wmr_drive.tools.run_metrics on hand-built logs with hand-derived answers."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wmr_drive.kinematics import DiffDriveGeometry
-from wmr_drive.run_metrics import (
+from wmr_drive.core.kinematics import DiffDriveGeometry
+from wmr_drive.tools.run_metrics import (
     FLOAT_COLUMNS,
     RunLog,
     average_wheel_speeds,

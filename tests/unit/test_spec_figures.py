@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from sim_bus.plant import WheelParams
-from wmr_drive.kinematics import DiffDriveGeometry
-from wmr_drive.limits import Limiter
+from wmr_drive.core.kinematics import DiffDriveGeometry
+from wmr_drive.core.limits import Limiter
 
 try:  # tests/unit is not a package today; keep working if it becomes one
     from closed_loop import PAPER_LINE_DURATION_S, TRACK_HALF_WIDTH_M, run

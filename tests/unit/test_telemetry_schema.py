@@ -5,8 +5,8 @@ from __future__ import annotations
 import msgspec
 import pytest
 
-from wmr_drive import telemetry_schema as schema
-from wmr_drive.daemon_api import CycleSample, StatusSnapshot
+from wmr_drive.runtime.api import CycleSample, StatusSnapshot
+from wmr_drive.telemetry import schema
 
 
 def _sample() -> CycleSample:

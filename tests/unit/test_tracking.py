@@ -6,8 +6,8 @@ import math
 
 import pytest
 
-from wmr_drive.tracking import TrackingErrors, tracking_errors
-from wmr_drive.trajectories import Reference
+from wmr_drive.core.tracking import TrackingErrors, tracking_errors
+from wmr_drive.core.trajectories import Reference
 
 
 def test_errors_of_a_robot_facing_x_are_the_world_offsets() -> None:

@@ -7,7 +7,7 @@ from typing import Any
 
 import pytest
 
-from wmr_drive.trajectories import (
+from wmr_drive.core.trajectories import (
     Reference,
     TrajectoryError,
     TrajectorySpec,

@@ -1,0 +1,404 @@
+"""The build-and-run layer behind the CLI: config -> buses, drivers, simulator, core -> run.
+
+This is the only module (with cli.py) that knows the config; it hands plain values to the
+core, the drivers and the simulator.
+"""
+
+from __future__ import annotations
+
+import csv
+import logging
+import math
+import os
+import sys
+import threading
+import time
+from collections.abc import Callable, Mapping
+from contextlib import ExitStack
+from typing import Any
+
+from wmr_drive.backends import backend_for
+from wmr_drive.config import Config, ConfigError, to_builtins
+from wmr_drive.core.kinematics import DiffDriveGeometry
+from wmr_drive.runtime.api import CommandError
+from wmr_drive.runtime.control import ControlCore, CoreParams
+from wmr_drive.runtime.runners import RealtimeRunner, run_lockstep
+
+log = logging.getLogger("wmr_drive")
+
+CSV_COLUMNS = (
+    "t_s", "x_m", "y_m", "theta_rad", "x_ref_m", "y_ref_m", "theta_ref_rad",
+    "along_track_m", "cross_track_m", "distance_m", "heading_err_rad",
+    "right_cmd_rad_s", "left_cmd_rad_s", "right_rad_s", "left_rad_s",
+    "true_x_m", "true_y_m", "true_theta_rad", "state",
+)
+
+
+# ---------------------------------------------------------------------------- building blocks
+def geometry_from(cfg: Config) -> DiffDriveGeometry:
+    r = cfg.robot
+    return DiffDriveGeometry(
+        wheel_radius_m=r.wheel_radius_m,
+        track_half_width_m=r.track_half_width_m,
+        right_radius_multiplier=r.right_radius_multiplier,
+        left_radius_multiplier=r.left_radius_multiplier,
+    )
+
+
+def controller_gains_from(cfg: Config) -> dict[str, float]:
+    """The configured gains the chosen controller uses; others are reported, not silently dropped."""
+    from wmr_drive.core.controllers import DEFAULT_GAINS
+
+    used = DEFAULT_GAINS[cfg.control.controller]
+    gains = cfg.control.gains.as_dict()
+    unused = sorted(set(gains) - set(used))
+    if unused:
+        log.warning("control.gains: %s not used by controller %s (it uses %s); ignored",
+                    ", ".join(unused), cfg.control.controller, ", ".join(used))
+    return {k: v for k, v in gains.items() if k in used}
+
+
+def core_params_from(cfg: Config) -> CoreParams:
+    c, lim, s = cfg.control, cfg.limits, cfg.safety
+    start_pose = cfg.sim.start_pose if cfg.sim is not None else (0.0, 0.0, 0.0)
+    return CoreParams(
+        rate_hz=c.rate_hz,
+        controller=c.controller,
+        gains=controller_gains_from(cfg),
+        feedforward=c.feedforward,
+        compensator=c.compensator,
+        wheel_speed_limit_rad_s=lim.wheel_speed_rad_s,
+        wheel_accel_limit_rad_s2=lim.wheel_accel_rad_s2,
+        linear_speed_limit_m_s=lim.linear_speed_m_s,
+        angular_speed_limit_rad_s=lim.angular_speed_rad_s,
+        feedback_timeout_s=s.feedback_timeout_s,
+        heartbeat_timeout_s=s.heartbeat_timeout_s,
+        cmd_vel_timeout_s=s.cmd_vel_timeout_s,
+        arm_timeout_s=s.arm_timeout_s,
+        loop_stall_timeout_s=s.loop_stall_timeout_s,
+        start_pose=tuple(start_pose),  # type: ignore[arg-type]
+    )
+
+
+_SECRET_WORDS = ("password", "secret", "private_key", "token")
+
+
+def redacted(value: Any) -> Any:
+    """The config as plain data with secrets (Zenoh passwords, key files) replaced by "***"."""
+    if isinstance(value, dict):
+        return {k: "***" if any(w in str(k).lower() for w in _SECRET_WORDS) else redacted(v)
+                for k, v in value.items()}
+    if isinstance(value, list):
+        return [redacted(v) for v in value]
+    return value
+
+
+class Daemon:
+    """A built daemon: the drives and links of the configured backend, and the control core."""
+
+    def __init__(self, cfg: Config, *, sim_link: Any | None = None, can_log: str | None = None,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.cfg = cfg
+        self.hardware = backend_for(cfg).build_hardware(cfg, sim_link=sim_link, can_log=can_log, clock=clock)
+        hw = self.hardware
+        try:
+            self.core = ControlCore(
+                core_params_from(cfg), geometry_from(cfg), hw.right, hw.left, hw.ports,
+                clock=clock, running_config=redacted(to_builtins(cfg)),
+            )
+        except BaseException:
+            hw.close()
+            raise
+
+    def close(self) -> None:
+        self.hardware.close()
+
+
+# ---------------------------------------------------------------------------- simulate (lock-step)
+class LockstepClock:
+    """Simulated time shared by the core (command stamps) and the simulated robot."""
+
+    def __init__(self) -> None:
+        self.t_s = 0.0
+
+    def __call__(self) -> float:
+        return self.t_s
+
+
+def simulate(
+    cfg: Config,
+    trajectory: Mapping[str, Any],
+    duration_s: float,
+    *,
+    log_path: str | None = None,
+    can_log: str | None = None,
+    on_cycle: Callable[[float, ControlCore, Any], None] | None = None,
+    channel: str | None = None,
+) -> dict[str, Any]:
+    """Run the full daemon stack against the simulated robot in lock-step; return a summary.
+
+    on_cycle(t_s, core, robot) runs after every cycle (tests inject faults and commands there);
+    channel names the in-process virtual CAN channel (default: a unique one), so a test can
+    put a third node on the same bus.
+    """
+    clock = LockstepClock()
+    backend = backend_for(cfg)
+    with ExitStack() as stack:
+        robot = stack.enter_context(backend.lockstep_sim(cfg, channel=channel))
+        daemon = Daemon(cfg, sim_link=robot.link, can_log=can_log, clock=clock)
+        stack.callback(daemon.close)
+        core = daemon.core
+        try:
+            core.submit("trajectory", core.validate_trajectory(trajectory))
+        except CommandError as exc:
+            raise ConfigError(f"--trajectory: {exc}") from None
+
+        writer = None
+        if log_path:
+            fh = stack.enter_context(open(log_path, "w", newline="", encoding="utf-8"))
+            writer = csv.writer(fh)
+            writer.writerow(CSV_COLUMNS)
+
+        def advance(t_s: float) -> None:
+            clock.t_s = t_s
+            robot.advance_to(t_s)
+
+        def after_cycle(t_s: float) -> None:
+            s = core.latest_sample()
+            tx, ty, tth = robot.truth_pose
+            if writer is not None and s is not None:
+                writer.writerow((
+                    f"{t_s:.4f}", s.x_m, s.y_m, s.theta_rad, s.x_ref_m, s.y_ref_m, s.theta_ref_rad,
+                    s.along_track_m, s.cross_track_m, s.distance_m, s.heading_rad,
+                    s.right_cmd_rad_s, s.left_cmd_rad_s, s.right_rad_s, s.left_rad_s,
+                    tx, ty, tth, s.state,
+                ))
+            if on_cycle is not None:
+                on_cycle(t_s, core, robot)
+
+        wall0 = time.perf_counter()
+        cycles = run_lockstep(core, advance, duration_s, after_cycle)
+        wall_s = time.perf_counter() - wall0
+        s = core.latest_sample()
+        tx, ty, tth = robot.truth_pose
+        summary: dict[str, Any] = {
+            "cycles": cycles,
+            "robot_time_s": round(cycles * core.period_s, 4),
+            "wall_time_s": round(wall_s, 3),
+            "real_time_factor": round(cycles * core.period_s / wall_s, 1) if wall_s > 0 else math.inf,
+            "state": core.state,
+            "fault": core.fault,
+            "startup_failure": core.startup_failure,
+        }
+        if s is not None:
+            summary.update(
+                x_m=round(s.x_m, 6), y_m=round(s.y_m, 6), theta_rad=round(s.theta_rad, 6),
+                true_x_m=round(tx, 6), true_y_m=round(ty, 6), true_theta_rad=round(tth, 6),
+                odometry_vs_truth_m=round(math.hypot(s.x_m - tx, s.y_m - ty), 6),
+                along_track_m=round(s.along_track_m, 6), cross_track_m=round(s.cross_track_m, 6),
+            )
+        summary["counters"] = core.status().counters
+        return summary
+
+
+# ---------------------------------------------------------------------------- run (real time)
+def _status_line(core: ControlCore) -> str:
+    """One line for sd_notify STATUS= and the console (cheap: no statistics)."""
+    parts = [core.state]
+    progress = core.trajectory_progress()
+    if progress is not None:
+        parts.append(f"{progress[0]} {100.0 * progress[1]:.0f}%")
+    s = core.latest_sample()
+    if s is not None:
+        parts.append(f"x={s.x_m:+.3f} m y={s.y_m:+.3f} m theta={s.theta_rad:+.3f} rad")
+        if progress is not None:
+            parts.append(f"along={s.along_track_m * 1e3:+.1f} mm cross={s.cross_track_m * 1e3:+.1f} mm")
+    if core.fault:
+        parts.append(f"fault: {core.fault}")
+    return ", ".join(parts)
+
+
+def _own_command() -> str:
+    """How the user ran this program (`.venv/bin/wmr-drive` under make), for hints they can paste."""
+    argv0 = sys.argv[0] if sys.argv else ""
+    if os.path.basename(argv0) == "wmr-drive":
+        return os.path.relpath(argv0) if not os.path.isabs(argv0) or argv0.startswith(os.getcwd()) else argv0
+    return "wmr-drive"
+
+
+def _loop_health(core: ControlCore) -> Callable[[], bool]:
+    """True while the loop has cycled since the last call and mostly met its deadlines."""
+    last = [core.stats.cycles, core.stats.overruns]
+
+    def healthy() -> bool:
+        cycles, overruns = core.stats.cycles, core.stats.overruns
+        ran, missed = cycles - last[0], overruns - last[1]
+        last[0], last[1] = cycles, overruns
+        return ran > 0 and missed <= ran // 2 and not core.stopped.is_set()
+
+    return healthy
+
+
+def _install_signals(stop: threading.Event, runner: RealtimeRunner | None = None,
+                     signalled_at: list[float] | None = None) -> None:
+    import signal
+
+    if threading.current_thread() is not threading.main_thread():
+        return
+
+    def on_signal(signum: int, frame: object) -> None:
+        if signalled_at is not None and not signalled_at:
+            signalled_at.append(time.monotonic())  # the stop deadline counts from here
+        if runner is not None:
+            runner.core.request_shutdown()  # the next cycle sends zero and IDLE, without waiting for main
+        stop.set()
+
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, on_signal)
+    if runner is not None and os.environ.get("WMR_DRIVE_TEST_HOOKS") == "1":
+        # Test hook: SIGUSR1 stalls the control loop for 3 s (proves the watchdog stops).
+        def stall(signum: int, frame: object) -> None:
+            runner.stall_s = 3.0
+
+        signal.signal(signal.SIGUSR1, stall)
+
+
+def _start_telemetry(cfg: Config, core: ControlCore, stack: ExitStack) -> Any:
+    from wmr_drive.runtime.commands import CoreCommands
+    from wmr_drive.telemetry.server import TelemetryServer
+    from wmr_drive.telemetry.session import close_session, open_session
+
+    t = cfg.telemetry
+    try:
+        session = open_session(None if t.zenoh_config_file else t.zenoh, t.zenoh_config_file)
+    except Exception as exc:  # zenoh raises its own ZError for bad configs and busy ports
+        raise ConfigError(f"telemetry.zenoh: cannot open the Zenoh session: {exc}") from None
+    stack.callback(close_session, session)
+    prefix = t.prefix(cfg.robot.id)
+    from wmr_drive.telemetry.ros2 import Ros2Unavailable
+
+    try:
+        server = TelemetryServer(CoreCommands(core), session, prefix, t.rate_hz, t.status_rate_hz,
+                                 ros2_odom=t.ros2_odom, ros2_prefix=t.ros2_prefix)
+    except Ros2Unavailable as exc:
+        raise ConfigError(f"telemetry.ros2_odom: {exc} (pip install 'wmr-drive[ros2]')") from None
+    server.start()
+    stack.callback(server.stop)
+    return prefix
+
+
+def run_daemon(
+    cfg: Config,
+    *,
+    trajectory: Mapping[str, Any] | None = None,
+    can_log: str | None = None,
+    telemetry: bool = True,
+    config_path: str = "",
+    stop_event: threading.Event | None = None,
+    console_period_s: float = 1.0,
+) -> int:
+    """The daemon in real time until SIGTERM/SIGINT (or stop_event); returns the exit code."""
+    from wmr_drive.runtime.notify import Notifier, WatchdogFeeder
+    from wmr_drive.runtime.realtime import apply_realtime
+
+    stop = stop_event or threading.Event()
+    # Other threads (telemetry, embedded simulator) hold the GIL for at most this long before the
+    # control thread, woken at its deadline, gets it: 1 ms instead of CPython's default 5 ms.
+    sys.setswitchinterval(0.001)
+    notifier = Notifier()
+    with ExitStack() as stack:
+        stack.callback(notifier.close)
+        backend = backend_for(cfg)
+        embedded = stack.enter_context(backend.embedded_sim(cfg))
+        if embedded is not None:
+            log.info("simulated robot running in this process")
+        daemon = Daemon(cfg, sim_link=embedded.link if embedded is not None else None, can_log=can_log)
+        stack.callback(daemon.close)
+        core = daemon.core
+        if trajectory is not None:
+            try:
+                core.submit("trajectory", core.validate_trajectory(trajectory))
+            except CommandError as exc:
+                raise ConfigError(f"--trajectory: {exc}") from None
+
+        def on_control_thread_start() -> None:
+            if cfg.control.realtime:
+                warning = apply_realtime(cfg.control.realtime_priority)
+                if warning:
+                    log.warning("control.realtime: %s; running without realtime priority", warning)
+
+        runner = RealtimeRunner(core, on_start=on_control_thread_start,
+                                before_cycle=embedded.step if embedded is not None else None)
+        signalled_at: list[float] = []
+        _install_signals(stop, runner, signalled_at)
+        if telemetry and cfg.telemetry.enabled:
+            prefix = _start_telemetry(cfg, core, stack)
+            endpoints = cfg.telemetry.zenoh.get("listen/endpoints", [])
+            hint = f" --connect {endpoints[0]}" if endpoints and not cfg.telemetry.zenoh_config_file else ""
+            log.info("telemetry on Zenoh under %s/**; watch it from another terminal with: "
+                     "%s monitor%s --robot %s", prefix, _own_command(), hint, cfg.robot.id)
+        runner.start()
+        log.info("control loop running at %.0f Hz, controller %s", core.params.rate_hz, core.params.controller)
+        feeder = WatchdogFeeder(notifier, _loop_health(core))
+        try:
+            _supervise(core, runner, notifier, feeder, stop, console_period_s)
+        finally:
+            # Whatever ended the main loop (a signal, a failure, an exception here): the drives stop.
+            notifier.stopping()
+            core.request_shutdown()
+            t0 = signalled_at[0] if signalled_at else time.monotonic()
+            left_s = max(0.0, cfg.safety.stop_timeout_s - (time.monotonic() - t0))
+            if not runner.finished.is_set() and not core.stopped.wait(left_s):
+                log.error("control loop did not stop in %.2f s: sending zero and IDLE from the main thread",
+                          cfg.safety.stop_timeout_s)
+                core.emergency_stop_from_other_thread(time.monotonic())
+            feeder.stop()
+            runner.join(1.0)
+        if core.startup_failure is not None:
+            notifier.status(f"start-up failed: {core.startup_failure}")
+            log.error("start-up failed: %s", core.startup_failure)
+            return 3
+        if runner.error is not None:
+            notifier.status(f"control loop died: {runner.error!r}")
+            log.error("control loop died: %r", runner.error)
+            return 4
+        log.info("stopped: zero velocity sent and both drives disabled")
+    return 0
+
+
+def _supervise(core: ControlCore, runner: RealtimeRunner, notifier: Any, feeder: Any,
+               stop: threading.Event, console_period_s: float) -> None:
+    """The main thread while the loop runs: READY, STATUS=, state-change and console log lines."""
+    ready_sent = False
+    last_state = core.state
+    next_console = time.monotonic()
+    while not stop.wait(0.1):
+        if runner.finished.is_set():
+            return
+        state = core.state  # read once per pass: READY=1 always precedes the first armed STATUS=
+        # READY once start-up is over: drives armed, or deliberately e-stopped by an operator
+        # (the daemon then waits for reset; systemd must not time it out and restart it armed).
+        if not ready_sent and state in ("IDLE", "TRACKING", "TELEOP", "ESTOP"):
+            ready_sent = True
+            notifier.ready()
+            feeder.start()
+            log.info("drives armed: READY")
+        changed = state != last_state
+        if changed:
+            last_state = state
+            if state in ("FAULT", "ESTOP"):
+                log.error("state %s: %s", state, core.fault)
+            else:
+                log.info("state %s", state)
+        now = time.monotonic()
+        if changed or now >= next_console:
+            line = _status_line(core)
+            notifier.status(line)
+            if now >= next_console and console_period_s > 0:
+                log.info("%s", line)
+                next_console = now + console_period_s
+
+
+def run_sim_server(cfg: Config, stop: threading.Event) -> int:
+    """`wmr-drive sim`: the simulated robot in real time, reachable from other processes."""
+    return int(backend_for(cfg).serve_sim(cfg, stop))

@@ -1,0 +1,173 @@
+"""`wmr-drive record ROBOT --out run.csv`: a robot's telemetry as CSV until SIGINT/SIGTERM.
+
+One row per control cycle that was published on all of `pose`, `errors` and `wheels` (joined on
+`seq`); `state` is the latest `status` received before the row was written. The reference pose
+columns come from the `errors` payload (x_ref_m, y_ref_m, theta_ref_rad, published beside the
+errors). `t_s` is the cycle's UNIX time. A cycle missing one of its three samples (dropped under
+congestion) is left out rather than written half empty.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import csv
+import queue
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any, TextIO
+
+import msgspec
+import zenoh
+
+from wmr_drive.telemetry.session import (
+    ZenohConfigError,
+    add_connection_arguments,
+    close_session,
+    open_cli_session,
+    robot_prefix,
+)
+
+COLUMNS = (
+    "t_s", "x_m", "y_m", "theta_rad", "x_ref_m", "y_ref_m", "theta_ref_rad",
+    "along_track_m", "cross_track_m", "distance_m", "heading_err_rad",
+    "right_cmd_rad_s", "left_cmd_rad_s", "right_rad_s", "left_rad_s", "state",
+)
+EXIT_OK = 0
+EXIT_BAD_OUTPUT = 2
+EXIT_CONNECT = 4
+_PENDING_LIMIT = 64  # cycles kept waiting for their missing parts before they are given up
+
+
+def row_of(pose: dict[str, Any], errors: dict[str, Any], wheels: dict[str, Any], state: str) -> list[Any]:
+    """One CSV row, in COLUMNS order."""
+    right, left = wheels.get("right") or {}, wheels.get("left") or {}
+    return [
+        pose.get("t"), pose.get("x_m"), pose.get("y_m"), pose.get("theta_rad"),
+        errors.get("x_ref_m"), errors.get("y_ref_m"), errors.get("theta_ref_rad"),
+        errors.get("along_track_m"), errors.get("cross_track_m"), errors.get("distance_m"),
+        errors.get("heading_rad"),
+        right.get("cmd_rad_s"), left.get("cmd_rad_s"), right.get("rad_s"), left.get("rad_s"),
+        state,
+    ]
+
+
+class Joiner:
+    """Joins pose/errors/wheels samples by seq into rows; not thread-safe (one consumer thread)."""
+
+    def __init__(self) -> None:
+        self.state = ""
+        self._pending: dict[int, dict[str, dict[str, Any]]] = {}
+        self.rows_written = 0
+
+    def add(self, topic: str, payload: dict[str, Any]) -> list[list[Any]]:
+        """Feed one decoded sample; returns the rows it completes (zero or one)."""
+        if topic == "status":
+            state = payload.get("state")
+            if isinstance(state, str):
+                self.state = state
+            return []
+        seq = payload.get("seq")
+        if not isinstance(seq, int):
+            return []
+        parts = self._pending.setdefault(seq, {})
+        parts[topic] = payload
+        if len(parts) < 3:
+            if len(self._pending) > _PENDING_LIMIT:
+                del self._pending[min(self._pending)]
+            return []
+        del self._pending[seq]
+        self.rows_written += 1
+        return [row_of(parts["pose"], parts["errors"], parts["wheels"], self.state)]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_connection_arguments(parser)
+    parser.add_argument("--prefix", default=None, help="key prefix instead of wmr/ROBOT")
+    parser.add_argument("--out", required=True, metavar="CSV", help="output file (- for stdout)")
+    parser.add_argument("--duration", type=float, default=None, metavar="S",
+                        help="stop after this many seconds (default: until SIGINT/SIGTERM)")
+    parser.add_argument("robot", metavar="ROBOT", help="robot id (key prefix wmr/ROBOT)")
+
+
+def run(args: argparse.Namespace) -> int:
+    prefix = robot_prefix(args.robot, args.prefix)
+    stop = threading.Event()
+    with contextlib.ExitStack() as stack:
+        try:
+            out: TextIO = (
+                sys.stdout if args.out == "-"
+                else stack.enter_context(Path(args.out).open("w", newline="", encoding="utf-8"))
+            )
+        except OSError as exc:
+            print(f"record: cannot write {args.out}: {exc.strerror}", file=sys.stderr)
+            return EXIT_BAD_OUTPUT
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            stack.callback(signal.signal, sig, signal.signal(sig, lambda *_: stop.set()))
+        try:
+            session = open_cli_session(args)
+        except (ZenohConfigError, zenoh.ZError) as exc:
+            print(f"record: cannot connect: {exc}", file=sys.stderr)
+            return EXIT_CONNECT
+        try:
+            rows = _record(session, prefix, out, stop, args.duration)
+        finally:
+            close_session(session)
+        print(f"record: {rows} rows written to {args.out}", file=sys.stderr)
+        return EXIT_OK
+
+
+def _record(session: zenoh.Session, prefix: str, out: TextIO, stop: threading.Event, duration_s: float | None) -> int:
+    inbox: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
+
+    def on_sample(topic: str) -> Any:
+        # zenoh's callback threads only queue the bytes; decoding and writing happen here.
+        return lambda sample: inbox.put((topic, sample.payload.to_bytes()))
+
+    subscribers = [session.declare_subscriber(f"{prefix}/{t}", on_sample(t))
+                   for t in ("status", "pose", "errors", "wheels")]
+    writer = csv.writer(out)
+    writer.writerow(COLUMNS)
+    out.flush()
+    joiner = Joiner()
+    end_s = None if duration_s is None else time.monotonic() + duration_s
+    try:
+        while not stop.is_set() and (end_s is None or time.monotonic() < end_s):
+            try:
+                topic, data = inbox.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            batch = [(topic, data)]
+            while True:  # drain what is there, then write and flush once
+                try:
+                    batch.append(inbox.get_nowait())
+                except queue.Empty:
+                    break
+            for topic, data in batch:
+                try:
+                    payload = msgspec.json.decode(data)
+                except msgspec.DecodeError:
+                    continue
+                if isinstance(payload, dict):
+                    writer.writerows(joiner.add(topic, payload))
+            out.flush()
+    finally:
+        for sub in subscribers:
+            try:
+                sub.undeclare()  # type: ignore[no-untyped-call]
+            except Exception:  # session closed under us: nothing left to undeclare
+                continue
+    return joiner.rows_written
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="wmr-drive record", description=__doc__)
+    add_arguments(parser)
+    return run(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

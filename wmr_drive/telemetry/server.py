@@ -1,0 +1,399 @@
+"""Zenoh telemetry publisher, status publisher, command server and liveliness token of the daemon.
+
+The control thread never waits on the network: it only swaps the reference returned by
+`DaemonCommands.latest_sample()`. A publisher thread here polls that reference at `rate_hz` on
+absolute deadlines, encodes with msgspec and puts with congestion control DROP, so a slow or
+frozen subscriber costs dropped samples, never a blocked put. Key space and payloads:
+`wmr_drive.telemetry.schema`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import threading
+import time
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any
+
+import msgspec
+import zenoh
+
+from wmr_drive.runtime.api import CommandError, CycleSample, DaemonCommands
+from wmr_drive.telemetry import schema
+
+log = logging.getLogger(__name__)
+
+JSON = zenoh.Encoding.APPLICATION_JSON
+CDR = zenoh.Encoding.APPLICATION_CDR
+_LOG_EVERY_S = 5.0  # rejected commands and failed puts are logged at most this often per kind
+
+
+class _Counters:
+    """Integer counters shared by the publisher threads and zenoh's callback threads."""
+
+    def __init__(self, names: tuple[str, ...]) -> None:
+        self._lock = threading.Lock()
+        self._values = dict.fromkeys(names, 0)
+
+    def add(self, name: str, n: int = 1) -> None:
+        with self._lock:
+            self._values[name] = self._values.get(name, 0) + n
+
+    def snapshot(self) -> dict[str, int]:
+        with self._lock:
+            return dict(self._values)
+
+
+class TelemetryServer:
+    """Publishes `<prefix>/{pose,errors,wheels,status}`, serves `<prefix>/cmd/*`, holds `<prefix>/alive`.
+
+    `session` is opened and closed by the caller (zenoh_session.open_session/close_session);
+    `start()` declares everything and starts the threads, `stop()` undeclares and joins them.
+    """
+
+    def __init__(
+        self,
+        commands: DaemonCommands,
+        session: zenoh.Session,
+        prefix: str,
+        rate_hz: float,
+        status_rate_hz: float,
+        ros2_odom: bool = False,
+        ros2_prefix: str = "",
+    ) -> None:
+        if not (math.isfinite(rate_hz) and rate_hz > 0 and math.isfinite(status_rate_hz) and status_rate_hz > 0):
+            raise ValueError("rate_hz and status_rate_hz must be positive and finite")
+        self._commands = commands
+        self._session = session
+        self._prefix = prefix.rstrip("/")
+        self._period_s = 1.0 / rate_hz
+        self._status_period_s = 1.0 / status_rate_hz
+        self._ros2_odom = ros2_odom
+        self._ros2_prefix = ros2_prefix
+        if ros2_odom:
+            from wmr_drive.telemetry import ros2  # optional dependency pycdr2
+
+            ros2.check_available()
+        self._counters = _Counters(
+            (
+                "rejected_commands", "telemetry_dropped", "telemetry_published",
+                "commands_handled", "commands_ok", "commands_failed",
+            )
+        )
+        self._stop = threading.Event()
+        self._threads: list[threading.Thread] = []
+        self._pool = ThreadPoolExecutor(max_workers=4, thread_name_prefix="wmr-cmd")
+        self._declared: list[Any] = []  # publishers, queryables, subscriber, token: undeclared in stop()
+        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._encoder = msgspec.json.Encoder()
+        self._status_seq = 0
+        self._last_log_s: dict[str, float] = {}
+        self._put_max_s = 0.0
+        self._started = False
+        self._token: zenoh.LivelinessToken | None = None
+
+    # --- lifecycle ---------------------------------------------------------------------
+
+    @property
+    def prefix(self) -> str:
+        return self._prefix
+
+    def start(self) -> None:
+        """Declare publishers, queryables, the cmd_vel subscriber and the liveliness token; start threads."""
+        if self._started:
+            return
+        self._started = True
+        p = self._prefix
+        try:
+            for name in ("pose", "errors", "wheels", "status"):
+                self._publishers[name] = self._declare_publisher(f"{p}/{name}", JSON)
+            if self._ros2_odom:
+                from wmr_drive.telemetry.ros2 import odom_key
+
+                self._publishers["odom"] = self._declare_publisher(odom_key(self._ros2_prefix), CDR)
+            handlers: dict[str, Callable[[bytes | None], dict[str, Any]]] = {
+                "trajectory": self._cmd_trajectory,
+                "stop": self._cmd_stop,
+                "estop": self._cmd_estop,
+                "reset": self._cmd_reset,
+                "pose": self._cmd_pose,
+                "config": self._cmd_config,
+            }
+            for name, handler in handlers.items():
+                self._declared.append(
+                    self._session.declare_queryable(f"{p}/cmd/{name}", self._query_callback(name, handler))
+                )
+            self._declared.append(self._session.declare_subscriber(f"{p}/cmd_vel", self._on_cmd_vel))
+            for thread_target, name in ((self._publish_loop, "telemetry-pub"), (self._status_loop, "telemetry-status")):
+                thread = threading.Thread(target=thread_target, name=name, daemon=True)
+                thread.start()
+                self._threads.append(thread)
+            # Last: the token says "ready", so it appears only once everything is served.
+            self._token = self._session.liveliness().declare_token(f"{p}/alive")
+        except Exception:
+            self.stop()
+            raise
+
+    def _declare_publisher(self, key: str, encoding: zenoh.Encoding) -> zenoh.Publisher:
+        publisher = self._session.declare_publisher(
+            key, encoding=encoding, congestion_control=zenoh.CongestionControl.DROP, express=True
+        )
+        self._declared.append(publisher)
+        return publisher
+
+    def stop(self) -> None:
+        """Withdraw the token, stop the threads, then undeclare everything else; never raises."""
+        self._stop.set()
+        with contextlib.suppress(Exception):
+            self._commands.state_changed_event().set()  # wakes the status thread at once
+        if self._token is not None:
+            self._undeclare(self._token)
+            self._token = None
+        for thread in self._threads:
+            if thread is not threading.current_thread():
+                thread.join(timeout=2.0)
+        self._threads.clear()
+        # Queries still waiting are dropped (their callers time out); running ones finish on their own.
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        for obj in reversed(self._declared):
+            self._undeclare(obj)
+        self._declared.clear()
+        self._publishers.clear()
+
+    @staticmethod
+    def _undeclare(obj: Any) -> None:
+        try:
+            obj.undeclare()
+        except Exception as exc:  # already undeclared, or the session is closed: nothing to do
+            log.debug("undeclare failed: %s", exc)
+
+    def counters(self) -> dict[str, int]:
+        """rejected_commands (queries and cmd_vel), telemetry_dropped, telemetry_published,
+        commands_handled (queries answered, any outcome), commands_ok, commands_failed."""
+        return self._counters.snapshot()
+
+    def put_max_s(self) -> float:
+        """The longest single put (all keys) so far, seconds: a blocked put shows here."""
+        return self._put_max_s
+
+    # --- publishing ------------------------------------------------------------------------
+
+    def _put(self, name: str, payload: bytes) -> bool:
+        publisher = self._publishers.get(name)
+        if publisher is None:
+            return False
+        t0 = time.perf_counter()
+        try:
+            publisher.put(payload)
+        except Exception as exc:  # session closing, or a transport error: count it, carry on
+            self._counters.add("telemetry_dropped")
+            self._log_limited("put", "telemetry put on %s failed: %s", name, exc)
+            return False
+        finally:
+            elapsed_s = time.perf_counter() - t0
+            if elapsed_s > self._put_max_s:
+                self._put_max_s = elapsed_s
+        return True
+
+    def publish_sample(self, sample: CycleSample) -> None:
+        """Encode and put one cycle's pose, errors, wheels (and odom when enabled)."""
+        enc = self._encoder.encode
+        ok = self._put("pose", enc(schema.pose_of(sample)))
+        ok = self._put("errors", enc(schema.errors_of(sample))) and ok
+        ok = self._put("wheels", enc(schema.wheels_of(sample))) and ok
+        if self._ros2_odom:
+            from wmr_drive.telemetry.ros2 import encode_odometry
+
+            ok = self._put("odom", encode_odometry(sample)) and ok
+        if ok:
+            self._counters.add("telemetry_published")
+
+    def _publish_loop(self) -> None:
+        sample_event = getattr(self._commands, "sample_event", None)
+        if sample_event is None:
+            self._poll_publish_loop()
+        else:
+            self._event_publish_loop(sample_event())
+
+    def _event_publish_loop(self, ready: threading.Event) -> None:
+        """Publish each sample as soon as the control thread hands it over (low latency),
+        decimated to rate_hz by the samples' own loop time."""
+        period_s = self._period_s
+        last_seq: int | None = None
+        next_t_s: float | None = None
+        while not self._stop.is_set():
+            if not ready.wait(timeout=0.5):
+                continue
+            ready.clear()
+            try:
+                sample = self._commands.latest_sample()
+                if sample is None or (last_seq is not None and sample.seq <= last_seq):
+                    continue
+                # A sample up to 1 ms early still counts for its slot (loop timing jitter).
+                if next_t_s is not None and sample.t_s < next_t_s - 1e-3:
+                    continue
+                if next_t_s is not None and sample.t_s > next_t_s + period_s:
+                    # Fell behind (slow put or a stalled process): those periods' samples are lost.
+                    self._counters.add("telemetry_dropped", int((sample.t_s - next_t_s) / period_s))
+                    next_t_s = sample.t_s
+                last_seq = sample.seq
+                next_t_s = (sample.t_s if next_t_s is None else next_t_s) + period_s
+                self.publish_sample(sample)
+            except Exception as exc:  # a bad sample must not kill telemetry: count it as dropped
+                self._counters.add("telemetry_dropped")
+                self._log_limited("sample", "telemetry publish failed: %s", exc)
+                continue
+            # Sleep through the samples this rate skips (fewer wake-ups), then wait for the wanted
+            # one. Sample times are the loop's monotonic clock, as time.monotonic() here.
+            self._stop.wait(max(0.0, next_t_s - 0.25 * period_s - time.monotonic()))
+            ready.clear()
+            latest = self._commands.latest_sample()
+            if latest is not None and latest.t_s >= next_t_s - 1e-3:
+                ready.set()  # the wanted sample came while we slept: take it at once
+
+    def _poll_publish_loop(self) -> None:
+        last_seq: int | None = None
+        next_deadline_s = time.monotonic()
+        while not self._stop.is_set():
+            first_publish = False
+            try:
+                sample = self._commands.latest_sample()
+                if sample is not None and (last_seq is None or sample.seq > last_seq):
+                    first_publish = last_seq is None
+                    last_seq = sample.seq
+                    self.publish_sample(sample)
+            except Exception as exc:  # a bad sample must not kill telemetry: count it as dropped
+                self._counters.add("telemetry_dropped")
+                self._log_limited("sample", "telemetry publish failed: %s", exc)
+            next_deadline_s += self._period_s
+            now_s = time.monotonic()
+            if now_s > next_deadline_s:
+                missed = int((now_s - next_deadline_s) / self._period_s) + 1
+                if not first_publish:  # the first puts pay for route set-up: not a loss
+                    # Fell behind (slow put or a stalled process): the missed periods' samples are lost.
+                    self._counters.add("telemetry_dropped", missed)
+                next_deadline_s += missed * self._period_s
+            self._stop.wait(max(0.0, next_deadline_s - time.monotonic()))
+
+    def _status_loop(self) -> None:
+        changed = self._commands.state_changed_event()
+        next_deadline_s = time.monotonic()
+        while not self._stop.is_set():
+            changed.clear()  # before the snapshot: a change during it triggers another publish
+            self.publish_status()
+            now_s = time.monotonic()
+            next_deadline_s += self._status_period_s
+            if next_deadline_s < now_s:
+                next_deadline_s = now_s + self._status_period_s
+            changed.wait(max(0.0, next_deadline_s - now_s))
+
+    def publish_status(self) -> None:
+        """Snapshot the daemon's status, add this layer's counters, put it on `<prefix>/status`."""
+        try:
+            snap = self._commands.status()
+            own = self._counters.snapshot()
+            extra = {k: own[k] for k in ("rejected_commands", "telemetry_dropped", "commands_handled")}
+            self._status_seq += 1
+            payload = schema.status_of(snap, time.time(), self._status_seq, extra)
+            self._put("status", self._encoder.encode(payload))
+        except Exception as exc:
+            self._log_limited("status", "status publish failed: %s", exc)
+
+    # --- commands --------------------------------------------------------------------------
+
+    def _query_callback(
+        self, name: str, handler: Callable[[bytes | None], dict[str, Any]]
+    ) -> Callable[[zenoh.Query], None]:
+        def on_query(query: zenoh.Query) -> None:
+            # Handled on a small pool, not on Zenoh's callback thread: a reset that waits for the
+            # drives to arm must not hold up the next query on the same key.
+            try:
+                self._pool.submit(handle, query)
+            except RuntimeError:  # stopping: the pool takes no more work; the querier sees no reply
+                query.drop()  # type: ignore[no-untyped-call]
+
+        def handle(query: zenoh.Query) -> None:
+            with query:  # drops the query on exit so the querier's get() finishes at once
+                try:
+                    payload = query.payload
+                    result = handler(payload.to_bytes() if payload is not None else None)
+                except schema.RejectedCommand as exc:
+                    self._reject(query, name, str(exc))
+                except CommandError as exc:  # the daemon refused: counted the same way
+                    self._reject(query, name, str(exc) or "rejected by the daemon")
+                except Exception as exc:  # a bug in the daemon must still answer the caller
+                    log.exception("command %s failed", name)
+                    self._counters.add("commands_failed")
+                    self._reply_err(query, f"internal error: {type(exc).__name__}: {exc}")
+                else:
+                    self._counters.add("commands_ok")
+                    try:
+                        query.reply(query.key_expr, schema.ok_reply(result), encoding=JSON)
+                    except Exception as exc:
+                        log.warning("reply to %s failed: %s", name, exc)
+            self._counters.add("commands_handled")
+            self._wake_status()
+
+        return on_query
+
+    def _reject(self, query: zenoh.Query, name: str, reason: str) -> None:
+        self._counters.add("rejected_commands")
+        self._log_limited(f"reject-{name}", "rejected %s command: %s", name, reason)
+        self._reply_err(query, reason)
+
+    def _reply_err(self, query: zenoh.Query, reason: str) -> None:
+        try:
+            query.reply_err(schema.error_reply(reason), encoding=JSON)
+        except Exception as exc:
+            log.warning("error reply failed: %s", exc)
+
+    def _wake_status(self) -> None:
+        """Publish a status right after every command, so callers see the outcome and the counters."""
+        with contextlib.suppress(Exception):
+            self._commands.state_changed_event().set()
+
+    def _cmd_trajectory(self, payload: bytes | None) -> dict[str, Any]:
+        return self._commands.start_trajectory(schema.decode_trajectory(payload))
+
+    def _cmd_stop(self, payload: bytes | None) -> dict[str, Any]:
+        schema.decode_command(payload, schema.Empty, allow_empty=True)
+        return self._commands.stop()
+
+    def _cmd_estop(self, payload: bytes | None) -> dict[str, Any]:
+        # An e-stop is never refused for a malformed payload: it must stop even a confused caller.
+        try:
+            schema.decode_command(payload, schema.Empty, allow_empty=True)
+        except schema.RejectedCommand as exc:
+            self._log_limited("estop", "estop payload ignored: %s", exc)
+        return self._commands.estop()
+
+    def _cmd_reset(self, payload: bytes | None) -> dict[str, Any]:
+        schema.decode_command(payload, schema.Empty, allow_empty=True)
+        return self._commands.reset()
+
+    def _cmd_pose(self, payload: bytes | None) -> dict[str, Any]:
+        pose = schema.decode_command(payload, schema.PoseCommand)
+        return self._commands.set_pose(pose.x_m, pose.y_m, pose.theta_rad)
+
+    def _cmd_config(self, payload: bytes | None) -> dict[str, Any]:
+        schema.decode_command(payload, schema.Empty, allow_empty=True)
+        return {"config": self._commands.running_config()}
+
+    def _on_cmd_vel(self, sample: zenoh.Sample) -> None:
+        try:
+            cmd = schema.decode_command(sample.payload.to_bytes(), schema.CmdVel)
+            self._commands.cmd_vel(cmd.v_m_s, cmd.omega_rad_s)
+        except (schema.RejectedCommand, CommandError) as exc:
+            self._counters.add("rejected_commands")
+            self._log_limited("cmd_vel", "rejected cmd_vel: %s", exc)
+        except Exception:
+            log.exception("cmd_vel failed")
+
+    def _log_limited(self, kind: str, msg: str, *args: object) -> None:
+        now_s = time.monotonic()
+        if now_s - self._last_log_s.get(kind, -math.inf) >= _LOG_EVERY_S:
+            self._last_log_s[kind] = now_s
+            log.warning(msg, *args)

@@ -1,0 +1,354 @@
+"""`wmr-drive bench [--seconds N] [--json]`: measure the daemon's loop timing, CPU, telemetry,
+simulation speed and start-up, in one process tree, and print a table (or JSON).
+
+Three real-time runs, each a fresh `wmr-drive sim` (socketcand hub) and a fresh daemon (two ODrive
+axes, Kanayama tracking the paper's diagonal, telemetry at 50 Hz on a Zenoh peer on a free
+loopback port, a fake $NOTIFY_SOCKET to time start -> READY), measured for N seconds after a
+1 s warm-up beside a bare sleep-to-deadline loop in its own process (the machine's floor):
+
+- ``live``: one pose subscriber in another process: loop timing, CPU, pose age on arrival;
+- ``none``: no telemetry subscriber: the loop's lateness with nobody listening;
+- ``frozen``: a subscriber to everything, SIGSTOPped: the loop's lateness with a stuck reader.
+
+Then the transport's own latency (a bare publisher process to the same subscriber probe) and
+`wmr-drive simulate` of the diagonal (141.4 s of robot time) as a factor of real time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import math
+import os
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Iterator
+from contextlib import ExitStack
+from typing import Any
+
+from wmr_drive.tools import bench_report
+from wmr_drive.tools.bench_procs import (
+    REPO,
+    RESULT_TAG,
+    Child,
+    NotifyListener,
+    free_port,
+    process_cpu_s,
+    process_user_system_s,
+    system_cpu_s,
+    thread_cpu_s,
+)
+
+HUB_CONFIG = REPO / "config" / "sim-hub.yaml"
+SIM_CONFIG = REPO / "config" / "sim.yaml"
+DIAGONAL = {"kind": "line", "start": [0.0, 0.0], "end": [10.0, 10.0], "speed": 0.1}
+DIAGONAL_DURATION_S = 10.0 * math.sqrt(2.0) / 0.1  # 14.14 m at 0.1 m/s = 141.4 s
+LOOP_RATE_HZ = 100.0
+TELEMETRY_RATE_HZ = 50.0
+WARMUP_S = 1.0  # after READY, before the phase: routes set up, caches warm
+READY_TIMEOUT_S = 30.0
+RUN_KINDS = ("live", "none", "frozen")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--seconds", type=float, default=10.0,
+                        help="length of each measured phase [s] (default 10; three real-time runs)")
+    parser.add_argument("--json", action="store_true", help="print the results as JSON")
+    parser.add_argument("--repeat", type=int, default=1, help="run the whole bench this many times; report medians")
+
+
+def run(args: argparse.Namespace) -> int:
+    seconds = float(args.seconds)
+    if not (math.isfinite(seconds) and seconds > 0):
+        print("bench: --seconds must be > 0", file=sys.stderr)
+        return 2
+    if args.repeat < 1:
+        print("bench: --repeat must be >= 1", file=sys.stderr)
+        return 2
+    repeats = [measure(seconds, progress=None if args.json else _progress) for _ in range(args.repeat)]
+    results = repeats[0] if len(repeats) == 1 else bench_report.median_results(repeats)
+    if args.json:
+        print(json.dumps(results, indent=2))
+    else:
+        print(bench_report.render_table(results))
+    return 0
+
+
+def _progress(text: str) -> None:
+    print(f"bench: {text}", file=sys.stderr, flush=True)
+
+
+def measure(seconds: float, progress: Any = None) -> dict[str, Any]:
+    """Every section's numbers (see the module docstring); times carry their unit in the key."""
+    say = progress or (lambda text: None)
+    results: dict[str, Any] = {"machine": bench_report.machine_info(), "seconds": seconds}
+    say("simulate: the diagonal, 141.4 s of robot time")
+    results["simulate"] = simulate_speed()
+    runs: dict[str, dict[str, Any]] = {}
+    for kind in RUN_KINDS:
+        say(f"real-time run '{kind}': {seconds:g} s measured")
+        runs[kind] = realtime_run(kind, seconds)
+    say("telemetry transport alone: bare publisher -> subscriber")
+    transport = transport_latency(min(seconds, 5.0))
+    results.update(sections(runs, transport))
+    results["runs"] = runs
+    results["targets"] = bench_report.evaluate_targets(results)
+    return results
+
+
+def sections(runs: dict[str, dict[str, Any]], transport: dict[str, float]) -> dict[str, Any]:
+    """The report's sections from the raw runs."""
+    live, none, frozen = runs["live"], runs["none"], runs["frozen"]
+    loop, base = live["loop"], live["baseline"]
+    loop_section = {
+        "rate_hz": LOOP_RATE_HZ,
+        "cycles": loop["cycles"],
+        "period_p50_ms": loop["period_p50_ms"],
+        "lateness_p50_us": loop["lateness_p50_us"],
+        "lateness_p99_us": loop["lateness_p99_us"],
+        "lateness_max_us": loop["lateness_max_us"],
+        "overruns": loop["overruns"],
+        "cycle_p50_us": loop["cycle_p50_us"],
+        "cycle_p99_us": loop["cycle_p99_us"],
+        "cycle_max_us": loop["cycle_max_us"],
+        "baseline_period_p50_ms": base["period_p50_ms"],
+        "baseline_lateness_p50_us": base["lateness_p50_us"],
+        "baseline_lateness_p99_us": base["lateness_p99_us"],
+        "baseline_lateness_max_us": base["lateness_max_us"],
+        "baseline_overruns": base["overruns"],
+        "lateness_p99_minus_baseline_us": loop["lateness_p99_us"] - base["lateness_p99_us"],
+        "lateness_p99_ratio_to_baseline": _ratio(loop["lateness_p99_us"], base["lateness_p99_us"]),
+        "status_lateness_p99_us": live["status_loop"].get("lateness_p99_us", math.nan),
+        "status_cycle_p99_us": live["status_loop"].get("cycle_p99_us", math.nan),
+    }
+    cpu_section = {
+        "daemon_pct_of_one_core": live["cpu"]["daemon_pct"],
+        "daemon_system_pct_of_one_core": live["cpu"]["daemon_system_pct"],
+        "daemon_no_subscriber_pct_of_one_core": none["cpu"]["daemon_pct"],
+        "baseline_loop_pct_of_one_core": live["baseline"]["cpu_pct"],
+        "sim_pct_of_one_core": live["cpu"]["sim_pct"],
+        "machine_busy_pct_of_all_cores": live["cpu"]["machine_busy_pct"],
+        "daemon_threads_pct": live["cpu"]["threads_pct"],
+    }
+    telemetry_section = {
+        "pose_age_p50_us": live["subscriber"]["age_p50_us"],
+        "pose_age_p99_us": live["subscriber"]["age_p99_us"],
+        "pose_age_min_us": live["subscriber"]["age_min_us"],
+        "pose_samples": live["subscriber"]["samples"],
+        "pose_period_p50_ms": live["subscriber"]["period_p50_ms"],
+        "transport_age_p50_us": transport["age_p50_us"],
+        "transport_age_p99_us": transport["age_p99_us"],
+        "lateness_p99_no_subscriber_us": none["loop"]["lateness_p99_us"],
+        "lateness_p99_frozen_subscriber_us": frozen["loop"]["lateness_p99_us"],
+        "lateness_max_frozen_subscriber_us": frozen["loop"]["lateness_max_us"],
+        "frozen_minus_none_lateness_p99_us": frozen["loop"]["lateness_p99_us"] - none["loop"]["lateness_p99_us"],
+        "baseline_lateness_p99_no_subscriber_us": none["baseline"]["lateness_p99_us"],
+        "baseline_lateness_p99_frozen_subscriber_us": frozen["baseline"]["lateness_p99_us"],
+        "frozen_telemetry_dropped": frozen["telemetry_dropped"],
+    }
+    startup = [runs[k]["start_to_ready_s"] for k in RUN_KINDS]
+    startup_section = {
+        "start_to_ready_s": statistics.median(startup),
+        "start_to_ready_max_s": max(startup),
+        "samples": float(len(startup)),
+    }
+    return {"loop": loop_section, "cpu": cpu_section, "telemetry": telemetry_section, "startup": startup_section}
+
+
+def _ratio(a: float, b: float) -> float:
+    return a / b if b > 0 else math.inf
+
+
+# --- simulate ----------------------------------------------------------------------------------
+
+
+def simulate_speed() -> dict[str, float]:
+    """`wmr-drive simulate` of the diagonal in a fresh process: wall time and real-time factor."""
+    argv = [sys.executable, "-m", "wmr_drive.cli", "simulate", "--config", str(SIM_CONFIG),
+            "--trajectory", json.dumps(DIAGONAL), "--duration", f"{DIAGONAL_DURATION_S:.2f}", "--json"]
+    t0_s = time.monotonic()
+    done = subprocess.run(argv, capture_output=True, text=True, cwd=REPO, timeout=600)
+    process_s = time.monotonic() - t0_s
+    if done.returncode != 0:
+        raise RuntimeError(f"simulate failed ({done.returncode}):\n{done.stdout}\n{done.stderr}")
+    summary = json.loads(done.stdout)
+    return {
+        "robot_time_s": float(summary["robot_time_s"]),
+        "wall_time_s": float(summary["wall_time_s"]),
+        "real_time_factor": float(summary["robot_time_s"]) / float(summary["wall_time_s"]),
+        "process_wall_time_s": process_s,  # with interpreter start and imports
+        "cycles": float(summary["cycles"]),
+    }
+
+
+# --- real-time runs ----------------------------------------------------------------------------
+
+
+class StatusWatch:
+    """A Zenoh client in this process keeping the daemon's latest `<prefix>/status` payload."""
+
+    def __init__(self, endpoint: str, key: str) -> None:
+        from wmr_drive.telemetry.session import client_mapping, open_session
+
+        self._session = open_session(client_mapping(endpoint), None)
+        self._lock = threading.Lock()
+        self._latest: dict[str, Any] = {}
+        self._sub = self._session.declare_subscriber(key, self._on_sample)
+
+    def _on_sample(self, sample: Any) -> None:
+        status = json.loads(sample.payload.to_bytes())
+        with self._lock:
+            self._latest = status
+
+    def latest(self) -> dict[str, Any]:
+        with self._lock:
+            return dict(self._latest)
+
+    def close(self) -> None:
+        from wmr_drive.telemetry.session import close_session
+
+        with contextlib.suppress(Exception):
+            self._sub.undeclare()  # type: ignore[no-untyped-call]
+        close_session(self._session)
+
+
+def _result(child: Child, timeout_s: float) -> dict[str, Any]:
+    line = child.wait_line(RESULT_TAG, timeout_s)
+    return dict(json.loads(line[line.index(RESULT_TAG) + len(RESULT_TAG):]))
+
+
+def _zenoh_override(port: int) -> str:
+    mapping = {"mode": "peer", "listen/endpoints": [f"tcp/127.0.0.1:{port}"], "connect/endpoints": [],
+               "scouting/multicast/enabled": False}
+    return "telemetry.zenoh=" + json.dumps(mapping)  # JSON is YAML flow syntax
+
+
+@contextlib.contextmanager
+def _temp_path(suffix: str) -> Iterator[str]:
+    fd, path = tempfile.mkstemp(prefix="wmr-bench-", suffix=suffix)
+    os.close(fd)
+    try:
+        yield path
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(path)
+
+
+def realtime_run(kind: str, seconds: float) -> dict[str, Any]:
+    """One sim + daemon pair; `kind` is live, none or frozen (the telemetry subscriber)."""
+    with ExitStack() as stack:
+        hub_port, zenoh_port = free_port(), free_port()
+        endpoint = f"tcp/127.0.0.1:{zenoh_port}"
+        sim = Child(["-m", "wmr_drive.cli", "sim", "--config", str(HUB_CONFIG), "--set", f"sim.hub.port={hub_port}"])
+        stack.callback(sim.stop)
+        sim.wait_line("socketcand hub on", READY_TIMEOUT_S)
+
+        notify = NotifyListener()
+        stack.callback(notify.close)
+        stats_path = stack.enter_context(_temp_path(".json"))
+        daemon = Child(
+            ["-m", "wmr_drive.tools.bench_probes", "daemon", "--stats-out", stats_path, "--",
+             "run", "--config", str(HUB_CONFIG), "--set", f"bus.port={hub_port}",
+             "--set", _zenoh_override(zenoh_port), "--set", f"telemetry.rate_hz={TELEMETRY_RATE_HZ:g}",
+             "--set", f"control.rate_hz={LOOP_RATE_HZ:g}", "--trajectory", json.dumps(DIAGONAL)],
+            env={"NOTIFY_SOCKET": notify.address},
+        )
+        stack.callback(daemon.stop)
+        ready_s = notify.wait_ready(READY_TIMEOUT_S)
+        if ready_s is None:
+            raise RuntimeError(f"daemon not READY within {READY_TIMEOUT_S} s:\n{daemon.output()[-3000:]}")
+        start_to_ready_s = ready_s - daemon.started_s
+
+        watch = StatusWatch(endpoint, "wmr/sim1/status")
+        stack.callback(watch.close)
+        subscriber = None
+        if kind in ("live", "frozen"):
+            key = "wmr/sim1/pose" if kind == "live" else "wmr/sim1/**"
+            extra = ["--small-rcvbuf"] if kind == "frozen" else []
+            subscriber = Child(["-m", "wmr_drive.tools.bench_probes", "subscribe", "--endpoint", endpoint, "--key", key,
+                                *extra])
+            stack.callback(subscriber.stop, 5.0, signal.SIGKILL if kind == "frozen" else signal.SIGTERM)
+            subscriber.wait_line("READY", READY_TIMEOUT_S)
+            if kind == "frozen":
+                subscriber.send_signal(signal.SIGSTOP)
+
+        start_unix_s = time.time() + WARMUP_S
+        baseline = Child(["-m", "wmr_drive.tools.bench_probes", "baseline", "--rate-hz", f"{LOOP_RATE_HZ:g}",
+                          "--seconds", f"{seconds:g}", "--start-unix-s", f"{start_unix_s:.6f}"])
+        stack.callback(baseline.stop)
+        baseline.wait_line("READY", READY_TIMEOUT_S)
+        time.sleep(max(0.0, start_unix_s - time.time()))
+
+        # The phase: the daemon marks its statistics, the baseline loop starts, CPU counters are read.
+        daemon.send_signal(signal.SIGUSR2)
+        t0_s = time.monotonic()
+        cpu0, sim0, threads0, machine0 = (process_user_system_s(daemon.pid), process_cpu_s(sim.pid),
+                                          thread_cpu_s(daemon.pid), system_cpu_s())
+        dropped0 = watch.latest().get("counters", {}).get("telemetry_dropped", 0)
+        time.sleep(seconds)
+        t1_s = time.monotonic()
+        cpu1, sim1, threads1, machine1 = (process_user_system_s(daemon.pid), process_cpu_s(sim.pid),
+                                          thread_cpu_s(daemon.pid), system_cpu_s())
+        status = watch.latest()
+        elapsed_s = t1_s - t0_s
+
+        base_result = _result(baseline, seconds + 30.0)
+        sub_result: dict[str, Any] = {}
+        if subscriber is not None and kind == "live":
+            subscriber.send_signal(signal.SIGTERM)
+            sub_result = _result(subscriber, 10.0)
+        watch.close()
+        rc = daemon.stop()
+        if rc != 0:
+            raise RuntimeError(f"daemon exited {rc}:\n{daemon.output()[-3000:]}")
+        with open(stats_path, encoding="utf-8") as fh:
+            loop = json.load(fh)
+        if not loop:
+            raise RuntimeError("the daemon wrote no loop statistics (RealtimeRunner not swapped?)")
+
+        busy = machine1[0] - machine0[0]
+        total = machine1[1] - machine0[1]
+        threads_pct = {name: 100.0 * (t - threads0.get(name, 0.0)) / elapsed_s for name, t in threads1.items()}
+        return {
+            "kind": kind,
+            "start_to_ready_s": start_to_ready_s,
+            "loop": loop,
+            "baseline": base_result,
+            "subscriber": sub_result,
+            "status_loop": dict(status.get("loop", {})),
+            "telemetry_dropped": float(status.get("counters", {}).get("telemetry_dropped", 0) - dropped0),
+            "cpu": {
+                "daemon_pct": 100.0 * (sum(cpu1) - sum(cpu0)) / elapsed_s,
+                "daemon_system_pct": 100.0 * (cpu1[1] - cpu0[1]) / elapsed_s,  # kernel side (syscalls)
+                "sim_pct": 100.0 * (sim1 - sim0) / elapsed_s,
+                "machine_busy_pct": 100.0 * busy / total if total > 0 else math.nan,
+                "threads_pct": dict(sorted(threads_pct.items(), key=lambda kv: -kv[1])),
+                "elapsed_s": elapsed_s,
+            },
+        }
+    raise AssertionError("unreachable")  # ExitStack does not swallow exceptions
+
+
+def transport_latency(seconds: float) -> dict[str, float]:
+    """A bare Zenoh publisher process at the telemetry rate -> the subscriber probe: one-way latency."""
+    port = free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    with ExitStack() as stack:
+        publisher = Child(["-m", "wmr_drive.tools.bench_probes", "publish", "--listen", endpoint, "--key", "bench/pose",
+                           "--rate-hz", f"{TELEMETRY_RATE_HZ:g}"])
+        stack.callback(publisher.stop)
+        publisher.wait_line("READY", READY_TIMEOUT_S)
+        subscriber = Child(["-m", "wmr_drive.tools.bench_probes", "subscribe", "--endpoint", endpoint,
+                            "--key", "bench/pose"])
+        stack.callback(subscriber.stop)
+        subscriber.wait_line("READY", READY_TIMEOUT_S)
+        time.sleep(seconds)
+        subscriber.send_signal(signal.SIGTERM)
+        return {k: float(v) for k, v in _result(subscriber, 10.0).items()}
+    raise AssertionError("unreachable")
