@@ -24,8 +24,11 @@ run: venv
 paper: venv
 	$(BIN)/wmr-drive paper --out paper
 
+# lint-imports: the layer contracts of pyproject.toml (docs/architecture.md). --no-cache: the
+# graph builds in well under a second and a cache folder would land in the work tree.
 lint: venv
 	$(BIN)/ruff check .
+	$(BIN)/lint-imports --no-cache --no-logo
 
 typecheck: venv
 	$(BIN)/mypy $(CORE)
