@@ -6,7 +6,7 @@ import pytest
 
 from drivers.can_port import BadFrame
 from drivers.cia402 import decode_tpdo_feedback, decode_tpdo_status, encode_rpdo
-from drivers.cia402_frames import (
+from drivers.cia402.frames import (
     decode_emcy,
     decode_heartbeat,
     decode_sdo_answer,
@@ -18,7 +18,7 @@ from drivers.cia402_frames import (
     encode_sync,
     pdo_mapping_entry,
 )
-from drivers.cia402_state import Goal, State402, decode_state, next_controlword
+from drivers.cia402.state import Goal, State402, decode_state, next_controlword
 
 
 def frame_hex(msg: object) -> tuple[int, str]:

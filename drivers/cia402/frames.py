@@ -1,9 +1,13 @@
-"""CANopen (CiA 301) frames the CiA 402 driver sends and parses: pure functions, no bus.
+"""CANopen (CiA 301) frames the CiA 402 driver sends and parses, and its PDOs: pure functions, no bus.
 
 COB-ids of the predefined connection set (11-bit): NMT 0x000, SYNC 0x080, EMCY 0x080 + node,
 TPDO1..4 0x180/0x280/0x380/0x480 + node, RPDO1..4 0x200/0x300/0x400/0x500 + node,
 SDO server -> client 0x580 + node, client -> server 0x600 + node, heartbeat 0x700 + node.
 All multi-byte values little-endian.
+
+PDOs: the fixed layouts the bring-up maps (`drivers.cia402.bring_up`: RPDO1, TPDO1, TPDO2):
+RPDO1 = u16 controlword + i32 target velocity [counts/s], TPDO1 = u16 statusword + i8 modes of
+operation display, TPDO2 = i32 position actual [counts] + i32 velocity actual [counts/s].
 
 SDO: only expedited transfers (at most 4 data bytes), which is all a drive bring-up needs;
 canopen's own `SdoClient` blocks on a condition variable waiting for the answer, so the
@@ -48,10 +52,13 @@ __all__ = [
     "decode_emcy",
     "decode_heartbeat",
     "decode_sdo_answer",
+    "decode_tpdo_feedback",
+    "decode_tpdo_status",
     "describe_emcy",
     "describe_sdo_abort",
     "encode_heartbeat",
     "encode_nmt",
+    "encode_rpdo",
     "encode_sdo_download",
     "encode_sdo_upload",
     "encode_sync",
@@ -82,6 +89,9 @@ NMT_STATE_PRE_OPERATIONAL: Final = 0x7F
 _SDO_HEAD = struct.Struct("<BHB")  # command specifier, index, subindex
 _SDO_ABORT = struct.Struct("<BHBI")
 _EMCY = struct.Struct("<HB5s")
+_RPDO1_FRAME = struct.Struct("<Hi")  # controlword, target velocity [counts/s]
+_TPDO1_FRAME = struct.Struct("<Hb")  # statusword, modes of operation display
+_TPDO2_FRAME = struct.Struct("<ii")  # position actual [counts], velocity actual [counts/s]
 
 # The common SDO abort codes (CiA 301 table 22), for messages.
 _SDO_ABORT_TEXT: Final[dict[int, str]] = {
@@ -239,3 +249,25 @@ def describe_sdo_abort(code: int) -> str:
 def pdo_mapping_entry(index: int, subindex: int, bits: int) -> int:
     """A PDO mapping entry (0x1600.. / 0x1A00..): index << 16 | subindex << 8 | length in bits."""
     return (index << 16) | (subindex << 8) | bits
+
+
+def encode_rpdo(node_id: int, controlword: int, target_counts_s: int) -> can.Message:
+    """RPDO1 (0x200 + node): u16 controlword, i32 target velocity [counts/s]; 6 bytes."""
+    return can.Message(arbitration_id=COB_RPDO[0] + node_id, data=_RPDO1_FRAME.pack(controlword, target_counts_s),
+                       dlc=_RPDO1_FRAME.size, is_extended_id=False)
+
+
+def decode_tpdo_status(data: bytes | bytearray) -> tuple[int, int]:
+    """(statusword, modes of operation display) of TPDO1; BadFrame unless 3 bytes."""
+    if len(data) != _TPDO1_FRAME.size:
+        raise BadFrame(f"TPDO1 has {len(data)} bytes, expected {_TPDO1_FRAME.size}")
+    statusword, mode = _TPDO1_FRAME.unpack(data)
+    return statusword, mode
+
+
+def decode_tpdo_feedback(data: bytes | bytearray) -> tuple[int, int]:
+    """(position actual [counts], velocity actual [counts/s]) of TPDO2; BadFrame unless 8 bytes."""
+    if len(data) != _TPDO2_FRAME.size:
+        raise BadFrame(f"TPDO2 has {len(data)} bytes, expected {_TPDO2_FRAME.size}")
+    position, velocity = _TPDO2_FRAME.unpack(data)
+    return position, velocity
