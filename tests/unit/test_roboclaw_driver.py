@@ -16,7 +16,7 @@ import pytest
 
 from drivers.base import Port, WheelDrive
 from drivers.roboclaw import RoboclawMotor, RoboclawPort
-from drivers.roboclaw_transport import InProcessTransport, PortLost
+from drivers.roboclaw.transport import InProcessTransport, PortLost
 
 ADDR = 0x80
 

@@ -14,7 +14,7 @@ import struct
 
 import pytest
 
-from drivers.roboclaw_protocol import (
+from drivers.roboclaw.protocol import (
     ENC_STATUS_OVERFLOW,
     ENC_STATUS_UNDERFLOW,
     CrcMismatch,

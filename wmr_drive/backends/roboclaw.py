@@ -23,7 +23,7 @@ from typing import Any
 
 from drivers.base import WheelDrive
 from drivers.roboclaw import RoboclawMotor, RoboclawPort
-from drivers.roboclaw_transport import InProcessTransport, SerialTransport
+from drivers.roboclaw.transport import InProcessTransport, SerialTransport
 from wmr_drive.backends import EmbeddedSim, Hardware, sim_fault_params, sim_wheel_params
 from wmr_drive.config import Config, ConfigError, RoboclawDriveConfig
 

@@ -1,4 +1,4 @@
-"""Basicmicro RoboClaw packet serial: CRC16, packets, reply checks, encoder unwrapping. Pure (no I/O).
+"""Basicmicro RoboClaw packet serial: CRC16, packets, reply checks, encoder wrap checks. Pure (no I/O).
 
 Facts checked against the Basicmicro "RoboClaw Series User Manual" (Packet Serial and command
 pages) and Basicmicro's own Arduino/C library (`read_n`, `write_n`, command enum):
@@ -35,6 +35,8 @@ from __future__ import annotations
 
 import struct
 from typing import Final
+
+from drivers.common import CounterUnwrapper
 
 __all__ = [
     "ACK",
@@ -299,46 +301,33 @@ def wire_time_s(n_bytes: int, baudrate: int) -> float:
     return n_bytes * 10.0 / baudrate
 
 
-class EncoderUnwrapper:
+class EncoderUnwrapper(CounterUnwrapper):
     """Turns the controller's 32-bit wrapping counter into a continuous count [counts].
 
-    Each step is the signed modular difference to the previous raw value, which is right
-    whenever the motor turned less than 2**31 counts between two reads (5e5 motor turns at
-    4096 counts/turn; the driver reads every cycle). The status byte's wrap bits are honoured
-    as a check of that step: an overflow bit must come with a forward wrap, an underflow bit
-    with a backward one. Where they disagree, believing the bit would mean a step of at least
-    2**31 counts in one read interval, which cannot happen: the difference is kept and the
-    disagreement counted in `mismatches` (a stale or spurious bit). A wrap seen without its bit
-    (the reply carrying it was lost, and that read cleared it) is counted in `wraps` as usual.
+    The shared `drivers.common.CounterUnwrapper` (u32) unwraps; the status byte's wrap bits are
+    honoured as a check of each step: an overflow bit must come with a forward wrap, an
+    underflow bit with a backward one. Where they disagree, believing the bit would mean a step
+    of at least 2**31 counts in one read interval, which cannot happen: the difference is kept
+    and the disagreement counted in `mismatches` (a stale or spurious bit). A wrap seen without
+    its bit (the reply carrying it was lost, and that read cleared it) is counted in `wraps` as
+    usual.
     """
 
-    __slots__ = ("_last_raw", "_total", "mismatches", "wraps")
+    __slots__ = ("mismatches",)
 
     def __init__(self) -> None:
-        self._last_raw: int | None = None
-        self._total = 0
-        self.wraps = 0  # counter wraps crossed, either direction
+        super().__init__(32)
         self.mismatches = 0  # wrap bits that contradicted the step
-
-    @property
-    def started(self) -> bool:
-        return self._last_raw is not None
 
     def update(self, raw: int, status: int = 0) -> int:
         """Take one u32 reading and its status byte; return the continuous count."""
-        raw &= 0xFFFFFFFF
-        last = self._last_raw
-        self._last_raw = raw
-        if last is None:
-            self._total = raw  # the first reading is taken as is (its bits may predate us; the drive keeps an origin)
-            return self._total
-        delta = ((raw - last + (1 << 31)) & 0xFFFFFFFF) - (1 << 31)
-        end = last + delta
-        seen = ENC_STATUS_OVERFLOW if end > 0xFFFFFFFF else ENC_STATUS_UNDERFLOW if end < 0 else 0
-        if seen:
-            self.wraps += 1
+        first = not self.started
+        total = super().update(raw)
+        if first:
+            return total  # the first reading is taken as is (its bits may predate us; the drive keeps an origin)
+        wrap = self.last_wrap
+        seen = ENC_STATUS_OVERFLOW if wrap > 0 else ENC_STATUS_UNDERFLOW if wrap < 0 else 0
         bits = status & (ENC_STATUS_OVERFLOW | ENC_STATUS_UNDERFLOW)
         if bits and bits != seen and bits != ENC_STATUS_OVERFLOW | ENC_STATUS_UNDERFLOW:
             self.mismatches += 1  # both bits: wrapped there and back since the last read, fine
-        self._total += delta
-        return self._total
+        return total

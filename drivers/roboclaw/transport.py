@@ -18,7 +18,7 @@ from typing import Protocol
 
 import serial
 
-from drivers.roboclaw_protocol import wire_time_s
+from drivers.roboclaw.protocol import wire_time_s
 
 __all__ = ["InProcessTransport", "PortLost", "SerialTransport", "Transport"]
 
