@@ -29,6 +29,7 @@ from typing import Any, Literal
 
 WHEELS: tuple[str, str] = ("right", "left")
 CorruptMode = Literal["length", "nan"]
+TxFate = Literal["send", "silenced", "dropped", "corrupted"]
 CORRUPT_MODES: tuple[str, str] = ("length", "nan")
 FAULT_NAMES: tuple[str, ...] = (
     "drop_fraction",
@@ -227,6 +228,21 @@ class FaultInjector:
     def should_corrupt(self) -> bool:
         """True if this eligible device frame is sent broken."""
         return self._draw(self._corrupt_fraction)
+
+    def tx_fate(self, *, silenced: bool, corruptible: bool) -> TxFate:
+        """What becomes of one frame a device sends (the bus_stopped check is the caller's).
+
+        silenced: its sender is silenced now; corruptible: it may be sent broken. The checks
+        run in this order and draw only when they are reached (drop first, then corruption),
+        so every device consumes the seeded RNG alike.
+        """
+        if silenced:
+            return "silenced"
+        if self.should_drop():
+            return "dropped"
+        if corruptible and self.should_corrupt():
+            return "corrupted"
+        return "send"
 
     def is_silenced(self, wheel: str) -> bool:
         return wheel in self._silence

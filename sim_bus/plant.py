@@ -96,6 +96,10 @@ class Plant:
         self.v_m_s = 0.0
         self.omega_rad_s = 0.0
 
+    def wheel(self, name: str) -> _Wheel:
+        """The wheel "right" or "left"."""
+        return self.right if name == "right" else self.left
+
     @property
     def pose(self) -> tuple[float, float, float]:
         """Ground-truth pose (x_m, y_m, theta_rad), theta unwrapped."""
