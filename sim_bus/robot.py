@@ -20,7 +20,7 @@ The bus is the caller's: SimRobot never shuts it down.
 
 Drives: each wheel's axis is an emulated ODrive (`right_axis` / `left_axis` an `AxisMount`,
 cyclic heartbeat and encoder frames at the periods here) or an emulated CiA 402 drive
-(a `sim_bus.cia402_sim.Cia402Mount`: it answers SDO requests, NMT, RPDOs and SYNC, and sends
+(a `sim_bus.cia402.Cia402Mount`: it answers SDO requests, NMT, RPDOs and SYNC, and sends
 its own heartbeat and EMCY frames). Frames of both kinds go through the same fault injection;
 CiA 402 position/velocity are integers, so corrupt_mode "nan" breaks the length of those TPDOs.
 
@@ -31,7 +31,6 @@ and readers on other threads can share a SimRobot.
 
 from __future__ import annotations
 
-import heapq
 import logging
 import math
 import threading
@@ -41,20 +40,15 @@ from dataclasses import dataclass, field
 
 import can
 
-from sim_bus.cia402_sim import Cia402DriveSim, Cia402Mount, SampleFn
-from sim_bus.faults import FaultInjector, FaultParams
-from sim_bus.odrive_sim import (
-    ODRIVE_0_5_ERRORS,
-    AxisErrorBits,
-    AxisMount,
-    AxisSettings,
-    OdriveAxisSim,
-)
+from sim_bus.cia402 import Cia402DriveSim, Cia402Mount
+from sim_bus.delay_queue import DelayQueue
+from sim_bus.faults import WHEELS, FaultInjector, FaultParams
+from sim_bus.odrive import ODRIVE_0_5_ERRORS, AxisErrorBits, AxisMount, AxisSettings, OdriveAxisSim
 from sim_bus.plant import Plant, WheelParams
+from sim_bus.sampling import SampleFn, motor_sampler
 
 log = logging.getLogger(__name__)
 
-WHEELS: tuple[str, str] = ("right", "left")
 _EPS_S = 1e-9  # a frame due within this of "now" is due now (float rounding of k * period)
 _LOG_INTERVAL_S = 5.0
 _ODRIVE_NAN_ESTIMATES = OdriveAxisSim.encoder_payload(math.nan, math.nan)
@@ -103,16 +97,6 @@ def _check_params(p: SimParams) -> None:
         raise ValueError(f"watchdog_timeout_s must be >= 0, got {p.watchdog_timeout_s}")
 
 
-def _sampler(plant: Plant, name: str) -> SampleFn:
-    """What a CiA 402 drive reads at a SYNC: (motor position [rev], gear applied; wheel speed [rad/s])."""
-    wheel = plant.right if name == "right" else plant.left
-
-    def sample() -> tuple[float, float]:
-        return wheel.motor_position_rev(), wheel.speed_rad_s
-
-    return sample
-
-
 class SimRobot:
     """The simulated robot: plant + emulated axes "right" and "left" on `bus`."""
 
@@ -128,12 +112,14 @@ class SimRobot:
             vel_limit_rev_s=params.vel_limit_rev_s,
             error_bits=params.error_bits,
         )
-        self._wheels = {"right": self.plant.right, "left": self.plant.left}
+        self._wheels = {name: self.plant.wheel(name) for name in WHEELS}
+        # What each drive reads of its wheel: (motor position [rev], gear applied; wheel speed [rad/s]).
+        self._samplers: dict[str, SampleFn] = {name: motor_sampler(self.plant, name) for name in WHEELS}
         self.axes: dict[str, OdriveAxisSim | Cia402DriveSim] = {}
         for name in WHEELS:
             mount = params.axis(name)
             if isinstance(mount, Cia402Mount):
-                self.axes[name] = Cia402DriveSim(name, mount, _sampler(self.plant, name))
+                self.axes[name] = Cia402DriveSim(name, mount, self._samplers[name])
             else:
                 self.axes[name] = OdriveAxisSim(name, mount, settings)
         self._odrive_axes = {n: a for n, a in self.axes.items() if isinstance(a, OdriveAxisSim)}
@@ -142,8 +128,7 @@ class SimRobot:
         self._t_s = 0.0
         self._hb_k = dict.fromkeys(WHEELS, 0)  # index of each axis's next heartbeat
         self._enc_k = dict.fromkeys(WHEELS, 0)
-        self._pending: list[tuple[float, int, can.Message]] = []  # delayed frames (due_s, seq, msg)
-        self._seq = 0
+        self._pending: DelayQueue[can.Message] = DelayQueue()  # frames held by the delay_s fault
         self._lock = threading.RLock()
         self._last_log_s = -math.inf
         self._counters: dict[str, int] = {
@@ -234,9 +219,7 @@ class SimRobot:
             )
         for cia_axis in self._cia402_axes.values():
             nxt = min(nxt, cia_axis.next_event_s())
-        if self._pending:
-            nxt = min(nxt, self._pending[0][0])
-        return nxt
+        return min(nxt, self._pending.next_due_s())
 
     def _sync_faults(self) -> None:
         for name, axis in self.axes.items():
@@ -293,14 +276,12 @@ class SimRobot:
                 self._emit(name, axis.heartbeat_id, axis.heartbeat_payload(), is_encoder=False)
             while self._enc_k[name] * p.encoder_period_s <= limit:
                 self._enc_k[name] += 1
-                wheel = self._wheels[name]
-                pos, vel = axis.encoder_estimates(wheel.motor_position_rev(), wheel.speed_rad_s)
+                pos, vel = axis.encoder_estimates(*self._samplers[name]())
                 self._emit(name, axis.encoder_id, axis.encoder_payload(pos, vel), is_encoder=True)
         for name, cia_axis in self._cia402_axes.items():
             for can_id, data, is_feedback in cia_axis.take_frames(limit):
                 self._emit(name, can_id, data, is_encoder=is_feedback, nan_payload=None)
-        while self._pending and self._pending[0][0] <= limit:
-            _, _, msg = heapq.heappop(self._pending)
+        for msg in self._pending.pop_due(limit):
             if self.faults.bus_stopped:
                 self._counters["tx_stopped"] += 1
                 continue
@@ -314,15 +295,13 @@ class SimRobot:
         if faults.bus_stopped:
             self._counters["tx_stopped"] += 1
             return
-        if faults.is_silenced(wheel):
-            self._counters["tx_silenced"] += 1
-            return
-        if faults.should_drop():
-            self._counters["tx_dropped"] += 1
-            return
         mode = faults.corrupt_mode
-        if (mode == "length" or is_encoder) and faults.should_corrupt():
-            self._counters["tx_corrupted"] += 1
+        fate = faults.tx_fate(silenced=faults.is_silenced(wheel), corruptible=mode == "length" or is_encoder)
+        if fate != "send":
+            self._counters[f"tx_{fate}"] += 1
+        if fate in ("silenced", "dropped"):
+            return
+        if fate == "corrupted":
             # "length": one byte short (a wrong DLC); "nan": NaN estimates.
             data = data[:-1] if mode == "length" or nan_payload is None else nan_payload
         msg = can.Message(
@@ -334,8 +313,7 @@ class SimRobot:
         delay = faults.delay_s
         if delay > 0.0:
             self._counters["tx_delayed"] += 1
-            self._seq += 1
-            heapq.heappush(self._pending, (self._t_s + delay, self._seq, msg))
+            self._pending.push(self._t_s + delay, msg)
             return
         self._send(msg)
 

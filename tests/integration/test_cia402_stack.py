@@ -22,7 +22,7 @@ from typing import Any
 
 import pytest
 
-from sim_bus.cia402_sim import DriveState
+from sim_bus.cia402 import DriveState
 from tests.integration.hub_helpers import Frame, Observer, sim_hub_process, start, stop
 from wmr_drive.cli.app import simulate
 from wmr_drive.config import Config, load

@@ -11,7 +11,7 @@ from pathlib import Path
 import can
 import pytest
 
-from sim_bus.cia402_sim import Cia402DriveSim, Cia402Mount, DriveState
+from sim_bus.cia402 import Cia402DriveSim, Cia402Mount, DriveState
 from sim_bus.faults import FaultParams
 from sim_bus.plant import WheelParams
 from sim_bus.robot import SimParams, SimRobot

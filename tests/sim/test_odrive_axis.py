@@ -8,7 +8,7 @@ from typing import Any
 
 import pytest
 
-from sim_bus.odrive_sim import ODRIVE_0_6_ERRORS, AxisMount, AxisSettings, OdriveAxisSim
+from sim_bus.odrive import ODRIVE_0_6_ERRORS, AxisMount, AxisSettings, OdriveAxisSim
 from tests.sim.conftest import (
     CLEAR_ERRORS,
     CLOSED_LOOP,

@@ -12,7 +12,7 @@ import can
 import pytest
 
 from sim_bus.faults import FaultParams
-from sim_bus.odrive_sim import AxisMount
+from sim_bus.odrive import AxisMount
 from sim_bus.plant import WheelParams
 from sim_bus.robot import SimParams, SimRobot
 from tests.sim.conftest import (

@@ -94,7 +94,7 @@ def build_hardware(
 # ---------------------------------------------------------------------------- simulated robot
 def sim_params_from(cfg: Config) -> Any:
     """The simulator's plain parameters from the `sim` and `drives` sections."""
-    from sim_bus.odrive_sim import AxisMount
+    from sim_bus.odrive import AxisMount
     from sim_bus.robot import SimParams
 
     sim = cfg.sim
@@ -106,7 +106,7 @@ def sim_params_from(cfg: Config) -> Any:
         d = getattr(cfg.drives, name)
         if isinstance(d, Cia402DriveConfig):
             from drivers.cia402 import DEFAULT_EDS_PATH
-            from sim_bus.cia402_sim import Cia402Mount
+            from sim_bus.cia402 import Cia402Mount
 
             mounts[name] = Cia402Mount(node_id=d.node_id, eds_path=str(d.eds or DEFAULT_EDS_PATH),
                                        gear_ratio=d.gear_ratio, direction=d.direction,

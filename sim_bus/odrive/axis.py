@@ -4,25 +4,18 @@ This is the device side only, with no bus and no clock of its own: `handle_frame
 received frame (arbitration id, payload, the simulated time), `update` advances the axis to a
 time (watchdog, velocity ramp, injected error), and `heartbeat_payload` / `encoder_payload`
 build the cyclic frames. `sim_bus.robot.SimRobot` wires two of these to a plant and a bus.
-It never imports `drivers`: the layout comes from ODrive's DBC for firmware 0.5.6.
-
-Wire format (arbitration id = node_id << 5 | cmd_id, 11-bit, little-endian):
-  0x01 Heartbeat (device → host, 8 bytes): u32 axis_error, u8 axis_state, byte 5 bit 0
-       motor-error flag, byte 6 bit 0 encoder-error flag, byte 7 bit 0 controller-error flag,
-       byte 7 bit 7 trajectory-done flag (always 1 here, as the firmware's initial value).
-  0x09 Get_Encoder_Estimates (device → host, 8 bytes): f32 pos [motor rev], f32 vel [motor rev/s].
-  0x02 Estop (any length): axis_error |= ESTOP_REQUESTED, state IDLE.
-  0x07 Set_Axis_State (4 or 8 bytes): u32 requested state; 1 IDLE, 8 CLOSED_LOOP_CONTROL.
-  0x0B Set_Controller_Mode (8 bytes): u32 control_mode, u32 input_mode.
-  0x0D Set_Input_Vel (8 bytes): f32 vel [motor rev/s], f32 torque_ff [Nm] (stored, unused).
-  0x0F Set_Limits (8 bytes): f32 vel_limit [motor rev/s] (clamps the setpoint), f32 current_limit [A].
-  0x18 Clear_Errors (any length): axis_error = 0 (state unchanged).
+It never imports `drivers`: the frame layout (`sim_bus.odrive.protocol`) comes from ODrive's
+DBC for firmware 0.5.6.
 
 Behaviour (simplifications of the firmware, chosen and documented here):
+- Estop: axis_error |= ESTOP_REQUESTED, state IDLE. Clear_Errors: axis_error = 0 (state
+  unchanged). Set_Axis_State: 1 IDLE, 8 CLOSED_LOOP_CONTROL; other requested states are
+  ignored (counted). Set_Input_Vel's torque_ff is stored, unused. Set_Limits' vel_limit
+  clamps the setpoint.
 - The control mode defaults to VELOCITY_CONTROL (2) and the input mode to PASSTHROUGH (1), so
   a host that never sends Set_Controller_Mode still runs (the firmware's default is position
   control). Closed loop is refused (the axis stays IDLE) while the control mode is not
-  VELOCITY or while axis_error is non-zero. Other requested states are ignored (counted).
+  VELOCITY or while axis_error is non-zero.
 - Set_Input_Vel is ignored (counted) unless the axis is in CLOSED_LOOP_CONTROL with velocity
   control. Entering or leaving closed loop zeroes the input and the setpoint, so a stale
   command never drives the wheel after re-arming. VEL_RAMP moves the setpoint toward the
@@ -36,62 +29,49 @@ Behaviour (simplifications of the firmware, chosen and documented here):
   duplicate node on the bus) and remote frames are counted and ignored.
 - An injected error (`set_fault(True)`) latches MOTOR_FAILED and the heartbeat's motor-error
   flag and forces IDLE; the host clears it with Clear_Errors once the fault is gone.
+- The trajectory-done flag of the heartbeat is always 1, as the firmware's initial value.
 
-Error bits: the defaults are the 0.5.x axis errors of the DBC (WATCHDOG_TIMER_EXPIRED 0x800,
-ESTOP_REQUESTED 0x4000, MOTOR_FAILED 0x40). Firmware 0.6.x uses other values (0x01000000,
-0x02000000, ...); `ODRIVE_0_6_ERRORS` provides them for a host written against 0.6.
-
-Mounting: motor rev = direction * gear_ratio * wheel rev, so
-wheel rad/s = motor rev/s * 2π * direction / gear_ratio.
+Mounting: motor rev = direction * gear_ratio * wheel rev (`sim_bus.mounting`).
 """
 
 from __future__ import annotations
 
 import math
-import struct
+from collections.abc import Callable
 from dataclasses import dataclass
 
-TWO_PI = 2.0 * math.pi
-
-# Command ids (CANSimple, 0.5.x).
-CMD_HEARTBEAT = 0x01
-CMD_ESTOP = 0x02
-CMD_SET_AXIS_STATE = 0x07
-CMD_GET_ENCODER_ESTIMATES = 0x09
-CMD_SET_CONTROLLER_MODE = 0x0B
-CMD_SET_INPUT_VEL = 0x0D
-CMD_SET_LIMITS = 0x0F
-CMD_CLEAR_ERRORS = 0x18
-# Ids the device sends (a data frame with one of these and our node id is not for us).
-DEVICE_TO_HOST_CMDS = frozenset({0x01, 0x03, 0x04, 0x05, 0x09, 0x0A, 0x14, 0x15, 0x17, 0x1C, 0x1D})
-
-# Axis states and modes.
-STATE_IDLE = 1
-STATE_CLOSED_LOOP_CONTROL = 8
-CONTROL_MODE_VELOCITY = 2
-INPUT_MODE_PASSTHROUGH = 1
-INPUT_MODE_VEL_RAMP = 2
-STATE_NAMES = {0: "UNDEFINED", 1: "IDLE", 8: "CLOSED_LOOP_CONTROL"}
-
-_U32 = struct.Struct("<I")
-_U32U32 = struct.Struct("<II")
-_FF = struct.Struct("<ff")
-_HEARTBEAT = struct.Struct("<IBBBB")
-
-
-@dataclass(frozen=True, slots=True)
-class AxisErrorBits:
-    """axis_error bits the emulation sets."""
-
-    watchdog_timer_expired: int = 0x0000_0800
-    estop_requested: int = 0x0000_4000
-    motor_failed: int = 0x0000_0040
-
-
-ODRIVE_0_5_ERRORS = AxisErrorBits()
-ODRIVE_0_6_ERRORS = AxisErrorBits(
-    watchdog_timer_expired=0x0100_0000, estop_requested=0x0200_0000, motor_failed=0x0000_0020
+from sim_bus import mounting
+from sim_bus.odrive.protocol import (
+    CMD_CLEAR_ERRORS,
+    CMD_ESTOP,
+    CMD_GET_ENCODER_ESTIMATES,
+    CMD_HEARTBEAT,
+    CMD_SET_AXIS_STATE,
+    CMD_SET_CONTROLLER_MODE,
+    CMD_SET_INPUT_VEL,
+    CMD_SET_LIMITS,
+    CONTROL_MODE_VELOCITY,
+    DEVICE_TO_HOST_CMDS,
+    INPUT_MODE_PASSTHROUGH,
+    INPUT_MODE_VEL_RAMP,
+    MAX_CONTROL_MODE,
+    MAX_INPUT_MODE,
+    ODRIVE_0_5_ERRORS,
+    PAYLOAD_LENGTHS,
+    STATE_CLOSED_LOOP_CONTROL,
+    STATE_IDLE,
+    STATE_NAMES,
+    AxisErrorBits,
+    arbitration_id,
+    decode_f32_pair,
+    decode_u32,
+    decode_u32_pair,
+    encode_encoder_estimates,
+    encode_heartbeat,
 )
+
+_Handler = Callable[[bytes, float], bool]
+"""(payload, t_s) -> True when the frame was applied (counted as a frame), False if refused."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -105,10 +85,7 @@ class AxisMount:
     def __post_init__(self) -> None:
         if not 0 <= self.node_id <= 63:
             raise ValueError(f"node_id must be 0..63, got {self.node_id}")
-        if not (math.isfinite(self.gear_ratio) and self.gear_ratio > 0.0):
-            raise ValueError(f"gear_ratio must be > 0, got {self.gear_ratio}")
-        if self.direction not in (1, -1):
-            raise ValueError(f"direction must be +1 or -1, got {self.direction}")
+        mounting.check_gear_and_direction(self.gear_ratio, self.direction)
 
 
 @dataclass(frozen=True, slots=True)
@@ -122,6 +99,10 @@ class AxisSettings:
     error_bits: AxisErrorBits = ODRIVE_0_5_ERRORS
 
 
+def _clamp(value: float, limit: float) -> float:
+    return max(-limit, min(limit, value))
+
+
 class OdriveAxisSim:
     """The protocol state of one emulated axis."""
 
@@ -130,8 +111,8 @@ class OdriveAxisSim:
         self.mount = mount
         self.settings = settings if settings is not None else AxisSettings()
         self.bits = self.settings.error_bits
-        self.heartbeat_id = mount.node_id << 5 | CMD_HEARTBEAT
-        self.encoder_id = mount.node_id << 5 | CMD_GET_ENCODER_ESTIMATES
+        self.heartbeat_id = arbitration_id(mount.node_id, CMD_HEARTBEAT)
+        self.encoder_id = arbitration_id(mount.node_id, CMD_GET_ENCODER_ESTIMATES)
         self.axis_state = STATE_IDLE
         self.axis_error = 0
         self.motor_error = False
@@ -156,6 +137,14 @@ class OdriveAxisSim:
             "closed_loop_refused": 0,
             "watchdog_trips": 0,
         }
+        self._handlers: dict[int, _Handler] = {
+            CMD_ESTOP: self._on_estop,
+            CMD_CLEAR_ERRORS: self._on_clear_errors,
+            CMD_SET_AXIS_STATE: self._on_set_axis_state,
+            CMD_SET_CONTROLLER_MODE: self._on_set_controller_mode,
+            CMD_SET_INPUT_VEL: self._on_set_input_vel,
+            CMD_SET_LIMITS: self._on_set_limits,
+        }
 
     # --- state ---------------------------------------------------------------------------
     @property
@@ -171,8 +160,7 @@ class OdriveAxisSim:
         """What the motor drives the wheel at now [wheel rad/s]; 0 unless armed."""
         if not self.armed:
             return 0.0
-        m = self.mount
-        return self.vel_setpoint_rev_s * TWO_PI * m.direction / m.gear_ratio
+        return mounting.wheel_speed_rad_s(self.mount, self.vel_setpoint_rev_s)
 
     def _disarm(self) -> None:
         self.axis_state = STATE_IDLE
@@ -216,11 +204,11 @@ class OdriveAxisSim:
             self._set_error(self.bits.watchdog_timer_expired)
         if not self.armed:
             return
-        target = max(-self.vel_limit_rev_s, min(self.vel_limit_rev_s, self.input_vel_rev_s))
+        target = _clamp(self.input_vel_rev_s, self.vel_limit_rev_s)
         if self.input_mode == INPUT_MODE_VEL_RAMP:
             step = self.settings.vel_ramp_rate_rev_s2 * dt
             delta = target - self.vel_setpoint_rev_s
-            self.vel_setpoint_rev_s += max(-step, min(step, delta))
+            self.vel_setpoint_rev_s += _clamp(delta, step)
         else:
             self.vel_setpoint_rev_s = target
 
@@ -246,79 +234,80 @@ class OdriveAxisSim:
             if is_remote_frame:
                 self.last_feed_s = t_s  # a request to the axis feeds the watchdog, like any frame
             return True
-        n = len(data)
-        if cmd == CMD_ESTOP:
-            self._feed(t_s)
-            self._set_error(self.bits.estop_requested)
-        elif cmd == CMD_CLEAR_ERRORS:
-            self._feed(t_s)
-            self.axis_error = 0
-            self.motor_error = False
-            if self._fault_active:
-                self.set_fault(True)
-        elif cmd == CMD_SET_AXIS_STATE:
-            if n not in (4, 8):
-                self.counters["bad_length"] += 1
-                return True
-            self._feed(t_s)
-            (requested,) = _U32.unpack_from(data)
-            self._request_state(requested)
-        elif cmd == CMD_SET_CONTROLLER_MODE:
-            if n != 8:
-                self.counters["bad_length"] += 1
-                return True
-            control_mode, input_mode = _U32U32.unpack(data)
-            if control_mode > 3 or input_mode > 8:
-                self.counters["bad_value"] += 1
-                return True
-            self._feed(t_s)
-            self.control_mode = control_mode
-            self.input_mode = input_mode
-            if control_mode != CONTROL_MODE_VELOCITY:
-                self.input_vel_rev_s = 0.0
-                self.vel_setpoint_rev_s = 0.0
-        elif cmd == CMD_SET_INPUT_VEL:
-            if n != 8:
-                self.counters["bad_length"] += 1
-                return True
-            vel, torque_ff = _FF.unpack(data)
-            if not (math.isfinite(vel) and math.isfinite(torque_ff)):
-                self.counters["non_finite"] += 1
-                return True
-            self._feed(t_s)
-            if self.armed and self.control_mode == CONTROL_MODE_VELOCITY:
-                self.input_vel_rev_s = vel
-                self.input_torque_ff_nm = torque_ff
-                if self.input_mode != INPUT_MODE_VEL_RAMP:
-                    lim = self.vel_limit_rev_s
-                    self.vel_setpoint_rev_s = max(-lim, min(lim, vel))
-            else:
-                self.counters["vel_ignored"] += 1
-        elif cmd == CMD_SET_LIMITS:
-            if n != 8:
-                self.counters["bad_length"] += 1
-                return True
-            vel_limit, current_limit = _FF.unpack(data)
-            if not (math.isfinite(vel_limit) and math.isfinite(current_limit)):
-                self.counters["non_finite"] += 1
-                return True
-            if vel_limit < 0.0 or current_limit < 0.0:
-                self.counters["bad_value"] += 1
-                return True
-            self._feed(t_s)
-            self.vel_limit_rev_s = vel_limit
-            self.current_limit_a = current_limit
-            lim = vel_limit
-            self.vel_setpoint_rev_s = max(-lim, min(lim, self.vel_setpoint_rev_s))
-        else:
+        lengths = PAYLOAD_LENGTHS.get(cmd)
+        if lengths is not None and len(data) not in lengths:
+            self.counters["bad_length"] += 1  # a malformed frame does not feed the watchdog
+            return True
+        handler = self._handlers.get(cmd)
+        if handler is None:
             self._feed(t_s)
             self.counters["unsupported"] += 1
-            return True
-        self.counters["frames"] += 1
+        elif handler(data, t_s):
+            self.counters["frames"] += 1
         return True
 
     def _feed(self, t_s: float) -> None:
         self.last_feed_s = t_s
+
+    def _on_estop(self, data: bytes, t_s: float) -> bool:
+        self._feed(t_s)
+        self._set_error(self.bits.estop_requested)
+        return True
+
+    def _on_clear_errors(self, data: bytes, t_s: float) -> bool:
+        self._feed(t_s)
+        self.axis_error = 0
+        self.motor_error = False
+        if self._fault_active:
+            self.set_fault(True)  # the injected error is still there: it latches again
+        return True
+
+    def _on_set_axis_state(self, data: bytes, t_s: float) -> bool:
+        self._feed(t_s)
+        self._request_state(decode_u32(data))
+        return True
+
+    def _on_set_controller_mode(self, data: bytes, t_s: float) -> bool:
+        control_mode, input_mode = decode_u32_pair(data)
+        if control_mode > MAX_CONTROL_MODE or input_mode > MAX_INPUT_MODE:
+            self.counters["bad_value"] += 1
+            return False
+        self._feed(t_s)
+        self.control_mode = control_mode
+        self.input_mode = input_mode
+        if control_mode != CONTROL_MODE_VELOCITY:
+            self.input_vel_rev_s = 0.0
+            self.vel_setpoint_rev_s = 0.0
+        return True
+
+    def _on_set_input_vel(self, data: bytes, t_s: float) -> bool:
+        vel, torque_ff = decode_f32_pair(data)
+        if not (math.isfinite(vel) and math.isfinite(torque_ff)):
+            self.counters["non_finite"] += 1
+            return False
+        self._feed(t_s)
+        if self.armed and self.control_mode == CONTROL_MODE_VELOCITY:
+            self.input_vel_rev_s = vel
+            self.input_torque_ff_nm = torque_ff
+            if self.input_mode != INPUT_MODE_VEL_RAMP:
+                self.vel_setpoint_rev_s = _clamp(vel, self.vel_limit_rev_s)
+        else:
+            self.counters["vel_ignored"] += 1
+        return True
+
+    def _on_set_limits(self, data: bytes, t_s: float) -> bool:
+        vel_limit, current_limit = decode_f32_pair(data)
+        if not (math.isfinite(vel_limit) and math.isfinite(current_limit)):
+            self.counters["non_finite"] += 1
+            return False
+        if vel_limit < 0.0 or current_limit < 0.0:
+            self.counters["bad_value"] += 1
+            return False
+        self._feed(t_s)
+        self.vel_limit_rev_s = vel_limit
+        self.current_limit_a = current_limit
+        self.vel_setpoint_rev_s = _clamp(self.vel_setpoint_rev_s, vel_limit)
+        return True
 
     def _request_state(self, requested: int) -> None:
         if requested == STATE_IDLE:
@@ -337,23 +326,16 @@ class OdriveAxisSim:
     # --- frames out ----------------------------------------------------------------------
     def heartbeat_payload(self) -> bytes:
         """Heartbeat (0x01), 8 bytes as the 0.5.6 DBC lays them out."""
-        return _HEARTBEAT.pack(
-            self.axis_error & 0xFFFF_FFFF,
-            self.axis_state & 0xFF,
-            1 if self.motor_error else 0,  # Motor_Error_Flag, bit 40
-            0,  # Encoder_Error_Flag, bit 48
-            0x80,  # Controller_Error_Flag (bit 56) 0, Trajectory_Done_Flag (bit 63) 1
-        )
+        return encode_heartbeat(self.axis_error, self.axis_state, self.motor_error)
 
     def encoder_estimates(self, wheel_motor_position_rev: float, wheel_speed_rad_s: float) -> tuple[float, float]:
         """(pos [motor rev], vel [motor rev/s]) from the plant's motor position (gear applied,
         direction not) and wheel speed [rad/s]."""
-        m = self.mount
-        pos = m.direction * wheel_motor_position_rev
-        vel = m.direction * wheel_speed_rad_s * m.gear_ratio / TWO_PI
+        pos = mounting.motor_position_rev(self.mount, wheel_motor_position_rev)
+        vel = mounting.motor_speed_rev_s(self.mount, wheel_speed_rad_s)
         return pos, vel
 
     @staticmethod
     def encoder_payload(pos_rev: float, vel_rev_s: float) -> bytes:
         """Get_Encoder_Estimates (0x09): f32 pos [rev], f32 vel [rev/s]."""
-        return _FF.pack(pos_rev, vel_rev_s)
+        return encode_encoder_estimates(pos_rev, vel_rev_s)

@@ -1,0 +1,44 @@
+"""CiA 301 / CiA 402 numbers the emulated drive uses: COB ids, NMT states, modes, EMCY and SDO abort codes."""
+
+from __future__ import annotations
+
+from typing import Final
+
+COB_NMT: Final = 0x000
+COB_SYNC: Final = 0x080
+COB_HEARTBEAT: Final = 0x700  # + node id; also the boot-up message
+NMT_INITIALISING, NMT_STOPPED, NMT_OPERATIONAL, NMT_PRE_OPERATIONAL = 0, 4, 5, 127
+NMT_RESET_NODE: Final = 0x81
+NMT_RESET_COMMUNICATION: Final = 0x82
+NMT_ENTER_PRE_OPERATIONAL: Final = 0x80
+MODE_PV, MODE_CSV = 3, 9  # 0x6060 modes of operation: profile velocity, cyclic synchronous velocity
+
+EMCY_OVER_CURRENT: Final = 0x2310
+EMCY_HEARTBEAT: Final = 0x8130
+ERROR_REGISTER_GENERIC, ERROR_REGISTER_CURRENT, ERROR_REGISTER_COMMUNICATION = 0x01, 0x02, 0x10
+
+ABORT_UNSUPPORTED_ACCESS: Final = 0x0601_0000
+ABORT_PDO_CANNOT_MAP: Final = 0x0604_0041
+ABORT_PDO_LENGTH_EXCEEDED: Final = 0x0604_0042
+ABORT_INVALID_VALUE: Final = 0x0609_0030
+ABORT_DEVICE_STATE: Final = 0x0800_0022
+
+PDO_NOT_VALID: Final = 1 << 31  # COB-id bit 31 of a PDO communication parameter
+PDO_MAX_BITS: Final = 64
+
+# Objects with live values (read or written through the drive, not only stored).
+OD_ERROR_REGISTER: Final = 0x1001
+OD_CONSUMER_HEARTBEAT: Final = 0x1016
+OD_PRODUCER_HEARTBEAT: Final = 0x1017
+OD_ERROR_CODE: Final = 0x603F
+OD_CONTROLWORD: Final = 0x6040
+OD_STATUSWORD: Final = 0x6041
+OD_QUICK_STOP_OPTION: Final = 0x605A
+OD_MODE: Final = 0x6060
+OD_MODE_DISPLAY: Final = 0x6061
+OD_POSITION_ACTUAL: Final = 0x6064
+OD_VELOCITY_ACTUAL: Final = 0x606C
+OD_PROFILE_ACCELERATION: Final = 0x6083
+OD_PROFILE_DECELERATION: Final = 0x6084
+OD_QUICK_STOP_DECELERATION: Final = 0x6085
+OD_TARGET_VELOCITY: Final = 0x60FF
