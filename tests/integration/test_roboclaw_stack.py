@@ -211,7 +211,7 @@ def wait_until(predicate: Callable[[], bool], timeout_s: float) -> bool:
 
 
 def test_the_realtime_daemon_keeps_100_hz_over_a_pty_at_115200_baud_and_survives_an_unplug(tmp_path: Path) -> None:
-    from sim_bus.roboclaw_sim import PtyRoboclawServer, RoboclawSimRobot
+    from sim_bus.roboclaw import PtyRoboclawServer, RoboclawSimRobot
     from wmr_drive.backends.roboclaw import sim_params_from
     from wmr_drive.runtime.runners import RealtimeRunner
 

@@ -19,7 +19,7 @@ import serial
 
 from sim_bus.faults import FaultParams
 from sim_bus.plant import WheelParams
-from sim_bus.roboclaw_sim import (
+from sim_bus.roboclaw import (
     ChannelMount,
     PacketParser,
     PtyRoboclawServer,

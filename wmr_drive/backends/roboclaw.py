@@ -97,7 +97,7 @@ def sim_params_from(cfg: Config) -> Any:
     mis-configured drives.*.counts_per_rev then shows as a scale error, as on a real robot),
     else drives.*.counts_per_rev: a RoboClaw always reports whole counts.
     """
-    from sim_bus.roboclaw_sim import ChannelMount, RoboclawSimParams
+    from sim_bus.roboclaw import ChannelMount, RoboclawSimParams
 
     sim = cfg.sim
     if sim is None:
@@ -128,7 +128,7 @@ def sim_params_from(cfg: Config) -> Any:
 @contextmanager
 def lockstep_sim(cfg: Config, channel: str | None = None) -> Iterator[Any]:
     """A RoboclawSimRobot in this process; its `link` is the robot itself (`channel` is not used)."""
-    from sim_bus.roboclaw_sim import RoboclawSimRobot
+    from sim_bus.roboclaw import RoboclawSimRobot
 
     yield RoboclawSimRobot(sim_params_from(cfg))
 
@@ -141,7 +141,7 @@ def _external_sim(cfg: Config) -> bool:
 
 
 def _serve(cfg: Config, link_path: str) -> Any:
-    from sim_bus.roboclaw_sim import PtyRoboclawServer, RoboclawSimRobot
+    from sim_bus.roboclaw import PtyRoboclawServer, RoboclawSimRobot
 
     server = PtyRoboclawServer(RoboclawSimRobot(sim_params_from(cfg)), link_path,
                                baudrate=_drive(cfg, "right").baudrate)
