@@ -42,7 +42,6 @@ from __future__ import annotations
 import contextlib
 import json
 import logging
-import re
 import select
 import socket
 import threading
@@ -52,12 +51,10 @@ from typing import Any
 import can
 
 from sim_bus.faults import FaultInjector
+from sim_bus.socketcand import Garbage, clean_text, format_frame, parse_send, split_messages
 
 log = logging.getLogger(__name__)
 
-_HEX_ID = re.compile(r"^[0-9A-Fa-f]{1,8}$")
-_HEX_BYTE = re.compile(r"^[0-9A-Fa-f]{1,2}$")
-_MAX_MESSAGE_CHARS = 4096  # a "message" longer than this without '>' is garbage
 _POLL_S = 0.05  # how often idle threads look at the stop flag
 _BATCH_FRAMES = 20  # frames per sendall (~45 bytes each, stays under python-can's 1024-byte reads)
 
@@ -80,47 +77,6 @@ class _RateLimitedLog:
             suppressed, self._suppressed, self._last_s = self._suppressed, 0, now
         suffix = f" ({suppressed} similar suppressed)" if suppressed else ""
         log.warning(fmt + suffix, *args)
-
-
-def format_frame(msg: can.Message) -> str:
-    """A received CAN frame as socketcand sends it to a raw-mode client."""
-    ts = msg.timestamp if msg.timestamp > 0.0 else time.time()
-    secs = int(ts)
-    usecs = min(999_999, round((ts - secs) * 1e6))
-    can_id = f"{msg.arbitration_id & 0x1FFFFFFF:08X}" if msg.is_extended_id else f"{msg.arbitration_id & 0x7FF:03X}"
-    return f"< frame {can_id} {secs}.{usecs:06d} {bytes(msg.data).hex().upper()} >"
-
-
-def parse_send(tokens: list[str]) -> can.Message:
-    """Tokens of ``< send ID LEN B0 ... >`` (without "send") → a Message; ValueError if malformed."""
-    if len(tokens) < 2:
-        raise ValueError("send: expected ID LEN [bytes]")
-    id_tok, len_tok, byte_toks = tokens[0], tokens[1], tokens[2:]
-    if not _HEX_ID.match(id_tok):
-        raise ValueError(f"send: bad id {id_tok!r}")
-    can_id = int(id_tok, 16)
-    is_ext = len(id_tok) == 8  # python-can and socketcand write 3 digits (11-bit) or 8 (29-bit)
-    if not is_ext and can_id > 0x7FF:
-        raise ValueError(f"send: 11-bit id {id_tok!r} out of range")
-    if is_ext and can_id > 0x1FFFFFFF:
-        raise ValueError(f"send: 29-bit id {id_tok!r} out of range")
-    if not _HEX_BYTE.match(len_tok):
-        raise ValueError(f"send: bad length {len_tok!r}")
-    length = int(len_tok, 16)
-    if length > 8:
-        raise ValueError(f"send: length {length} > 8")
-    if length != len(byte_toks):
-        raise ValueError(f"send: length {length} but {len(byte_toks)} data bytes")
-    data = bytearray()
-    for tok in byte_toks:
-        if not _HEX_BYTE.match(tok):
-            raise ValueError(f"send: bad data byte {tok!r}")
-        data.append(int(tok, 16))
-    return can.Message(arbitration_id=can_id, data=data, is_extended_id=is_ext, dlc=length)
-
-
-def _clean(text: str) -> str:
-    return text.replace("<", "(").replace(">", ")").replace("\n", " ")
 
 
 class _Session:
@@ -196,33 +152,12 @@ class _Session:
             self.hub._session_ended(self)
 
     def _process_buffer(self) -> None:
-        buf = self._buffer
-        while buf:
-            end = buf.find(">")
-            if end == -1:
-                start = buf.find("<")
-                if start == -1:
-                    if buf.strip():
-                        self._bad(f"garbage {buf[:40]!r}")
-                    buf = ""
-                elif len(buf) - start > _MAX_MESSAGE_CHARS:
-                    self._bad("message too long")
-                    buf = ""
-                else:
-                    if buf[:start].strip():
-                        self._bad(f"garbage {buf[:start][:40]!r}")
-                    buf = buf[start:]
-                break
-            # The last '<' before the '>' starts the message, so a truncated one is skipped.
-            start = buf.rfind("<", 0, end)
-            if start == -1:
-                self._bad(f"garbage {buf[: end + 1][:40]!r}")
+        items, self._buffer = split_messages(self._buffer)
+        for item in items:
+            if isinstance(item, Garbage):
+                self._bad(item.what)
             else:
-                if buf[:start].strip():
-                    self._bad(f"garbage {buf[:start][:40]!r}")
-                self._handle(buf[start + 1 : end].split())
-            buf = buf[end + 1 :]
-        self._buffer = buf
+                self._handle(item.tokens)
 
     def _bad(self, what: str) -> None:
         self.hub._count("bad_input")
@@ -230,7 +165,7 @@ class _Session:
 
     def _reply_error(self, text: str) -> None:
         if self.state != "raw":
-            self._write(f"< error {_clean(text)} >")
+            self._write(f"< error {clean_text(text)} >")
 
     def _handle(self, tokens: list[str]) -> None:
         if not tokens:
@@ -430,7 +365,7 @@ class Hub:
                 self.faults.clear()
                 return "< ok >"
         except ValueError as exc:
-            return f"< error {_clean(str(exc))} >"
+            return f"< error {clean_text(str(exc))} >"
         return "< error usage: wmrsim fault NAME VALUE | wmrsim faults | wmrsim clear >"
 
     def _run_accept(self) -> None:

@@ -11,9 +11,10 @@ from typing import Any
 import can
 import pytest
 
-from sim_bus.hub import fault_command, format_frame, parse_send
+from sim_bus.hub import fault_command
 from sim_bus.robot import SimParams
 from sim_bus.runner import SimServer
+from sim_bus.socketcand import format_frame, parse_send
 from tests.sim.conftest import ENCODER, HEARTBEAT, closed_loop, estimates_of, input_vel
 
 
