@@ -1,7 +1,9 @@
 """The one config schema: typed, frozen, with defaults and units, validated with msgspec.
 
 Only the entry point (cli.py) loads a file; everything else receives these frozen structs or
-plain values taken from them. Key names are the stable, documented user interface.
+plain values taken from them. Key names are the stable, documented user interface. Each drive
+type's `drives.<wheel>` schema lives beside its backend (wmr_drive/backends/*_schema.py); the
+`drives` section is the union of the registered ones.
 
 Errors name the file, the key path and what was expected, e.g.
 ``robot.yaml: robot.wheel_radius_m: Expected `float` > 0.0``.
@@ -13,10 +15,20 @@ import math
 import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal, TypeAlias, Union
 
 import msgspec
 import yaml
+
+# The drive schemas and ConfigError are re-exported: `from wmr_drive.config import ...` keeps working.
+from wmr_drive.backends.cia402_schema import Cia402DriveConfig as Cia402DriveConfig
+from wmr_drive.backends.odrive_schema import OdriveDriveConfig as OdriveDriveConfig
+from wmr_drive.backends.registry import drive_schemas
+from wmr_drive.backends.roboclaw_schema import RoboclawDriveConfig as RoboclawDriveConfig
+from wmr_drive.config_base import ConfigError as ConfigError
+from wmr_drive.config_base import DriveSection
+from wmr_drive.config_base import Section as _Section
+from wmr_drive.config_base import WheelName as WheelName
 
 # Bounded types: an upper bound also rejects inf; every comparison rejects NaN.
 PositiveLength = Annotated[float, msgspec.Meta(gt=0.0, le=100.0, description="m")]
@@ -29,11 +41,6 @@ Coordinate = Annotated[float, msgspec.Meta(ge=-1.0e6, le=1.0e6)]
 Port = Annotated[int, msgspec.Meta(ge=1, le=65535)]
 
 ControllerName = Literal["conventional", "position_orientation", "proposed", "kanayama"]
-WheelName = Literal["right", "left"]
-
-
-class _Section(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
-    """Base of every config section: unknown keys are errors, values are immutable."""
 
 
 class RobotConfig(_Section, frozen=True):
@@ -90,38 +97,13 @@ class SafetyConfig(_Section, frozen=True):
     stop_timeout_s: PositiveSeconds = 0.2  # shutdown: zero and IDLE must be sent within this
 
 
-class OdriveDriveConfig(_Section, frozen=True, tag="odrive", tag_field="type"):
-    node_id: Annotated[int, msgspec.Meta(ge=0, le=63)]
-    gear_ratio: Annotated[float, msgspec.Meta(gt=0.0, le=1000.0)] = 1.0  # motor turns per wheel turn
-    direction: Literal[1, -1] = 1  # +1: positive motor turns drive the robot forward
-
-
-class Cia402DriveConfig(_Section, frozen=True, tag="cia402", tag_field="type"):
-    """A CANopen CiA 402 drive (Maxon, Nanotec, Copley, Elmo, ...)."""
-
-    node_id: Annotated[int, msgspec.Meta(ge=1, le=127)]
-    eds: str | None = None  # the vendor's EDS/DCF; default: the generic CiA 402 EDS shipped with wmr-drive
-    mode: Literal["csv", "pv"] = "csv"  # cyclic synchronous velocity (SYNC each cycle) or profile velocity
-    counts_per_rev: Annotated[int, msgspec.Meta(ge=1, le=1 << 30)] = 4096  # 0x6064 units per motor turn
-    gear_ratio: Annotated[float, msgspec.Meta(gt=0.0, le=1000.0)] = 1.0  # motor turns per wheel turn
-    direction: Literal[1, -1] = 1
-    heartbeat_ms: Annotated[int, msgspec.Meta(ge=10, le=10000)] = 100  # the drive's producer heartbeat
-
-
-class RoboclawDriveConfig(_Section, frozen=True, tag="roboclaw", tag_field="type"):
-    """One motor channel of a Basicmicro RoboClaw on a serial port (packet serial)."""
-
-    port: Annotated[str, msgspec.Meta(min_length=1)]  # e.g. /dev/ttyACM0
-    baudrate: Literal[2400, 9600, 19200, 38400, 57600, 115200, 230400, 460800] = 115200
-    address: Annotated[int, msgspec.Meta(ge=0x80, le=0x87)] = 0x80
-    channel: Literal["M1", "M2"] = "M1"
-    counts_per_rev: Annotated[int, msgspec.Meta(ge=1, le=1 << 30)] = 4096  # encoder counts per motor turn
-    gear_ratio: Annotated[float, msgspec.Meta(gt=0.0, le=1000.0)] = 1.0
-    direction: Literal[1, -1] = 1
-    serial_timeout_s: Annotated[float, msgspec.Meta(ge=0.1, le=25.5)] = 0.5  # controller stops by itself
-
-
-DriveConfig = OdriveDriveConfig | Cia402DriveConfig | RoboclawDriveConfig
+# `drives.<wheel>`: one schema per drive type, each beside its backend (wmr_drive/backends/*_schema.py);
+# msgspec decodes the tagged union of the registered ones. Type checkers see their common base:
+# code that needs a drive type's keys narrows with isinstance (the backends do).
+if TYPE_CHECKING:
+    DriveConfig: TypeAlias = DriveSection
+else:
+    DriveConfig = Union[drive_schemas()]  # noqa: UP007 (a union built at run time)
 
 
 class DrivesConfig(_Section, frozen=True):
@@ -145,8 +127,8 @@ class FaultsConfig(_Section, frozen=True):
 
     drop_fraction: Fraction = 0.0  # share of frames (both directions) silently lost
     delay_s: Seconds = 0.0  # extra latency of every frame the devices send
-    silence: list[WheelName] = []  # these axes send no feedback and no heartbeat
-    error: list[WheelName] = []  # these axes fall into an error state (and IDLE)
+    silence: list[WheelName] = msgspec.field(default_factory=list)  # these axes send no feedback and no heartbeat
+    error: list[WheelName] = msgspec.field(default_factory=list)  # these axes fall into an error state (and IDLE)
     bus_stopped: bool = False  # the whole bus goes quiet
     corrupt_fraction: Fraction = 0.0  # share of device frames sent corrupted
     corrupt_mode: Literal["length", "nan"] = "nan"  # how a corrupted frame is broken
@@ -209,10 +191,6 @@ class Config(_Section, frozen=True):
     telemetry: TelemetryConfig = TelemetryConfig()
 
 
-class ConfigError(Exception):
-    """A config file or override is invalid; the message names file, key path and expectation."""
-
-
 _PATH_RE = re.compile(r" - at `\$(.*)`$")
 
 
@@ -247,26 +225,11 @@ def _format_validation_error(source: str, err: msgspec.ValidationError, raw: Map
 
 
 def _check_semantics(cfg: Config) -> None:
-    """Cross-field rules the schema alone cannot express."""
+    """Cross-field rules the schema alone cannot express (the drive type's own in its check_pair)."""
     r, lft = cfg.drives.right, cfg.drives.left
     if type(r) is not type(lft):
         raise ValueError("drives: both wheels must use the same drive type")
-    can_drives = (OdriveDriveConfig, Cia402DriveConfig)
-    if isinstance(r, can_drives) and isinstance(lft, can_drives) and r.node_id == lft.node_id:
-        raise ValueError(f"drives.left.node_id: must differ from drives.right.node_id ({r.node_id})")
-    if isinstance(r, RoboclawDriveConfig) and isinstance(lft, RoboclawDriveConfig):
-        same_controller = r.port == lft.port and r.address == lft.address
-        if same_controller and r.channel == lft.channel:
-            raise ValueError(f"drives.left.channel: must differ from drives.right.channel ({r.channel}) "
-                             "on the same controller")
-        if r.port == lft.port and r.baudrate != lft.baudrate:
-            raise ValueError("drives.left.baudrate: wheels on one serial port must use one baud rate")
-    if isinstance(r, RoboclawDriveConfig):
-        return  # serial drives: the `bus` section is not used
-    if "interface" not in cfg.bus:
-        raise ValueError("bus.interface: expected a python-can interface name such as socketcan")
-    if cfg.bus.get("interface") == "udp_multicast":
-        raise ValueError("bus.interface: udp_multicast is not supported (it floods the LAN)")
+    r.check_pair(lft, cfg.bus)
 
 
 def _set_path(raw: dict[str, Any], dotted: str, value: Any) -> None:

@@ -81,13 +81,14 @@ def test_stop_during_start_up_cancels_the_queued_trajectory() -> None:
 def test_a_control_loop_stall_longer_than_the_limit_is_a_fault() -> None:
     # Lock-step cycles are 10 ms apart; an on_cycle hook cannot stretch time, so drive the core
     # directly: one cycle 0.3 s after the previous one.
-    from wmr_drive.backends.can_family import lockstep_sim
+    from wmr_drive.backends import backend_for
     from wmr_drive.cli.app import Daemon, LockstepClock
 
     cfg = config()
     clock = LockstepClock()
-    with lockstep_sim(cfg) as robot:
-        daemon = Daemon(cfg, sim_link=robot.link, clock=clock)
+    with backend_for(cfg).lockstep_sim() as sim:
+        robot = sim.robot
+        daemon = Daemon(cfg, sim_link=sim.link, clock=clock)
         try:
             core = daemon.core
             t = 0.0
@@ -127,13 +128,14 @@ def test_a_cancelled_command_is_neither_applied_nor_fatal_to_the_loop() -> None:
 
 
 def test_a_command_that_times_out_is_withdrawn_and_never_applied_later() -> None:
-    from wmr_drive.backends.can_family import lockstep_sim
+    from wmr_drive.backends import backend_for
     from wmr_drive.cli.app import Daemon, LockstepClock
 
     cfg = config()
     clock = LockstepClock()
-    with lockstep_sim(cfg) as robot:
-        daemon = Daemon(cfg, sim_link=robot.link, clock=clock)
+    with backend_for(cfg).lockstep_sim() as sim:
+        robot = sim.robot
+        daemon = Daemon(cfg, sim_link=sim.link, clock=clock)
         try:
             core = daemon.core
             for k in range(50):

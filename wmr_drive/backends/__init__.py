@@ -1,112 +1,53 @@
 """Drive backends: how one family of drives is built from the config, real and simulated.
 
-The entry layer (app.py) picks a backend by the drives' `type` and asks it for
-- `build_hardware(cfg, sim_link=..., can_log=..., clock=...) -> Hardware`: the two WheelDrives and
-  the Ports that feed them (the loop never knows which protocol it drives);
-- `lockstep_sim(cfg)`: a context manager yielding a simulated robot for `simulate`, with
-  `advance_to(t_s)`, `truth_pose`, `faults` and `link` (what build_hardware needs to reach it);
-- `embedded_sim(cfg)`: a context manager running the simulated robot in real time in this
-  process for `run`, yielding an `EmbeddedSim` (or None when the config does not ask for one);
-- `serve_sim(cfg, stop_event) -> int`: `wmr-drive sim`.
-Each backend module defines these four functions. Only this layer sees the config.
+The composition root (cli/app.py) asks `backend_for(cfg)` for the `Backend` of the drives'
+`type` (registry.py: name -> backend class, imported only when used) and then only talks to that
+typed seam (base.py):
+- `build_hardware(sim_link=..., can_log=..., clock=...) -> Hardware`: the two WheelDrives and the
+  Ports that feed them (the loop never knows which protocol it drives);
+- `lockstep_sim(channel)`: a context manager yielding a `LockstepSim` for `simulate`: the
+  simulated robot (`advance_to(t_s)`, `truth_pose`) and the `SimLink` build_hardware reaches it by;
+- `embedded_sim()`: a context manager running the simulated robot in real time in this process
+  for `run`, yielding an `EmbeddedSim` (or None when the config does not ask for one);
+- `serve_sim(stop_event) -> int`: `wmr-drive sim`.
+A backend is built from the validated Config and hands plain values to the drivers and the
+simulator; each one owns its `drives.<wheel>` schema in `<name>_schema.py` beside it (msgspec
+only, so the config can import it without the protocol libraries), and `wmr_drive.config` builds
+the `drives` union from the registry.
+
+Modules: base.py (the seam), registry.py (the drive types), sim_params.py (the `sim` section as
+simulator parameters), can_family.py (what the CAN types share: bus, CanPort, SimRobot),
+odrive.py, cia402.py, roboclaw.py (one backend each) and their *_schema.py.
+
+Adding a drive type `foo` (its driver in drivers/ and its emulation in sim_bus/ exist):
+1. `wmr_drive/backends/foo_schema.py`: `class FooDriveConfig(DriveSection, frozen=True, tag="foo",
+   tag_field="type")` (from wmr_drive.config_base) with its keys, bounds and defaults; override
+   `check_pair(self, left, bus)` for rules across both wheels (raise ValueError("drives.left.x: ...")).
+   Import only msgspec and wmr_drive.config_base (CAN types: can_schema.check_can_pair).
+2. `wmr_drive/backends/foo.py`: `class FooBackend(Backend)` (or `CanBackend` for a CAN drive: then
+   only `_open_drive` and `_sim_mount`) implementing `__init__(cfg)` (take the drives with
+   `own_drives(cfg, FooDriveConfig)`), `build_hardware`, `lockstep_sim`, `embedded_sim` and
+   `serve_sim`; define its own `SimLink` subclasses for the ways its drives reach the simulator.
+   Import the driver and the simulator here only (the simulator inside the sim methods, so real
+   hardware does not load it).
+3. One line in `registry.DRIVE_TYPES`: `DriveType(FooDriveConfig, "wmr_drive.backends.foo:FooBackend")`.
+Then add an example `config/foo.yaml` and tests; nothing else (config.py, cli/app.py) changes.
 """
 
 from __future__ import annotations
 
-import importlib
-from collections.abc import Callable
-from dataclasses import dataclass, field
-from types import ModuleType
-from typing import Any
+from wmr_drive.backends.base import Backend, EmbeddedSim, Hardware, LockstepRobot, LockstepSim, SimLink
+from wmr_drive.backends.registry import backend_class, backend_for, drive_schemas, drive_type
 
-from drivers.base import Port, WheelDrive
-from wmr_drive.config import Config, ConfigError
-
-# drive type -> backend module (imported only when used)
-_BACKENDS = {
-    "odrive": "wmr_drive.backends.can_family",
-    "cia402": "wmr_drive.backends.can_family",
-    "roboclaw": "wmr_drive.backends.roboclaw",
-}
-
-
-@dataclass
-class EmbeddedSim:
-    """A simulated robot running in the daemon's own process.
-
-    link: what build_hardware needs to reach it (None: the configured bus already does);
-    step: if set, the control thread calls step(now_s) right before each read, so the simulated
-    drives have sent everything due up to now even when the whole process was descheduled.
-    """
-
-    link: Any = None
-    step: Callable[[float], None] | None = None
-
-
-@dataclass
-class Hardware:
-    """The drives of both wheels, the links they share, and what closes them."""
-
-    right: WheelDrive
-    left: WheelDrive
-    ports: list[Port]
-    closers: list[Callable[[], None]] = field(default_factory=list)
-
-    def close(self) -> None:
-        for close in reversed(self.closers):
-            close()
-
-
-def sim_wheel_params(cfg: Config, name: str, gear_ratio: float, encoder_counts_per_rev: int) -> Any:
-    """The simulated wheel `name` ("right"/"left") from the `sim` section, as sim_bus.plant.WheelParams."""
-    from sim_bus.plant import WheelParams
-
-    sim = cfg.sim
-    if sim is None:
-        raise ConfigError("sim: this command needs a `sim` section")
-    return WheelParams(
-        radius_m=getattr(sim, f"{name}_wheel_radius_m"),
-        motor_time_constant_s=sim.motor_time_constant_s,
-        gear_ratio=gear_ratio,
-        encoder_counts_per_rev=encoder_counts_per_rev,
-        slip_fraction=getattr(sim, f"{name}_slip_fraction"),
-        speed_loss_rad_s=getattr(sim, f"{name}_speed_loss_rad_s"),
-    )
-
-
-def sim_fault_params(cfg: Config) -> Any:
-    """`sim.faults` as sim_bus.faults.FaultParams (the initial settings; all switchable at run time)."""
-    from sim_bus.faults import FaultParams
-
-    if cfg.sim is None:
-        raise ConfigError("sim: this command needs a `sim` section")
-    f = cfg.sim.faults
-    return FaultParams(
-        drop_fraction=f.drop_fraction,
-        delay_s=f.delay_s,
-        silence=frozenset(f.silence),
-        error=frozenset(f.error),
-        bus_stopped=f.bus_stopped,
-        corrupt_fraction=f.corrupt_fraction,
-        corrupt_mode=f.corrupt_mode,
-    )
-
-
-def drive_type(cfg: Config) -> str:
-    """The drives' protocol; both wheels must use the same one."""
-    right = type(cfg.drives.right).__struct_config__.tag
-    left = type(cfg.drives.left).__struct_config__.tag
-    if right != left:
-        raise ConfigError(f"drives: right is {right!r} but left is {left!r}; both wheels must use one drive type")
-    return str(right)
-
-
-def backend_for(cfg: Config) -> ModuleType:
-    kind = drive_type(cfg)
-    try:
-        return importlib.import_module(_BACKENDS[kind])
-    except (KeyError, ImportError) as exc:
-        raise ConfigError(f"drives.right.type: drive type {kind!r} is not available: {exc}") from None
-
-
-__all__ = ["EmbeddedSim", "Hardware", "backend_for", "drive_type", "sim_fault_params", "sim_wheel_params"]
+__all__ = [
+    "Backend",
+    "EmbeddedSim",
+    "Hardware",
+    "LockstepRobot",
+    "LockstepSim",
+    "SimLink",
+    "backend_class",
+    "backend_for",
+    "drive_schemas",
+    "drive_type",
+]

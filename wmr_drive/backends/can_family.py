@@ -1,7 +1,10 @@
-"""CAN drive backends (ODrive CANSimple; CiA 402 plugs in beside it): one python-can bus, one CanPort.
+"""What the CAN drive backends (odrive, cia402) share: one python-can bus, one CanPort, one simulator.
 
-Simulated: sim_bus's SimRobot on a python-can `virtual` channel (in-process), or behind the
-socketcand hub (`wmr-drive sim`).
+Real: the `bus` section opened with python-can, both wheels' drives on one CanPort.
+Lock-step (`simulate`): sim_bus's SimRobot on a fresh in-process python-can `virtual` channel.
+Real time (`run` with a `sim` section and a virtual bus): the SimRobot in this process, advanced
+by the control thread. `wmr-drive sim`: the SimRobot behind a socketcand hub.
+A subclass supplies one wheel's drive and its simulated twin (`_open_drive`, `_sim_mount`).
 """
 
 from __future__ import annotations
@@ -10,22 +13,34 @@ import os
 import threading
 import time
 import uuid
+from abc import abstractmethod
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
-from typing import Any
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import can
 
 from drivers.base import WheelDrive
 from drivers.can_port import CanPort
-from drivers.odrive import OdriveAxis
-from wmr_drive.backends import EmbeddedSim, Hardware, sim_fault_params, sim_wheel_params
-from wmr_drive.config import Cia402DriveConfig, Config, ConfigError, OdriveDriveConfig
+from wmr_drive.backends.base import WHEELS, Backend, EmbeddedSim, Hardware, LockstepSim, SimLink, sim_of
+from wmr_drive.backends.sim_params import sim_fault_params, sim_wheel_params
+from wmr_drive.config import Config, ConfigError
+from wmr_drive.config_base import WheelName
 
-WHEELS = ("right", "left")
+if TYPE_CHECKING:
+    from sim_bus.cia402_sim import Cia402Mount
+    from sim_bus.odrive_sim import AxisMount
+    from sim_bus.robot import SimParams
 
 
-# ---------------------------------------------------------------------------- real drives
+@dataclass(frozen=True)
+class VirtualCanLink(SimLink):
+    """The lock-step simulator's in-process python-can `virtual` channel."""
+
+    channel: str
+
+
 def open_bus(bus_kwargs: Mapping[str, Any], source: str = "bus") -> can.BusABC:
     """can.Bus(**bus_kwargs) with a message that names the config section on failure."""
     try:
@@ -43,151 +58,117 @@ def open_frame_logger(path: str | None) -> can.Listener | None:
         raise ConfigError(f"--can-log {path}: {exc}") from None
 
 
-def _build_odrive(name: str, d: Any, port: CanPort) -> WheelDrive:
-    assert isinstance(d, OdriveDriveConfig)
-    return OdriveAxis(name, port, d.node_id, gear_ratio=d.gear_ratio, direction=d.direction)
+class CanBackend(Backend):
+    """Base of the CAN drive types; `_open_drive` and `_sim_mount` are the drive type's own part."""
 
+    def __init__(self, cfg: Config) -> None:
+        self._cfg = cfg
 
-def _build_cia402(name: str, d: Any, port: CanPort) -> WheelDrive:
-    from drivers.base import DriveError
-    from drivers.cia402 import Cia402Drive
+    @abstractmethod
+    def _open_drive(self, wheel: WheelName, port: CanPort) -> WheelDrive:
+        """The drive of `wheel` on `port`; ConfigError naming its key when its settings are refused."""
 
-    assert isinstance(d, Cia402DriveConfig)
-    try:
-        return Cia402Drive(name, port, d.node_id, eds=d.eds, mode=d.mode, counts_per_rev=d.counts_per_rev,
-                           gear_ratio=d.gear_ratio, direction=d.direction, heartbeat_ms=d.heartbeat_ms)
-    except (DriveError, ValueError) as exc:
-        raise ConfigError(f"drives.{name}: {exc}") from None
+    @abstractmethod
+    def _sim_mount(self, wheel: WheelName) -> AxisMount | Cia402Mount:
+        """How the simulator wires the emulated drive of `wheel` (node id, gear, direction, ...)."""
 
+    # ------------------------------------------------------------------------ real drives
+    def build_hardware(self, *, sim_link: SimLink | None = None, can_log: str | None = None,
+                       clock: Callable[[], float] = time.monotonic) -> Hardware:
+        """Open the bus (the config's, or the lock-step virtual channel `sim_link`) and both drives."""
+        if sim_link is not None:
+            if not isinstance(sim_link, VirtualCanLink):
+                raise TypeError(f"{type(self).__name__}: cannot reach the drives through {sim_link!r}")
+            from sim_bus.virtual_fast import open_virtual
 
-# drive type -> builder(name, drive config, port).
-DRIVE_BUILDERS: dict[str, Callable[[str, Any, CanPort], WheelDrive]] = {
-    "odrive": _build_odrive,
-    "cia402": _build_cia402,
-}
+            bus = open_virtual(sim_link.channel)  # lock-step: python-can's virtual bus, cheaper copies
+        else:
+            bus = open_bus(self._cfg.bus)
+        port = CanPort(bus, frame_logger=open_frame_logger(can_log))
+        try:
+            drives = [self._open_drive(wheel, port) for wheel in WHEELS]
+        except BaseException:
+            port.close()
+            raise
+        return Hardware(drives[0], drives[1], [port], [port.close])
 
+    # ------------------------------------------------------------------------ simulated robot
+    def sim_params(self) -> SimParams:
+        """The simulator's plain parameters from the `sim` and `drives` sections."""
+        from sim_bus.robot import SimParams
 
-def build_hardware(
-    cfg: Config, *, sim_link: Any | None = None, can_log: str | None = None,
-    clock: Callable[[], float] = time.monotonic,
-) -> Hardware:
-    """Open the bus (the config's, or the lock-step virtual channel `sim_link`) and both drives."""
-    if sim_link is not None:
+        cfg = self._cfg
+        sim = sim_of(cfg)
+        mounts = {wheel: self._sim_mount(wheel) for wheel in WHEELS}
+        wheels = {wheel: sim_wheel_params(sim, wheel, mounts[wheel].gear_ratio, sim.encoder_counts_per_rev)
+                  for wheel in WHEELS}
+        return SimParams(
+            right_wheel=wheels["right"],
+            left_wheel=wheels["left"],
+            track_half_width_m=cfg.robot.track_half_width_m,
+            start_pose=sim.start_pose,
+            right_axis=mounts["right"],
+            left_axis=mounts["left"],
+            heartbeat_period_s=sim.heartbeat_period_s,
+            encoder_period_s=sim.encoder_period_s,
+            watchdog_timeout_s=sim.watchdog_timeout_s,
+            faults=sim_fault_params(sim),
+        )
+
+    @contextmanager
+    def lockstep_sim(self, channel: str | None = None) -> Iterator[LockstepSim]:
+        """A SimRobot on a fresh in-process virtual channel (or `channel`), reached by a VirtualCanLink."""
+        from sim_bus.robot import SimRobot
         from sim_bus.virtual_fast import open_virtual
 
-        bus = open_virtual(sim_link)  # lock-step: python-can's virtual bus, cheaper copies
-    else:
-        bus = open_bus(cfg.bus)
-    port = CanPort(bus, frame_logger=open_frame_logger(can_log))
-    try:
-        drives = []
-        for name in WHEELS:
-            d = getattr(cfg.drives, name)
-            kind = type(d).__struct_config__.tag
-            drives.append(DRIVE_BUILDERS[str(kind)](name, d, port))
-    except BaseException:
-        port.close()
-        raise
-    return Hardware(drives[0], drives[1], [port], [port.close])
+        # Ends in "can1": CAN log writers read a trailing number as the channel (a uuid digit run
+        # would overflow BLF's 16-bit channel field).
+        channel = channel or f"wmr-simulate-{os.getpid()}-{uuid.uuid4().hex[:8]}-can1"
+        bus = open_virtual(channel)
+        try:
+            yield LockstepSim(robot=SimRobot(self.sim_params(), bus), link=VirtualCanLink(channel))
+        finally:
+            bus.shutdown()
 
+    @contextmanager
+    def embedded_sim(self) -> Iterator[EmbeddedSim | None]:
+        """With a `sim` section and a virtual bus, the simulated robot runs in this process.
 
-# ---------------------------------------------------------------------------- simulated robot
-def sim_params_from(cfg: Config) -> Any:
-    """The simulator's plain parameters from the `sim` and `drives` sections."""
-    from sim_bus.odrive_sim import AxisMount
-    from sim_bus.robot import SimParams
+        It is advanced by the control thread right before each read (EmbeddedSim.step), on the
+        monotonic clock: no simulator thread competes for the GIL, and a process that was not
+        scheduled for a while still finds the feedback the drives sent meanwhile, as with real drives.
+        """
+        cfg = self._cfg
+        if cfg.sim is None or cfg.bus.get("interface") != "virtual":
+            yield None
+            return
+        from sim_bus.robot import SimRobot
 
-    sim = cfg.sim
-    if sim is None:
-        raise ConfigError("sim: this command needs a `sim` section")
-    mounts: dict[str, Any] = {}
-    wheels = {}
-    for name in WHEELS:
-        d = getattr(cfg.drives, name)
-        if isinstance(d, Cia402DriveConfig):
-            from drivers.cia402 import DEFAULT_EDS_PATH
-            from sim_bus.cia402_sim import Cia402Mount
+        bus = can.Bus(interface="virtual", channel=cfg.bus.get("channel", "wmr"))
+        try:
+            robot = SimRobot(self.sim_params(), bus)
+            t0_s = time.monotonic()
 
-            mounts[name] = Cia402Mount(node_id=d.node_id, eds_path=str(d.eds or DEFAULT_EDS_PATH),
-                                       gear_ratio=d.gear_ratio, direction=d.direction,
-                                       counts_per_rev=d.counts_per_rev)
-        else:
-            mounts[name] = AxisMount(node_id=d.node_id, gear_ratio=d.gear_ratio, direction=d.direction)
-        wheels[name] = sim_wheel_params(cfg, name, d.gear_ratio, sim.encoder_counts_per_rev)
-    faults = sim_fault_params(cfg)
-    return SimParams(
-        right_wheel=wheels["right"],
-        left_wheel=wheels["left"],
-        track_half_width_m=cfg.robot.track_half_width_m,
-        start_pose=sim.start_pose,
-        right_axis=mounts["right"],
-        left_axis=mounts["left"],
-        heartbeat_period_s=sim.heartbeat_period_s,
-        encoder_period_s=sim.encoder_period_s,
-        watchdog_timeout_s=sim.watchdog_timeout_s,
-        faults=faults,
-    )
+            def step(now_s: float) -> None:
+                robot.advance_to(max(0.0, now_s - t0_s))
 
+            yield EmbeddedSim(link=None, step=step)  # the daemon opens its own bus on the same channel
+        finally:
+            bus.shutdown()
 
-@contextmanager
-def lockstep_sim(cfg: Config, channel: str | None = None) -> Iterator[Any]:
-    """A SimRobot on a fresh in-process virtual channel; its `link` is that channel's name."""
-    from sim_bus.robot import SimRobot
-    from sim_bus.virtual_fast import open_virtual
+    def serve_sim(self, stop: threading.Event) -> int:
+        """`wmr-drive sim`: the simulated robot in real time behind a socketcand hub."""
+        from sim_bus.runner import SimServer
 
-    # Ends in "can1": CAN log writers read a trailing number as the channel (a uuid digit run
-    # would overflow BLF's 16-bit channel field).
-    channel = channel or f"wmr-simulate-{os.getpid()}-{uuid.uuid4().hex[:8]}-can1"
-    bus = open_virtual(channel)
-    try:
-        robot = SimRobot(sim_params_from(cfg), bus)
-        robot.link = channel  # type: ignore[attr-defined]
-        yield robot
-    finally:
-        bus.shutdown()
-
-
-@contextmanager
-def embedded_sim(cfg: Config) -> Iterator[EmbeddedSim | None]:
-    """With a `sim` section and a virtual bus, the simulated robot runs in this process.
-
-    It is advanced by the control thread right before each read (EmbeddedSim.step), on the
-    monotonic clock: no simulator thread competes for the GIL, and a process that was not
-    scheduled for a while still finds the feedback the drives sent meanwhile, as with real drives.
-    """
-    if cfg.sim is None or cfg.bus.get("interface") != "virtual":
-        yield None
-        return
-    from sim_bus.robot import SimRobot
-
-    bus = can.Bus(interface="virtual", channel=cfg.bus.get("channel", "wmr"))
-    try:
-        robot = SimRobot(sim_params_from(cfg), bus)
-        t0_s = time.monotonic()
-
-        def step(now_s: float) -> None:
-            robot.advance_to(max(0.0, now_s - t0_s))
-
-        yield EmbeddedSim(link=None, step=step)  # the daemon opens its own bus on the same channel
-    finally:
-        bus.shutdown()
-
-
-def serve_sim(cfg: Config, stop: threading.Event) -> int:
-    """`wmr-drive sim`: the simulated robot in real time behind a socketcand hub."""
-    from sim_bus.runner import SimServer
-
-    sim = cfg.sim
-    if sim is None:
-        raise ConfigError("sim: `wmr-drive sim` needs a `sim` section")
-    try:
-        server = SimServer(sim_params_from(cfg), sim.hub.host, sim.hub.port, bus_name=sim.hub.channel)
-    except OSError as exc:
-        raise ConfigError(f"sim.hub: cannot listen on {sim.hub.host}:{sim.hub.port}: {exc.strerror}") from None
-    with server:
-        print(f"wmr-drive sim: socketcand hub on {sim.hub.host}:{server.port}, channel {sim.hub.channel}; "
-              f"connect with bus {{interface: socketcand, host: {sim.hub.host}, port: {server.port}, "
-              f"channel: {sim.hub.channel}}}", flush=True)
-        while not stop.wait(0.2):
-            pass
-    return 0
+        sim = sim_of(self._cfg, "`wmr-drive sim`")
+        try:
+            server = SimServer(self.sim_params(), sim.hub.host, sim.hub.port, bus_name=sim.hub.channel)
+        except OSError as exc:
+            raise ConfigError(f"sim.hub: cannot listen on {sim.hub.host}:{sim.hub.port}: {exc.strerror}") from None
+        with server:
+            print(f"wmr-drive sim: socketcand hub on {sim.hub.host}:{server.port}, channel {sim.hub.channel}; "
+                  f"connect with bus {{interface: socketcand, host: {sim.hub.host}, port: {server.port}, "
+                  f"channel: {sim.hub.channel}}}", flush=True)
+            while not stop.wait(0.2):
+                pass
+        return 0

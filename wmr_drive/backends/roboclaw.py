@@ -19,78 +19,53 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from typing import Any
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from drivers.base import WheelDrive
 from drivers.roboclaw import RoboclawMotor, RoboclawPort
 from drivers.roboclaw_transport import InProcessTransport, SerialTransport
-from wmr_drive.backends import EmbeddedSim, Hardware, sim_fault_params, sim_wheel_params
-from wmr_drive.config import Config, ConfigError, RoboclawDriveConfig
+from wmr_drive.backends.base import (
+    Backend,
+    EmbeddedSim,
+    Hardware,
+    LockstepSim,
+    SimLink,
+    own_drives,
+    sim_of,
+)
+from wmr_drive.backends.roboclaw_schema import RoboclawDriveConfig
+from wmr_drive.backends.sim_params import sim_fault_params, sim_wheel_params
+from wmr_drive.config import Config, ConfigError
+from wmr_drive.config_base import WheelName
+
+if TYPE_CHECKING:
+    from sim_bus.roboclaw_sim import PtyRoboclawServer, RoboclawSimParams
 
 log = logging.getLogger(__name__)
 
-WHEELS = ("right", "left")
 
+@dataclass(frozen=True)
+class InProcessSerialLink(SimLink):
+    """The lock-step emulated controllers, answering each request synchronously in this thread.
 
-def _drive(cfg: Config, name: str) -> RoboclawDriveConfig:
-    d = getattr(cfg.drives, name)
-    if not isinstance(d, RoboclawDriveConfig):
-        raise ConfigError(f"drives.{name}.type: expected roboclaw")
-    return d
-
-
-# ---------------------------------------------------------------------------- real drives
-def _open_port(name: str, d: RoboclawDriveConfig, path: str, robot: Any, period_s: float,
-               clock: Callable[[], float]) -> RoboclawPort:
-    """A threaded port on the serial device `path`, or (robot given) a synchronous in-process one."""
-    if robot is not None:
-        transport = InProcessTransport(robot.handle, d.baudrate, extra_latency_s=robot.reply_delay_s,
-                                       available=lambda: bool(robot.port_open))
-        return RoboclawPort(transport, d.baudrate, period_s=period_s, threaded=False, clock=clock,
-                            name="roboclaw-sim")
-    try:
-        serial_transport = SerialTransport(path, d.baudrate)
-    except (OSError, ValueError) as exc:  # serial.SerialException is an OSError
-        raise ConfigError(f"drives.{name}.port: cannot open {path} at {d.baudrate} baud: {exc}") from None
-    return RoboclawPort(serial_transport, d.baudrate, period_s=period_s, threaded=True, clock=clock,
-                        name=f"roboclaw {path}")
-
-
-def build_hardware(
-    cfg: Config, *, sim_link: Any | None = None, can_log: str | None = None,
-    clock: Callable[[], float] = time.monotonic,
-) -> Hardware:
-    """Open the serial port(s) (or reach the lock-step robot `sim_link`) and both motors.
-
-    sim_link: a RoboclawSimRobot (lock-step: in-process, synchronous), or a path (a pty link
-    that replaces every drives.*.port), or None (the configured ports).
+    handle(request) -> reply bytes; reply_delay_s() -> extra reply latency now [s];
+    port_open() -> False while the port has vanished (an unplugged adapter).
     """
-    if can_log:
-        log.warning("--can-log: serial drives have no CAN frames to record; ignored")
-    period_s = 1.0 / cfg.control.rate_hz
-    drives = {name: _drive(cfg, name) for name in WHEELS}
-    in_process: Any = sim_link if sim_link is not None and not isinstance(sim_link, str) else None
-    ports: dict[str, RoboclawPort] = {}
-    try:
-        motors: list[WheelDrive] = []
-        for name, d in drives.items():
-            key = "" if in_process is not None else (sim_link or d.port)
-            port = ports.get(key)
-            if port is None:
-                port = ports[key] = _open_port(name, d, key, in_process, period_s, clock)
-            motors.append(RoboclawMotor(name, port, d.address, d.channel, d.counts_per_rev,
-                                        gear_ratio=d.gear_ratio, direction=d.direction,
-                                        serial_timeout_s=d.serial_timeout_s))
-    except BaseException:
-        for port in ports.values():
-            port.close()
-        raise
-    port_list = list(ports.values())
-    return Hardware(motors[0], motors[1], list(port_list), [p.close for p in port_list])
+
+    handle: Callable[[bytes], bytes]
+    reply_delay_s: Callable[[], float]
+    port_open: Callable[[], bool]
 
 
-# ---------------------------------------------------------------------------- simulated robot
-def sim_params_from(cfg: Config) -> Any:
+@dataclass(frozen=True)
+class PtyLink(SimLink):
+    """A simulator's pseudo-terminal link path, opened in place of every `drives.*.port`."""
+
+    path: str
+
+
+def sim_params_from(cfg: Config) -> RoboclawSimParams:
     """The RoboClaw simulator's plain parameters from the `sim` and `drives` sections.
 
     The emulated encoders count sim.encoder_counts_per_rev per motor turn when it is set (a
@@ -99,21 +74,18 @@ def sim_params_from(cfg: Config) -> Any:
     """
     from sim_bus.roboclaw_sim import ChannelMount, RoboclawSimParams
 
-    sim = cfg.sim
-    if sim is None:
-        raise ConfigError("sim: this command needs a `sim` section")
-    drives = {name: _drive(cfg, name) for name in WHEELS}
+    sim = sim_of(cfg)
+    drives = own_drives(cfg, RoboclawDriveConfig)
     mounts = {}
     wheels = {}
-    for name, d in drives.items():
-        mounts[name] = ChannelMount(address=d.address, channel=d.channel, gear_ratio=d.gear_ratio,
-                                    direction=d.direction,
-                                    counts_per_rev=sim.encoder_counts_per_rev or d.counts_per_rev)
+    for wheel, d in drives.items():
+        mounts[wheel] = ChannelMount(address=d.address, channel=d.channel, gear_ratio=d.gear_ratio,
+                                     direction=d.direction,
+                                     counts_per_rev=sim.encoder_counts_per_rev or d.counts_per_rev)
         # encoder counts 0 here: the emulated controller counts (whole counts) itself
-        wheels[name] = sim_wheel_params(cfg, name, d.gear_ratio, 0)
+        wheels[wheel] = sim_wheel_params(sim, wheel, d.gear_ratio, 0)
     if mounts["right"].address == mounts["left"].address and mounts["right"].channel == mounts["left"].channel:
         raise ConfigError("drives: right and left use the same address and channel")
-    faults = sim_fault_params(cfg)
     return RoboclawSimParams(
         right_wheel=wheels["right"],
         left_wheel=wheels["left"],
@@ -121,80 +93,133 @@ def sim_params_from(cfg: Config) -> Any:
         start_pose=sim.start_pose,
         right=mounts["right"],
         left=mounts["left"],
-        faults=faults,
+        faults=sim_fault_params(sim),
     )
 
 
-@contextmanager
-def lockstep_sim(cfg: Config, channel: str | None = None) -> Iterator[Any]:
-    """A RoboclawSimRobot in this process; its `link` is the robot itself (`channel` is not used)."""
-    from sim_bus.roboclaw_sim import RoboclawSimRobot
+class RoboclawBackend(Backend):
+    """`type: roboclaw` drives; the simulator emulates the controllers byte for byte."""
 
-    yield RoboclawSimRobot(sim_params_from(cfg))
+    def __init__(self, cfg: Config) -> None:
+        self._cfg = cfg
+        self._drives: dict[WheelName, RoboclawDriveConfig] = own_drives(cfg, RoboclawDriveConfig)
+
+    # ------------------------------------------------------------------------ real drives
+    def build_hardware(self, *, sim_link: SimLink | None = None, can_log: str | None = None,
+                       clock: Callable[[], float] = time.monotonic) -> Hardware:
+        """Open the serial port(s) (or reach the simulator `sim_link`) and both motors.
+
+        sim_link: an InProcessSerialLink (lock-step: in-process, synchronous), or a PtyLink (a
+        pty that replaces every drives.*.port), or None (the configured ports).
+        """
+        if sim_link is not None and not isinstance(sim_link, InProcessSerialLink | PtyLink):
+            raise TypeError(f"{type(self).__name__}: cannot reach the drives through {sim_link!r}")
+        if can_log:
+            log.warning("--can-log: serial drives have no CAN frames to record; ignored")
+        period_s = 1.0 / self._cfg.control.rate_hz
+        in_process = sim_link if isinstance(sim_link, InProcessSerialLink) else None
+        ports: dict[str, RoboclawPort] = {}
+        try:
+            motors: list[WheelDrive] = []
+            for wheel, d in self._drives.items():
+                key = "" if in_process is not None else (sim_link.path if isinstance(sim_link, PtyLink) else d.port)
+                port = ports.get(key)
+                if port is None:
+                    port = ports[key] = _open_port(wheel, d, key, in_process, period_s, clock)
+                motors.append(RoboclawMotor(wheel, port, d.address, d.channel, d.counts_per_rev,
+                                            gear_ratio=d.gear_ratio, direction=d.direction,
+                                            serial_timeout_s=d.serial_timeout_s))
+        except BaseException:
+            for port in ports.values():
+                port.close()
+            raise
+        port_list = list(ports.values())
+        return Hardware(motors[0], motors[1], list(port_list), [p.close for p in port_list])
+
+    # ------------------------------------------------------------------------ simulated robot
+    @contextmanager
+    def lockstep_sim(self, channel: str | None = None) -> Iterator[LockstepSim]:
+        """A RoboclawSimRobot in this process, reached by an InProcessSerialLink (`channel` is not used)."""
+        from sim_bus.roboclaw_sim import RoboclawSimRobot
+
+        robot = RoboclawSimRobot(sim_params_from(self._cfg))
+        yield LockstepSim(robot=robot, link=InProcessSerialLink(
+            handle=robot.handle, reply_delay_s=robot.reply_delay_s, port_open=lambda: bool(robot.port_open)))
+
+    def _external_sim(self) -> bool:
+        """Every drive's port is sim.pty_link: a `wmr-drive sim` process serves it."""
+        sim = self._cfg.sim
+        return sim is not None and sim.pty_link is not None and all(
+            d.port == sim.pty_link for d in self._drives.values())
+
+    def _serve(self, link_path: str) -> PtyRoboclawServer:
+        from sim_bus.roboclaw_sim import PtyRoboclawServer, RoboclawSimRobot
+
+        server = PtyRoboclawServer(RoboclawSimRobot(sim_params_from(self._cfg)), link_path,
+                                   baudrate=self._drives["right"].baudrate)
+        try:
+            return server.start()
+        except OSError as exc:
+            raise ConfigError(f"sim.pty_link: cannot link the simulator's pty at {link_path}: {exc}") from None
+
+    @contextmanager
+    def embedded_sim(self) -> Iterator[EmbeddedSim | None]:
+        """With a `sim` section, serve the emulated RoboClaw on a pty in this process.
+
+        Yields an EmbeddedSim whose link is a PtyLink to the pty's link path (sim.pty_link when
+        set, else a private path), which build_hardware opens in place of drives.*.port; no
+        `step`: the pty server answers the driver's I/O thread on its own thread, as a real
+        controller would. None (no simulator) without a `sim` section or when an external
+        `wmr-drive sim` serves.
+        """
+        if self._cfg.sim is None or self._external_sim():
+            yield None
+            return
+        with tempfile.TemporaryDirectory(prefix="wmr-roboclaw-") as tmp:
+            link = self._cfg.sim.pty_link or os.path.join(tmp, "roboclaw")
+            server = self._serve(link)
+            try:
+                yield EmbeddedSim(link=PtyLink(link))
+            finally:
+                server.stop()
+                _log_served(server)
+
+    def serve_sim(self, stop: threading.Event) -> int:
+        """`wmr-drive sim`: the emulated RoboClaw on a pty linked at sim.pty_link until `stop`."""
+        sim = sim_of(self._cfg, "`wmr-drive sim`")
+        link = sim.pty_link or os.path.join(tempfile.gettempdir(), f"wmr-roboclaw-{os.getpid()}")
+        server = self._serve(link)
+        try:
+            print(f"wmr-drive sim: emulated RoboClaw on {server.pty_path}, linked at {link}; connect with "
+                  f"drives.*.port: {link} (baudrate {self._drives['right'].baudrate})", flush=True)
+            while not stop.wait(0.2):
+                if server.error is not None:
+                    log.error("roboclaw sim: server failed: %r", server.error)
+                    return 1
+        finally:
+            server.stop()
+            _log_served(server)
+        return 0
 
 
-def _external_sim(cfg: Config) -> bool:
-    """Every drive's port is sim.pty_link: a `wmr-drive sim` process serves it."""
-    sim = cfg.sim
-    return sim is not None and sim.pty_link is not None and all(
-        _drive(cfg, name).port == sim.pty_link for name in WHEELS)
-
-
-def _serve(cfg: Config, link_path: str) -> Any:
-    from sim_bus.roboclaw_sim import PtyRoboclawServer, RoboclawSimRobot
-
-    server = PtyRoboclawServer(RoboclawSimRobot(sim_params_from(cfg)), link_path,
-                               baudrate=_drive(cfg, "right").baudrate)
+def _open_port(wheel: WheelName, d: RoboclawDriveConfig, path: str, link: InProcessSerialLink | None,
+               period_s: float, clock: Callable[[], float]) -> RoboclawPort:
+    """A threaded port on the serial device `path`, or (link given) a synchronous in-process one."""
+    if link is not None:
+        transport = InProcessTransport(link.handle, d.baudrate, extra_latency_s=link.reply_delay_s,
+                                       available=link.port_open)
+        return RoboclawPort(transport, d.baudrate, period_s=period_s, threaded=False, clock=clock,
+                            name="roboclaw-sim")
     try:
-        return server.start()
-    except OSError as exc:
-        raise ConfigError(f"sim.pty_link: cannot link the simulator's pty at {link_path}: {exc}") from None
+        serial_transport = SerialTransport(path, d.baudrate)
+    except (OSError, ValueError) as exc:  # serial.SerialException is an OSError
+        raise ConfigError(f"drives.{wheel}.port: cannot open {path} at {d.baudrate} baud: {exc}") from None
+    return RoboclawPort(serial_transport, d.baudrate, period_s=period_s, threaded=True, clock=clock,
+                        name=f"roboclaw {path}")
 
 
-def _log_served(server: Any) -> None:
+def _log_served(server: PtyRoboclawServer) -> None:
     robot = server.robot
     elapsed = (server.stopped_s or time.monotonic()) - server.started_s
     log.info("roboclaw sim: %d speed commands received in %.2f s of serving, %.1f Hz from the first to the last; "
              "counters %s", robot.speed_commands(), elapsed, robot.speed_command_rate_hz(), robot.counters())
-
-
-@contextmanager
-def embedded_sim(cfg: Config) -> Iterator[EmbeddedSim | None]:
-    """With a `sim` section, serve the emulated RoboClaw on a pty in this process.
-
-    Yields an EmbeddedSim whose link is the pty's link path (sim.pty_link when set, else a
-    private path), which build_hardware opens in place of drives.*.port; no `step`: the pty
-    server answers the driver's I/O thread on its own thread, as a real controller would.
-    None (no simulator) without a `sim` section or when an external `wmr-drive sim` serves.
-    """
-    if cfg.sim is None or _external_sim(cfg):
-        yield None
-        return
-    with tempfile.TemporaryDirectory(prefix="wmr-roboclaw-") as tmp:
-        link = cfg.sim.pty_link or os.path.join(tmp, "roboclaw")
-        server = _serve(cfg, link)
-        try:
-            yield EmbeddedSim(link=link)
-        finally:
-            server.stop()
-            _log_served(server)
-
-
-def serve_sim(cfg: Config, stop: threading.Event) -> int:
-    """`wmr-drive sim`: the emulated RoboClaw on a pty linked at sim.pty_link until `stop`."""
-    sim = cfg.sim
-    if sim is None:
-        raise ConfigError("sim: `wmr-drive sim` needs a `sim` section")
-    link = sim.pty_link or os.path.join(tempfile.gettempdir(), f"wmr-roboclaw-{os.getpid()}")
-    server = _serve(cfg, link)
-    try:
-        print(f"wmr-drive sim: emulated RoboClaw on {server.pty_path}, linked at {link}; connect with "
-              f"drives.*.port: {link} (baudrate {_drive(cfg, 'right').baudrate})", flush=True)
-        while not stop.wait(0.2):
-            if server.error is not None:
-                log.error("roboclaw sim: server failed: %r", server.error)
-                return 1
-    finally:
-        server.stop()
-        _log_served(server)
-    return 0

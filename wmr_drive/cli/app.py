@@ -17,7 +17,7 @@ from collections.abc import Callable, Mapping
 from contextlib import ExitStack
 from typing import Any
 
-from wmr_drive.backends import backend_for
+from wmr_drive.backends import LockstepRobot, SimLink, backend_for
 from wmr_drive.config import Config, ConfigError, to_builtins
 from wmr_drive.core.kinematics import DiffDriveGeometry
 from wmr_drive.runtime.api import CommandError
@@ -96,10 +96,11 @@ def redacted(value: Any) -> Any:
 class Daemon:
     """A built daemon: the drives and links of the configured backend, and the control core."""
 
-    def __init__(self, cfg: Config, *, sim_link: Any | None = None, can_log: str | None = None,
+    def __init__(self, cfg: Config, *, sim_link: SimLink | None = None, can_log: str | None = None,
                  clock: Callable[[], float] = time.monotonic) -> None:
+        """sim_link: reach a simulated robot (LockstepSim.link, EmbeddedSim.link) instead of the configured drives."""
         self.cfg = cfg
-        self.hardware = backend_for(cfg).build_hardware(cfg, sim_link=sim_link, can_log=can_log, clock=clock)
+        self.hardware = backend_for(cfg).build_hardware(sim_link=sim_link, can_log=can_log, clock=clock)
         hw = self.hardware
         try:
             self.core = ControlCore(
@@ -132,20 +133,22 @@ def simulate(
     *,
     log_path: str | None = None,
     can_log: str | None = None,
-    on_cycle: Callable[[float, ControlCore, Any], None] | None = None,
+    on_cycle: Callable[[float, ControlCore, LockstepRobot], None] | None = None,
     channel: str | None = None,
 ) -> dict[str, Any]:
     """Run the full daemon stack against the simulated robot in lock-step; return a summary.
 
-    on_cycle(t_s, core, robot) runs after every cycle (tests inject faults and commands there);
+    on_cycle(t_s, core, robot) runs after every cycle with the backend's simulated robot (tests
+    inject faults and commands there);
     channel names the in-process virtual CAN channel (default: a unique one), so a test can
     put a third node on the same bus.
     """
     clock = LockstepClock()
     backend = backend_for(cfg)
     with ExitStack() as stack:
-        robot = stack.enter_context(backend.lockstep_sim(cfg, channel=channel))
-        daemon = Daemon(cfg, sim_link=robot.link, can_log=can_log, clock=clock)
+        sim = stack.enter_context(backend.lockstep_sim(channel=channel))
+        robot = sim.robot
+        daemon = Daemon(cfg, sim_link=sim.link, can_log=can_log, clock=clock)
         stack.callback(daemon.close)
         core = daemon.core
         try:
@@ -309,7 +312,7 @@ def run_daemon(
     with ExitStack() as stack:
         stack.callback(notifier.close)
         backend = backend_for(cfg)
-        embedded = stack.enter_context(backend.embedded_sim(cfg))
+        embedded = stack.enter_context(backend.embedded_sim())
         if embedded is not None:
             log.info("simulated robot running in this process")
         daemon = Daemon(cfg, sim_link=embedded.link if embedded is not None else None, can_log=can_log)
@@ -401,4 +404,4 @@ def _supervise(core: ControlCore, runner: RealtimeRunner, notifier: Any, feeder:
 
 def run_sim_server(cfg: Config, stop: threading.Event) -> int:
     """`wmr-drive sim`: the simulated robot in real time, reachable from other processes."""
-    return int(backend_for(cfg).serve_sim(cfg, stop))
+    return backend_for(cfg).serve_sim(stop)

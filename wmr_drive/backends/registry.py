@@ -1,0 +1,80 @@
+"""The drive types: one line each, tying a `drives.<wheel>.type` name to its schema and its backend class.
+
+The schemas are small msgspec structs imported here (wmr_drive.config builds the `drives` union
+from them); a backend class, with its protocol libraries (python-can, canopen, pyserial) and its
+simulator, is imported only when a config asks for that drive type.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from wmr_drive.backends.base import Backend
+from wmr_drive.backends.cia402_schema import Cia402DriveConfig
+from wmr_drive.backends.odrive_schema import OdriveDriveConfig
+from wmr_drive.backends.roboclaw_schema import RoboclawDriveConfig
+from wmr_drive.config_base import ConfigError, DriveSection
+
+if TYPE_CHECKING:
+    from wmr_drive.config import Config
+
+
+@dataclass(frozen=True, slots=True)
+class DriveType:
+    """A registered drive type: its `drives.<wheel>` schema, and where its backend class lives."""
+
+    schema: type[DriveSection]  # a tagged struct; its tag is the `type:` value
+    backend: str  # "package.module:ClassName", imported on first use
+
+    @property
+    def name(self) -> str:
+        return str(self.schema.__struct_config__.tag)
+
+
+# One line per drive type (the first one's schema is the default of `drives`).
+DRIVE_TYPES: tuple[DriveType, ...] = (
+    DriveType(OdriveDriveConfig, "wmr_drive.backends.odrive:OdriveBackend"),
+    DriveType(Cia402DriveConfig, "wmr_drive.backends.cia402:Cia402Backend"),
+    DriveType(RoboclawDriveConfig, "wmr_drive.backends.roboclaw:RoboclawBackend"),
+)
+
+REGISTRY: dict[str, DriveType] = {t.name: t for t in DRIVE_TYPES}
+
+
+def drive_schemas() -> tuple[type[DriveSection], ...]:
+    """Every registered `drives.<wheel>` schema, in registry order."""
+    return tuple(t.schema for t in DRIVE_TYPES)
+
+
+def backend_class(name: str) -> type[Backend]:
+    """The backend class of drive type `name`, importing its module now.
+
+    Raises KeyError for an unknown name, ImportError when its libraries are missing, TypeError
+    when the registered object is not a Backend.
+    """
+    module_name, _, class_name = REGISTRY[name].backend.partition(":")
+    cls: object = getattr(importlib.import_module(module_name), class_name)
+    if not (isinstance(cls, type) and issubclass(cls, Backend)):
+        raise TypeError(f"{REGISTRY[name].backend} is not a wmr_drive.backends.Backend")
+    return cls
+
+
+def drive_type(cfg: Config) -> str:
+    """The drives' type; both wheels must use the same one."""
+    right = type(cfg.drives.right).__struct_config__.tag
+    left = type(cfg.drives.left).__struct_config__.tag
+    if right != left:
+        raise ConfigError(f"drives: right is {right!r} but left is {left!r}; both wheels must use one drive type")
+    return str(right)
+
+
+def backend_for(cfg: Config) -> Backend:
+    """The backend of the config's drive type, built from `cfg`."""
+    kind = drive_type(cfg)
+    try:
+        cls = backend_class(kind)
+    except (KeyError, ImportError) as exc:
+        raise ConfigError(f"drives.right.type: drive type {kind!r} is not available: {exc}") from None
+    return cls(cfg)

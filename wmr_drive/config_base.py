@@ -1,0 +1,40 @@
+"""Building blocks of the config schema, shared by `wmr_drive.config` and the backends' drive schemas.
+
+It imports msgspec only, so `wmr_drive.config` (which assembles the `drives` union from the
+backends registry) and each backend's `drives.<wheel>` schema can both import it without an
+import cycle.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Annotated, Literal, Self
+
+import msgspec
+
+WheelName = Literal["right", "left"]
+GearRatio = Annotated[float, msgspec.Meta(gt=0.0, le=1000.0)]  # motor turns per wheel turn
+Direction = Literal[1, -1]  # +1: positive motor turns drive the robot forward
+
+
+class ConfigError(Exception):
+    """A config file or override is invalid; the message names file, key path and expectation."""
+
+
+class Section(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
+    """Base of every config section: unknown keys are errors, values are immutable."""
+
+
+class DriveSection(Section, frozen=True):
+    """Base of one drive type's `drives.<wheel>` schema.
+
+    A subclass is a tagged struct (`tag="<type>", tag_field="type"`) registered in
+    `wmr_drive.backends.registry`; the config's `drives.right`/`drives.left` are the union of all
+    registered ones.
+    """
+
+    def check_pair(self, left: Self, bus: Mapping[str, object]) -> None:
+        """Rules across both wheels (self is drives.right, of the same type as `left`) and the `bus` section.
+
+        Raises ValueError("key.path: what is wrong"). Default: no rule.
+        """
