@@ -26,6 +26,7 @@ from sim_bus.cia402_sim import DriveState
 from tests.integration.hub_helpers import Frame, Observer, sim_hub_process, start, stop
 from wmr_drive.cli.app import simulate
 from wmr_drive.config import Config, load
+from wmr_drive.core.state_machine import Reset
 
 REPO = Path(__file__).resolve().parents[2]
 SIM_YAML = REPO / "config" / "sim-cia402.yaml"
@@ -186,7 +187,7 @@ def test_the_daemon_re_arms_the_drives_only_on_reset_once_the_fault_is_gone() ->
             robot.faults.clear()
         if k == 250:
             seen["before_reset"] = (core.state, robot.axes["left"].state_name)
-            seen["reset"] = core.submit("reset")
+            seen["reset"] = core.submit(Reset())
         if k == 300:
             seen["after"] = {w: a.state_name for w, a in robot.axes.items()}
 

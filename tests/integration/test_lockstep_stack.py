@@ -18,6 +18,7 @@ import pytest
 
 from wmr_drive.cli.app import simulate
 from wmr_drive.config import Config, load
+from wmr_drive.core.state_machine import EStop, Reset
 
 REPO = Path(__file__).resolve().parents[2]
 SIM_YAML = REPO / "config" / "sim.yaml"
@@ -190,7 +191,7 @@ class FaultScenario:
         if self.t_clear_s is not None and abs(t_s - self.t_clear_s) < 1e-6:
             robot.faults.clear()
         if self.t_clear_s is not None and abs(t_s - (self.t_clear_s + 0.5)) < 1e-6:
-            self.reset_future = core.submit("reset")
+            self.reset_future = core.submit(Reset())
 
 
 @pytest.mark.parametrize(("name", "value", "cause"), FAULTS, ids=[f[0] for f in FAULTS])
@@ -238,7 +239,7 @@ def test_reset_while_the_cause_persists_is_refused_naming_it(tmp_path: Path) -> 
         if abs(t_s - 1.0) < 1e-6:
             robot.faults.set("silence", ["left"])
         if abs(t_s - 2.0) < 1e-6:
-            futures.append(core.submit("reset"))
+            futures.append(core.submit(Reset()))
 
     summary = simulate(config(*IDEAL), DIAGONAL, 2.5, on_cycle=on_cycle)
     assert summary["state"] == "FAULT"
@@ -273,12 +274,12 @@ def test_estop_zeroes_now_and_holds_until_reset(tmp_path: Path) -> None:
 
     def on_cycle(t_s: float, core: Any, robot: Any) -> None:
         if abs(t_s - 2.0) < 1e-6:
-            replies["estop"] = core.submit("estop")
+            replies["estop"] = core.submit(EStop())
         if abs(t_s - 2.02) < 1e-6:
             replies["axes"] = {w: (a.armed, a.vel_setpoint_rev_s) for w, a in robot.axes.items()}
         if abs(t_s - 3.0) < 1e-6:
             replies["state_before_reset"] = core.state
-            replies["reset"] = core.submit("reset")
+            replies["reset"] = core.submit(Reset())
 
     summary = simulate(config(*IDEAL), DIAGONAL, 3.5, on_cycle=on_cycle)
     assert replies["estop"].result(timeout=0)["state"] == "ESTOP"

@@ -26,6 +26,7 @@ import pytest
 
 from wmr_drive.cli.app import Daemon, simulate
 from wmr_drive.config import Config, load
+from wmr_drive.core.state_machine import Reset, StartTrajectory
 
 REPO = Path(__file__).resolve().parents[2]
 SIM_YAML = REPO / "config" / "sim-roboclaw.yaml"
@@ -125,7 +126,7 @@ class FaultScenario:
         if self.t_clear_s is not None and abs(t_s - self.t_clear_s) < 1e-6:
             robot.faults.clear()
         if self.t_reset_s is not None and abs(t_s - self.t_reset_s) < 1e-6:
-            self.reset_future = core.submit("reset")
+            self.reset_future = core.submit(Reset())
 
     def state_at(self, t_s: float) -> str:
         return next(s for t, s in self.states if t >= t_s - 1e-6)
@@ -226,7 +227,7 @@ def test_the_realtime_daemon_keeps_100_hz_over_a_pty_at_115200_baud_and_survives
         daemon = Daemon(cfg)
         core = daemon.core
         port = daemon.hardware.ports[0]
-        core.submit("trajectory", core.validate_trajectory(DIAGONAL))
+        core.submit(StartTrajectory(core.validate_trajectory(DIAGONAL)))
         runner = RealtimeRunner(core)
         runner.start()
         assert wait_until(lambda: core.state == "TRACKING", 3.0), core.status()
@@ -252,7 +253,7 @@ def test_the_realtime_daemon_keeps_100_hz_over_a_pty_at_115200_baud_and_survives
         time.sleep(0.3)
         assert core.state == "FAULT"  # reopened, fresh feedback again, but no re-arm without reset
         assert robot.wheel_command_counts_s("right") == 0 and robot.wheel_command_counts_s("left") == 0
-        reply = core.submit("reset").result(3.0)
+        reply = core.submit(Reset()).result(3.0)
         assert reply["ok"] and core.state == "IDLE"
     finally:
         if daemon is not None:

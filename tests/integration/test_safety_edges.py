@@ -11,6 +11,7 @@ import pytest
 
 from wmr_drive.cli.app import simulate
 from wmr_drive.config import Config, load
+from wmr_drive.core.state_machine import EStop, Reset, SetPose, Stop
 from wmr_drive.core.trajectories import TrajectoryError, parse_trajectory
 from wmr_drive.runtime.api import CommandError
 from wmr_drive.runtime.commands import CoreCommands
@@ -37,11 +38,11 @@ def test_an_estop_while_re_arming_holds_estop_and_fails_the_pending_reset() -> N
         k = round(t_s * 100)
         log.append((t_s, core.state, core.fault))
         if k == 100:
-            futures["estop1"] = core.submit("estop")
+            futures["estop1"] = core.submit(EStop())
         if k == 150:
-            futures["reset"] = core.submit("reset")  # arming takes up to one heartbeat period (0.1 s)
+            futures["reset"] = core.submit(Reset())  # arming takes up to one heartbeat period (0.1 s)
         if k == 151:
-            futures["estop2"] = core.submit("estop")  # while that reset is still arming
+            futures["estop2"] = core.submit(EStop())  # while that reset is still arming
 
     summary = simulate(config(), DIAGONAL, 5.0, on_cycle=on_cycle)
     with pytest.raises(CommandError, match="e-stop requested"):
@@ -58,7 +59,7 @@ def test_an_estop_during_start_up_waits_for_reset_instead_of_failing_or_arming()
     def on_cycle(t_s: float, core: Any, robot: Any) -> None:
         log.append((t_s, core.state, core.fault))
         if round(t_s * 100) == 1:
-            core.submit("estop")
+            core.submit(EStop())
 
     summary = simulate(config(), DIAGONAL, 4.0, on_cycle=on_cycle)
     assert summary["state"] == "ESTOP" and summary["startup_failure"] is None
@@ -70,7 +71,7 @@ def test_stop_during_start_up_cancels_the_queued_trajectory() -> None:
 
     def on_cycle(t_s: float, core: Any, robot: Any) -> None:
         if round(t_s * 100) == 1:
-            replies.append(core.submit("stop"))
+            replies.append(core.submit(Stop()))
 
     summary = simulate(config(), DIAGONAL, 3.0, on_cycle=on_cycle)
     assert replies[0].result(timeout=0)["ok"] is True
@@ -114,7 +115,7 @@ def test_a_cancelled_command_is_neither_applied_nor_fatal_to_the_loop() -> None:
     def on_cycle(t_s: float, core: Any, robot: Any) -> None:
         k = round(t_s * 100)
         if k == 100:
-            fut = core.submit("pose", (100.0, 0.0, 0.0))
+            fut = core.submit(SetPose(100.0, 0.0, 0.0))
             assert fut.cancel()  # the caller gave up before the loop took it
             seen["cancelled"] = fut
         if k == 110:
@@ -157,7 +158,7 @@ def test_setting_the_pose_while_tracking_is_refused() -> None:
 
     def on_cycle(t_s: float, core: Any, robot: Any) -> None:
         if round(t_s * 100) == 200:
-            replies.append(core.submit("pose", (0.0, 1.0, 0.0)))
+            replies.append(core.submit(SetPose(0.0, 1.0, 0.0)))
 
     summary = simulate(config(), DIAGONAL, 3.0, on_cycle=on_cycle)
     with pytest.raises(CommandError, match="not while TRACKING"):

@@ -20,6 +20,7 @@ from typing import Any
 from wmr_drive.backends import backend_for
 from wmr_drive.config import Config, ConfigError, to_builtins
 from wmr_drive.core.kinematics import DiffDriveGeometry
+from wmr_drive.core.state_machine_types import StartTrajectory
 from wmr_drive.runtime.api import CommandError
 from wmr_drive.runtime.control import ControlCore, CoreParams
 from wmr_drive.runtime.runners import RealtimeRunner, run_lockstep
@@ -149,7 +150,7 @@ def simulate(
         stack.callback(daemon.close)
         core = daemon.core
         try:
-            core.submit("trajectory", core.validate_trajectory(trajectory))
+            core.submit(StartTrajectory(core.validate_trajectory(trajectory)))
         except CommandError as exc:
             raise ConfigError(f"--trajectory: {exc}") from None
 
@@ -204,7 +205,7 @@ def simulate(
 # ---------------------------------------------------------------------------- run (real time)
 def _status_line(core: ControlCore) -> str:
     """One line for sd_notify STATUS= and the console (cheap: no statistics)."""
-    parts = [core.state]
+    parts: list[str] = [core.state]
     progress = core.trajectory_progress()
     if progress is not None:
         parts.append(f"{progress[0]} {100.0 * progress[1]:.0f}%")
@@ -317,7 +318,7 @@ def run_daemon(
         core = daemon.core
         if trajectory is not None:
             try:
-                core.submit("trajectory", core.validate_trajectory(trajectory))
+                core.submit(StartTrajectory(core.validate_trajectory(trajectory)))
             except CommandError as exc:
                 raise ConfigError(f"--trajectory: {exc}") from None
 

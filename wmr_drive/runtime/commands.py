@@ -1,4 +1,4 @@
-"""The thread-safe command facade over a running ControlCore (implements daemon_api.DaemonCommands).
+"""The thread-safe command facade over a running ControlCore (implements runtime.api.DaemonCommands).
 
 Validation runs on the caller's thread; the change itself is applied by the control thread at
 the start of its next cycle, and the caller waits (bounded) for that cycle's answer.
@@ -13,6 +13,7 @@ from concurrent.futures import TimeoutError as FutureTimeout
 from threading import Event
 from typing import Any
 
+from wmr_drive.core.state_machine_types import EStop, Reset, SetPose, StartTrajectory, Stop
 from wmr_drive.runtime.api import CommandError, CycleSample, StatusSnapshot
 from wmr_drive.runtime.control import ControlCore
 
@@ -40,22 +41,22 @@ class CoreCommands:
 
     def start_trajectory(self, spec: Mapping[str, Any]) -> dict[str, Any]:
         parsed = self.core.validate_trajectory(spec)
-        return self._wait(self.core.submit("trajectory", parsed))
+        return self._wait(self.core.submit(StartTrajectory(parsed)))
 
     def stop(self) -> dict[str, Any]:
-        return self._wait(self.core.submit("stop"))
+        return self._wait(self.core.submit(Stop()))
 
     def estop(self) -> dict[str, Any]:
-        return self._wait(self.core.submit("estop"))
+        return self._wait(self.core.submit(EStop()))
 
     def reset(self) -> dict[str, Any]:
-        return self._wait(self.core.submit("reset"), self.core.params.arm_timeout_s + 1.0)
+        return self._wait(self.core.submit(Reset()), self.core.params.arm_timeout_s + 1.0)
 
     def set_pose(self, x_m: float, y_m: float, theta_rad: float) -> dict[str, Any]:
         for name, value in (("x_m", x_m), ("y_m", y_m), ("theta_rad", theta_rad)):
             if not isinstance(value, int | float) or not math.isfinite(value) or abs(value) > POSE_LIMIT_M:
                 raise CommandError(f"pose: {name} must be a finite number within ±{POSE_LIMIT_M:g}, got {value!r}")
-        return self._wait(self.core.submit("pose", (float(x_m), float(y_m), float(theta_rad))))
+        return self._wait(self.core.submit(SetPose(float(x_m), float(y_m), float(theta_rad))))
 
     def running_config(self) -> dict[str, Any]:
         return self.core.running_config()

@@ -1,0 +1,61 @@
+"""What the daemon hands to the outside (telemetry, notify, CLI) every cycle and on request. Pure values.
+
+The control thread fills a `CycleSample` every cycle and replaces the shared reference to it
+(an atomic pointer swap, no lock, no copy on the hot path); publishers read the latest one at
+their own rate. `StatusSnapshot` is built on request, off the control thread.
+
+Units are in the field names. `wall_time_s` is UNIX time (so other processes on the same host
+can measure latency); `t_s` is the control loop's own clock (monotonic, or simulated time).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+__all__ = ["CycleSample", "StatusSnapshot"]
+
+
+@dataclass(slots=True)
+class CycleSample:
+    """One control cycle's outcome."""
+
+    seq: int = 0
+    t_s: float = 0.0
+    wall_time_s: float = 0.0
+    # Dead-reckoned pose and body velocity.
+    x_m: float = 0.0
+    y_m: float = 0.0
+    theta_rad: float = 0.0
+    v_m_s: float = 0.0
+    omega_rad_s: float = 0.0
+    # Reference at this instant (equal to the pose when nothing is tracked).
+    x_ref_m: float = 0.0
+    y_ref_m: float = 0.0
+    theta_ref_rad: float = 0.0
+    # Tracking errors (spec §5).
+    along_track_m: float = 0.0
+    cross_track_m: float = 0.0
+    distance_m: float = 0.0
+    heading_rad: float = 0.0
+    # Wheels: command sent this cycle, measured speed, measured angle.
+    right_cmd_rad_s: float = 0.0
+    right_rad_s: float = 0.0
+    right_angle_rad: float = 0.0
+    left_cmd_rad_s: float = 0.0
+    left_rad_s: float = 0.0
+    left_angle_rad: float = 0.0
+    state: str = "STARTING"
+
+
+@dataclass(slots=True)
+class StatusSnapshot:
+    """The daemon's state, for `<prefix>/status` and sd_notify STATUS=."""
+
+    state: str
+    fault: str | None
+    controller: str
+    trajectory: dict[str, Any] | None  # {"kind": "line", "progress": 0.42} or None
+    loop: dict[str, float]  # rate_hz, lateness_p99_us, cycle_p99_us, overruns
+    drives: dict[str, dict[str, Any]]  # {"right": {"state": "CLOSED_LOOP_CONTROL", "error": 0, ...}}
+    counters: dict[str, int] = field(default_factory=dict)  # bad_frames, ... (telemetry adds its own)

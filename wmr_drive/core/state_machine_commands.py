@@ -1,0 +1,117 @@
+"""The state machine's commands: each one applied at the start of a step, in arrival order. Pure.
+
+A command is either accepted (reply data), rejected (a reason; nothing changed) or, for a
+reset that starts arming, pending until the step in which arming ends. A command that raises
+anything else is rejected too and counted in `command_errors`: a bad command never takes the
+control loop down.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from wmr_drive.core.state_machine_types import (
+    ARMED_STATES,
+    Accepted,
+    CmdVel,
+    CommandError,
+    CycleInputs,
+    EStop,
+    Pending,
+    QueuedCommand,
+    Rejected,
+    Reply,
+    Reset,
+    SetPose,
+    StartTrajectory,
+    State,
+    Stop,
+)
+from wmr_drive.core.trajectories import TrajectoryError
+
+if TYPE_CHECKING:
+    from wmr_drive.core.state_machine import StateMachine
+
+__all__ = ["apply_command"]
+
+
+def apply_command(machine: StateMachine, queued: QueuedCommand, inputs: CycleInputs) -> Reply:
+    """Apply one command; the reply for its ticket (Pending: a later step answers it)."""
+    command = queued.command
+    try:
+        return _dispatch(machine, queued, inputs)
+    except CommandError as exc:
+        return Rejected(str(exc))
+    except Exception as exc:  # a bad command must never take the control loop down
+        machine.counters["command_errors"] = machine.counters.get("command_errors", 0) + 1
+        if queued.ticket == machine.arming_ticket:
+            machine.arming_ticket = None
+            machine.arming_since_s = None
+        name = getattr(command, "name", type(command).__name__)
+        return Rejected(f"{name}: {type(exc).__name__}: {exc}")
+
+
+def _dispatch(machine: StateMachine, queued: QueuedCommand, inputs: CycleInputs) -> Reply:
+    command = queued.command
+    if isinstance(command, StartTrajectory):
+        return _start_trajectory(machine, command, inputs)
+    if isinstance(command, Stop):
+        machine.pending_trajectory = None  # a trajectory queued during start-up must not start
+        if machine.state in ARMED_STATES:
+            machine.trajectory = None
+            machine.cmd_vel = None
+            machine.set_state(State.IDLE)  # zero target: the limiter decelerates within its limits
+        return _ok(machine)
+    if isinstance(command, EStop):
+        machine.enter_fault("e-stop requested", State.ESTOP)
+        return _ok(machine)
+    if isinstance(command, Reset):
+        return _reset(machine, queued.ticket, inputs)
+    if isinstance(command, SetPose):
+        if machine.state in (State.TRACKING, State.TELEOP, State.STARTING):
+            # The reference lives in the odometry frame: moving the frame under it would lurch.
+            raise CommandError(f"pose: not while {machine.state}; send stop first")
+        machine.odometry.reset(command.x_m, command.y_m, command.theta_rad)
+        return Accepted({"ok": True, "x_m": command.x_m, "y_m": command.y_m, "theta_rad": command.theta_rad})
+    if isinstance(command, CmdVel):
+        if machine.state not in ARMED_STATES:
+            raise CommandError(machine.not_armed_reason())
+        machine.cmd_vel = command
+        machine.trajectory = None
+        machine.set_state(State.TELEOP)
+        return Accepted({"ok": True})
+    raise CommandError(f"unknown command {command!r}")
+
+
+def _ok(machine: StateMachine) -> Accepted:
+    return Accepted({"ok": True, "state": machine.state.value})
+
+
+def _start_trajectory(machine: StateMachine, command: StartTrajectory, inputs: CycleInputs) -> Reply:
+    fb_r, fb_l = inputs.right_feedback, inputs.left_feedback
+    starting = machine.state == State.STARTING
+    if not starting and (machine.state not in ARMED_STATES or fb_r is None or fb_l is None):
+        raise CommandError(machine.not_armed_reason())
+    try:
+        traj = command.source.build(machine.pose)  # from the current pose (a circle starts tangent to it)
+    except TrajectoryError as exc:
+        raise CommandError(f"trajectory: {exc}") from None
+    if starting:
+        machine.pending_trajectory = traj
+        return Accepted({"ok": True, "state": machine.state.value, "queued": True})
+    assert fb_r is not None and fb_l is not None
+    machine.begin_trajectory(traj, inputs.now_s, fb_r, fb_l)
+    return Accepted({"ok": True, "state": machine.state.value, "kind": traj.kind, "duration_s": traj.duration_s})
+
+
+def _reset(machine: StateMachine, ticket: int, inputs: CycleInputs) -> Reply:
+    if machine.state not in (State.FAULT, State.ESTOP):
+        return Accepted({"ok": True, "state": machine.state.value, "note": "nothing to reset"})
+    if machine.arming_since_s is not None:
+        raise CommandError("re-arming already in progress")
+    cause = machine.live_fault_cause(inputs)
+    if cause is not None:
+        raise CommandError(f"cannot reset: {cause}")
+    machine.arming_ticket = ticket
+    machine.request_enable(inputs.now_s, ticket)
+    return Pending()  # answered when arming completes or fails

@@ -1,0 +1,231 @@
+"""The state machine's typed values: states, commands, and one cycle's inputs and outputs. Pure.
+
+The runtime loop reads the drives into a `CycleInputs`, hands it with the commands taken from
+its queue (`QueuedCommand`: a ticket the loop chose, and the typed command) to
+`StateMachine.step`, and carries out the `CycleOutputs` in order: first `calls` (each on the
+right drive, then the left), then `wheel_speeds_rad_s`, then the replies and the sample.
+
+Units are in the names: seconds on the loop's clock (monotonic, or simulated time), wheel
+speeds in rad/s, poses in m and rad.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from enum import StrEnum
+from typing import Any, ClassVar, Protocol
+
+from drivers.base import DriveStatus, WheelFeedback
+from wmr_drive.core.samples import CycleSample
+from wmr_drive.core.trajectories import Trajectory
+
+__all__ = [
+    "ARMED_STATES",
+    "STATES",
+    "Accepted",
+    "CmdVel",
+    "Command",
+    "CommandError",
+    "CoreParams",
+    "CycleInputs",
+    "CycleOutputs",
+    "DriveAction",
+    "DriveCall",
+    "EStop",
+    "Pending",
+    "PrebuiltTrajectory",
+    "QueuedCommand",
+    "Rejected",
+    "Reply",
+    "Reset",
+    "SetPose",
+    "StartTrajectory",
+    "State",
+    "Stop",
+    "TrajectorySource",
+]
+
+
+class State(StrEnum):
+    """The daemon's states (README, "States:"); a StrEnum, so `state == "FAULT"` holds."""
+
+    STARTING = "STARTING"  # arming the drives
+    IDLE = "IDLE"  # armed, standing still
+    TRACKING = "TRACKING"  # following a trajectory (after its end, holding the final pose)
+    TELEOP = "TELEOP"  # following cmd_vel
+    FAULT = "FAULT"  # zero sent, drives IDLE, still reading and publishing; waits for reset
+    ESTOP = "ESTOP"  # as FAULT, entered on an e-stop command
+    STOPPING = "STOPPING"  # shutdown: zero and IDLE sent
+
+
+ARMED_STATES = frozenset({State.IDLE, State.TRACKING, State.TELEOP})
+STATES: tuple[str, ...] = tuple(s.value for s in State)
+
+
+class CommandError(Exception):
+    """A command was rejected; the message says what was wrong. A rejected command changes nothing."""
+
+
+@dataclass(frozen=True, slots=True)
+class CoreParams:
+    """Plain values the core needs, taken from the config by the entry point."""
+
+    rate_hz: float
+    controller: str
+    gains: Mapping[str, float]
+    feedforward: bool
+    compensator: str
+    wheel_speed_limit_rad_s: float
+    wheel_accel_limit_rad_s2: float
+    linear_speed_limit_m_s: float
+    angular_speed_limit_rad_s: float
+    feedback_timeout_s: float
+    heartbeat_timeout_s: float
+    cmd_vel_timeout_s: float  # 0 disables the teleop timeout
+    arm_timeout_s: float
+    loop_stall_timeout_s: float = 0.2  # a gap between cycles longer than this faults (supervisor was blind)
+    start_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+# ---------------------------------------------------------------------------- commands
+class TrajectorySource(Protocol):
+    """Something that builds a trajectory from the current pose (a parsed spec, or a prebuilt one)."""
+
+    def build(self, start_pose: tuple[float, float, float]) -> Trajectory: ...
+
+
+@dataclass(frozen=True, slots=True)
+class PrebuiltTrajectory:
+    """A trajectory built off the control thread; build() hands it over unchanged."""
+
+    trajectory: Trajectory
+
+    def build(self, start_pose: tuple[float, float, float]) -> Trajectory:
+        return self.trajectory
+
+
+@dataclass(frozen=True, slots=True)
+class StartTrajectory:
+    """Track the trajectory built from the pose at the cycle that applies it (queued during STARTING)."""
+
+    name: ClassVar[str] = "trajectory"
+    source: TrajectorySource
+
+
+@dataclass(frozen=True, slots=True)
+class Stop:
+    """Zero target (the limiter decelerates); also drops a trajectory queued during start-up."""
+
+    name: ClassVar[str] = "stop"
+
+
+@dataclass(frozen=True, slots=True)
+class EStop:
+    """Zero now, drives IDLE, state ESTOP until reset."""
+
+    name: ClassVar[str] = "estop"
+
+
+@dataclass(frozen=True, slots=True)
+class Reset:
+    """Leave FAULT/ESTOP by re-arming, once the cause is gone; answered when arming ends."""
+
+    name: ClassVar[str] = "reset"
+
+
+@dataclass(frozen=True, slots=True)
+class SetPose:
+    """Set the odometry pose [m, m, rad] (refused while TRACKING, TELEOP or STARTING)."""
+
+    name: ClassVar[str] = "pose"
+    x_m: float
+    y_m: float
+    theta_rad: float
+
+
+@dataclass(frozen=True, slots=True)
+class CmdVel:
+    """A teleop setpoint [m/s, rad/s], stamped on arrival [s, loop clock] for the cmd_vel timeout."""
+
+    name: ClassVar[str] = "cmd_vel"
+    v_m_s: float
+    omega_rad_s: float
+    stamp_s: float
+
+
+Command = StartTrajectory | Stop | EStop | Reset | SetPose | CmdVel
+
+
+@dataclass(frozen=True, slots=True)
+class QueuedCommand:
+    """A command with the ticket the loop gave it; replies name the ticket."""
+
+    ticket: int
+    command: Command
+
+
+# ---------------------------------------------------------------------------- replies
+@dataclass(frozen=True, slots=True)
+class Accepted:
+    """Applied; `data` is the JSON-able reply."""
+
+    data: dict[str, Any]
+
+
+@dataclass(frozen=True, slots=True)
+class Rejected:
+    """Not applied (or, for a pending reset, arming failed); `reason` names why."""
+
+    reason: str
+
+
+@dataclass(frozen=True, slots=True)
+class Pending:
+    """Answered later, by a step that names the same ticket (a reset: when arming ends)."""
+
+
+Reply = Accepted | Rejected | Pending
+
+
+# ---------------------------------------------------------------------------- one cycle
+class DriveAction(StrEnum):
+    """What the loop does to both drives (right, then left), in the order the step lists them."""
+
+    REQUEST_ENABLE = "request_enable"
+    FORGET_COMMANDS = "forget_commands"  # drop commands queued but not yet sent
+    ZERO = "zero"  # set_wheel_speed(0)
+    DISABLE = "disable"
+
+
+@dataclass(frozen=True, slots=True)
+class DriveCall:
+    """One drive action; `ticket` names the reset that asked for it (a drive raising fails that reset)."""
+
+    action: DriveAction
+    ticket: int | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class CycleInputs:
+    """What the loop read this cycle: feedback and status are each drive's latest."""
+
+    now_s: float
+    gap_s: float | None  # since the previous cycle's now_s; None on the first cycle
+    right_feedback: WheelFeedback | None
+    left_feedback: WheelFeedback | None
+    right_status: DriveStatus
+    left_status: DriveStatus
+    shutdown: bool = False
+
+
+@dataclass(slots=True)
+class CycleOutputs:
+    """What the loop must do, in order: `calls`, then `wheel_speeds_rad_s`, then answer and publish."""
+
+    calls: list[DriveCall] = field(default_factory=list)
+    wheel_speeds_rad_s: tuple[float, float] | None = None  # (right, left); None: send none this cycle
+    replies: list[tuple[int, Reply]] = field(default_factory=list)  # (ticket, reply)
+    sample: CycleSample = field(default_factory=CycleSample)  # seq and wall_time_s are the loop's
+    state_changed: bool = False  # the state changed at least once in this step
+    stopped: bool = False  # shutdown done: zero and disable are in `calls`
