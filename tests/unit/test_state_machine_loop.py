@@ -68,7 +68,8 @@ def test_the_fakes_implement_the_drive_and_port_protocols() -> None:
 
 def test_the_state_machine_tests_import_no_can_serial_or_zenoh_module() -> None:
     code = (
-        "import sys, tests.unit.test_state_machine, tests.unit.test_state_machine_loop, tests.fakes\n"
+        "import sys, tests.fakes, tests.unit.test_state_machine, tests.unit.test_state_machine_loop\n"
+        "import tests.unit.test_state_machine_reset\n"
         "print(sorted({m.split('.')[0] for m in sys.modules} & {'can', 'canopen', 'serial', 'zenoh', 'sim_bus'}))\n"
     )
     result = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=60,
