@@ -140,7 +140,7 @@ class StateMachine:
         self.now_s = inputs.now_s
         if inputs.shutdown:
             self._shut_down(commands)
-            out.sample = self._sample(inputs, None)
+            self._fill_sample(out.sample, inputs, None)
             return out
 
         self._update_odometry(inputs.right_feedback, inputs.left_feedback)
@@ -162,7 +162,7 @@ class StateMachine:
             self._right_cmd_rad_s = 0.0
             self._left_cmd_rad_s = 0.0
             out.wheel_speeds_rad_s = (0.0, 0.0)
-        out.sample = self._sample(inputs, ref)
+        self._fill_sample(out.sample, inputs, ref)
         return out
 
     def _shut_down(self, commands: Sequence[QueuedCommand]) -> None:
@@ -365,9 +365,11 @@ class StateMachine:
         return traj.kind, traj.progress(now_s - self.trajectory_t0_s)
 
     # ------------------------------------------------------------------ the published values
-    def _sample(self, inputs: CycleInputs, ref: Reference | None) -> CycleSample:
+    def _fill_sample(self, s: CycleSample, inputs: CycleInputs, ref: Reference | None) -> None:
+        """The step's sample (a fresh one per step: published samples are never written again)."""
         odo = self.odometry
-        s = CycleSample(t_s=inputs.now_s, x_m=odo.x_m, y_m=odo.y_m, theta_rad=odo.theta_rad, state=self.state.value)
+        s.t_s, s.state = inputs.now_s, self.state.value
+        s.x_m, s.y_m, s.theta_rad = odo.x_m, odo.y_m, odo.theta_rad
         fb_r, fb_l = inputs.right_feedback, inputs.left_feedback
         if fb_r is not None and fb_l is not None:
             s.right_rad_s, s.right_angle_rad = fb_r.speed_rad_s, fb_r.angle_rad
@@ -382,7 +384,6 @@ class StateMachine:
             s.distance_m, s.heading_rad = err.distance_m, err.heading_rad
         else:
             s.x_ref_m, s.y_ref_m, s.theta_ref_rad = odo.x_m, odo.y_m, odo.theta_rad
-        return s
 
 
 def finite_feedback(fb: WheelFeedback) -> bool:
