@@ -15,7 +15,6 @@ import math
 import threading
 import time
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import msgspec
@@ -23,12 +22,14 @@ import zenoh
 
 from wmr_drive.runtime.api import CommandError, CycleSample, DaemonCommands
 from wmr_drive.telemetry import schema
+from wmr_drive.telemetry.workers import Workers
 
 log = logging.getLogger(__name__)
 
 JSON = zenoh.Encoding.APPLICATION_JSON
 CDR = zenoh.Encoding.APPLICATION_CDR
 _LOG_EVERY_S = 5.0  # rejected commands and failed puts are logged at most this often per kind
+_QueryJob = tuple[Callable[[zenoh.Query], None], zenoh.Query]
 
 
 class _Counters:
@@ -85,7 +86,9 @@ class TelemetryServer:
         )
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
-        self._pool = ThreadPoolExecutor(max_workers=4, thread_name_prefix="wmr-cmd")
+        # An exception escaping a query's handling ends its worker through threading.excepthook:
+        # the daemon's safe stop (a thread pool would keep it in a Future nobody reads).
+        self._pool: Workers[_QueryJob] = Workers(4, "wmr-cmd", _run_query_job, _drop_query_job)
         self._declared: list[Any] = []  # publishers, queryables, subscriber, token: undeclared in stop()
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._encoder = msgspec.json.Encoder()
@@ -108,6 +111,7 @@ class TelemetryServer:
         self._started = True
         p = self._prefix
         try:
+            self._pool.start()
             for name in ("pose", "errors", "wheels", "status"):
                 self._publishers[name] = self._declare_publisher(f"{p}/{name}", JSON)
             if self._ros2_odom:
@@ -156,8 +160,8 @@ class TelemetryServer:
             if thread is not threading.current_thread():
                 thread.join(timeout=2.0)
         self._threads.clear()
-        # Queries still waiting are dropped (their callers time out); running ones finish on their own.
-        self._pool.shutdown(wait=False, cancel_futures=True)
+        # Queries still waiting are dropped unanswered (their callers' get() ends); running ones finish.
+        self._pool.shutdown()
         for obj in reversed(self._declared):
             self._undeclare(obj)
         self._declared.clear()
@@ -311,7 +315,7 @@ class TelemetryServer:
             # Handled on a small pool, not on Zenoh's callback thread: a reset that waits for the
             # drives to arm must not hold up the next query on the same key.
             try:
-                self._pool.submit(handle, query)
+                self._pool.submit((handle, query))
             except RuntimeError:  # stopping: the pool takes no more work; the querier sees no reply
                 query.drop()  # type: ignore[no-untyped-call]
 
@@ -397,3 +401,13 @@ class TelemetryServer:
         if now_s - self._last_log_s.get(kind, -math.inf) >= _LOG_EVERY_S:
             self._last_log_s[kind] = now_s
             log.warning(msg, *args)
+
+
+def _run_query_job(job: _QueryJob) -> None:
+    handle, query = job
+    handle(query)
+
+
+def _drop_query_job(job: _QueryJob) -> None:
+    with contextlib.suppress(Exception):  # stop() never raises
+        job[1].drop()  # type: ignore[no-untyped-call]  # the querier's get() ends at once, unanswered
