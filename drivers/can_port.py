@@ -195,6 +195,15 @@ class CanPort:
             except Exception:
                 _LOG.exception("stopping the CAN frame logger failed")
         try:
+            # Read what is still pending first: a TCP interface (socketcand) closed with unread
+            # data resets the connection, and the peer may then drop the frames we sent last:
+            # the zero and IDLE of the stop.
+            for _ in range(self._max_frames):
+                if self._bus.recv(timeout=0) is None:
+                    break
+        except (can.CanError, OSError, ValueError):
+            pass  # nothing more to read: shut down all the same
+        try:
             self._bus.shutdown()
         except (can.CanError, OSError) as exc:
             _LOG.warning("CAN bus shutdown failed: %s", exc)

@@ -184,6 +184,7 @@ class RoboclawPort:
         self._sync_now_s = 0.0
         self._closed = False
         self._thread: threading.Thread | None = None
+        self._io_failed = False  # the I/O thread died of an exception
         self._wake = threading.Event()
         self._stop = threading.Event()
         # counters (written by the exchange side only)
@@ -247,8 +248,13 @@ class RoboclawPort:
             self._sync_now_s = now_s
             self._run_sync(self._write_phase)
             return
+        if self._io_failed:
+            # The I/O thread died (its exception went to threading.excepthook): exchange on this
+            # thread from now on, so that the zero and disarm of the stop that follows go out.
+            self._run_sync(self._write_phase)
+            return
         if self._thread is None:
-            self._thread = threading.Thread(target=self._run, name=f"{self.name}-io", daemon=True)
+            self._thread = threading.Thread(target=self._io_thread, name=f"{self.name}-io", daemon=True)
             self._thread.start()
         self._wake.set()
 
@@ -327,6 +333,13 @@ class RoboclawPort:
         except Exception:
             self.io_errors += 1
             _LOG.exception("%s: exchange failed", self.name)
+
+    def _io_thread(self) -> None:
+        try:
+            self._run()
+        except BaseException:
+            self._io_failed = True  # set before the exception reaches threading.excepthook
+            raise
 
     def _run(self) -> None:
         while not self._stop.is_set():
