@@ -22,6 +22,7 @@ from wmr_drive.config import Config, ConfigError, to_builtins
 from wmr_drive.core.kinematics import DiffDriveGeometry
 from wmr_drive.runtime.api import CommandError
 from wmr_drive.runtime.control import ControlCore, CoreParams
+from wmr_drive.runtime.process import EXIT_CRASH, ProcessGuard, install_test_hooks
 from wmr_drive.runtime.runners import RealtimeRunner, run_lockstep
 
 log = logging.getLogger("wmr_drive")
@@ -239,30 +240,6 @@ def _loop_health(core: ControlCore) -> Callable[[], bool]:
     return healthy
 
 
-def _install_signals(stop: threading.Event, runner: RealtimeRunner | None = None,
-                     signalled_at: list[float] | None = None) -> None:
-    import signal
-
-    if threading.current_thread() is not threading.main_thread():
-        return
-
-    def on_signal(signum: int, frame: object) -> None:
-        if signalled_at is not None and not signalled_at:
-            signalled_at.append(time.monotonic())  # the stop deadline counts from here
-        if runner is not None:
-            runner.core.request_shutdown()  # the next cycle sends zero and IDLE, without waiting for main
-        stop.set()
-
-    for sig in (signal.SIGTERM, signal.SIGINT):
-        signal.signal(sig, on_signal)
-    if runner is not None and os.environ.get("WMR_DRIVE_TEST_HOOKS") == "1":
-        # Test hook: SIGUSR1 stalls the control loop for 3 s (proves the watchdog stops).
-        def stall(signum: int, frame: object) -> None:
-            runner.stall_s = 3.0
-
-        signal.signal(signal.SIGUSR1, stall)
-
-
 def _start_telemetry(cfg: Config, core: ControlCore, stack: ExitStack) -> Any:
     from wmr_drive.runtime.commands import CoreCommands
     from wmr_drive.telemetry.server import TelemetryServer
@@ -297,11 +274,28 @@ def run_daemon(
     stop_event: threading.Event | None = None,
     console_period_s: float = 1.0,
 ) -> int:
-    """The daemon in real time until SIGTERM/SIGINT (or stop_event); returns the exit code."""
+    """The daemon in real time until a stop signal, a crash or stop_event; returns the exit code.
+
+    Every ending takes the same path (wmr_drive.runtime.process): zero and IDLE on both drives
+    within safety.stop_timeout_s of the request, then exit 0 for a stop signal or stop_event,
+    EXIT_CRASH (4) after an unhandled exception in any thread (logged with its traceback).
+    """
+    stop = stop_event or threading.Event()
+    # Outermost: it also covers the teardown. Without stop_event this is the CLI: the process ends.
+    with ProcessGuard(stop, ignore_sigpipe=True, process_ends=stop_event is None) as guard:
+        code = _run_guarded(cfg, guard, trajectory, can_log, telemetry and cfg.telemetry.enabled, console_period_s)
+        if code == 0 and guard.crash is not None:  # a thread died during the teardown
+            log.error("unhandled %s in thread %s while shutting down; exit %d",
+                      type(guard.crash).__name__, guard.crash_thread, EXIT_CRASH)
+            return EXIT_CRASH
+    return code
+
+
+def _run_guarded(cfg: Config, guard: ProcessGuard, trajectory: Mapping[str, Any] | None, can_log: str | None,
+                 telemetry: bool, console_period_s: float) -> int:
     from wmr_drive.runtime.notify import Notifier, WatchdogFeeder
     from wmr_drive.runtime.realtime import apply_realtime
 
-    stop = stop_event or threading.Event()
     # Other threads (telemetry, embedded simulator) hold the GIL for at most this long before the
     # control thread, woken at its deadline, gets it: 1 ms instead of CPython's default 5 ms.
     sys.setswitchinterval(0.001)
@@ -329,9 +323,14 @@ def run_daemon(
 
         runner = RealtimeRunner(core, on_start=on_control_thread_start,
                                 before_cycle=embedded.step if embedded is not None else None)
-        signalled_at: list[float] = []
-        _install_signals(stop, runner, signalled_at)
-        if telemetry and cfg.telemetry.enabled:
+        # First: the next cycle sends zero and IDLE, without waiting for the main thread.
+        guard.on_stop(core.request_shutdown)
+
+        def stall() -> None:  # test hook: the next cycle blocks 3 s (proves the watchdogs stop)
+            runner.stall_s = 3.0
+
+        install_test_hooks(guard, stall)
+        if telemetry:
             prefix = _start_telemetry(cfg, core, stack)
             endpoints = cfg.telemetry.zenoh.get("listen/endpoints", [])
             hint = f" --connect {endpoints[0]}" if endpoints and not cfg.telemetry.zenoh_config_file else ""
@@ -341,29 +340,38 @@ def run_daemon(
         log.info("control loop running at %.0f Hz, controller %s", core.params.rate_hz, core.params.controller)
         feeder = WatchdogFeeder(notifier, _loop_health(core))
         try:
-            _supervise(core, runner, notifier, feeder, stop, console_period_s)
+            _supervise(core, runner, notifier, feeder, guard.stop, console_period_s)
+        except BaseException as exc:  # the main thread itself crashed: the same stop, exit 4
+            guard.report_crash(exc)
         finally:
-            # Whatever ended the main loop (a signal, a failure, an exception here): the drives stop.
+            # Whatever ended the main loop (a signal, a crash, stop_event): the drives stop.
             notifier.stopping()
-            core.request_shutdown()
-            t0 = signalled_at[0] if signalled_at else time.monotonic()
-            left_s = max(0.0, cfg.safety.stop_timeout_s - (time.monotonic() - t0))
-            if not runner.finished.is_set() and not core.stopped.wait(left_s):
-                log.error("control loop did not stop in %.2f s: sending zero and IDLE from the main thread",
-                          cfg.safety.stop_timeout_s)
-                core.emergency_stop_from_other_thread(time.monotonic())
+            _stop_in_time(core, runner, guard, cfg.safety.stop_timeout_s)
             feeder.stop()
-            runner.join(1.0)
         if core.startup_failure is not None:
             notifier.status(f"start-up failed: {core.startup_failure}")
             log.error("start-up failed: %s", core.startup_failure)
             return 3
-        if runner.error is not None:
-            notifier.status(f"control loop died: {runner.error!r}")
-            log.error("control loop died: %r", runner.error)
-            return 4
+        crash, thread = (guard.crash, guard.crash_thread) if guard.crash is not None else (runner.error, "wmr-control")
+        if crash is not None:  # the traceback is in the log already (ProcessGuard.report_crash)
+            notifier.status(f"stopped after a crash in thread {thread}: {crash!r}")
+            log.error("stopped after an unhandled %s in thread %s: zero velocity sent and both drives "
+                      "disabled; exit %d", type(crash).__name__, thread, EXIT_CRASH)
+            return EXIT_CRASH
         log.info("stopped: zero velocity sent and both drives disabled")
     return 0
+
+
+def _stop_in_time(core: ControlCore, runner: RealtimeRunner, guard: ProcessGuard, stop_timeout_s: float) -> None:
+    """Zero and IDLE on both drives within stop_timeout_s of the stop request (the signal or the
+    crash), from the control thread or, if it does not manage, from this one."""
+    core.request_shutdown()
+    t0 = guard.stop_requested_s if guard.stop_requested_s is not None else time.monotonic()
+    left_s = max(0.0, stop_timeout_s - (time.monotonic() - t0))
+    if not runner.finished.is_set() and not core.stopped.wait(left_s):
+        log.error("control loop did not stop in %.2f s: sending zero and IDLE from the main thread", stop_timeout_s)
+        core.emergency_stop_from_other_thread(time.monotonic())
+    runner.join(1.0)
 
 
 def _supervise(core: ControlCore, runner: RealtimeRunner, notifier: Any, feeder: Any,

@@ -2,7 +2,8 @@
 
 Sub-commands: run, simulate, sim, check-config (plus monitor, send, record where present).
 Exit codes: 0 success, 2 config or usage error (nothing was sent to any motor), 3 drives failed
-to arm at start-up, 4 run-time error.
+to arm at start-up, 4 run-time error (an unhandled exception in any thread of the daemon: the
+drives were sent zero and IDLE first). A stop signal (TERM, INT, HUP, QUIT) ends `run` with 0.
 """
 
 from __future__ import annotations
@@ -11,9 +12,7 @@ import argparse
 import importlib
 import json
 import logging
-import signal
 import sys
-import threading
 from collections.abc import Sequence
 from typing import Any
 
@@ -141,25 +140,21 @@ def cmd_sim(args: argparse.Namespace) -> int:
     cfg = _load_config(args)
     if cfg.sim is None:
         raise ConfigError(f"{args.config}: sim: `wmr-drive sim` needs a `sim` section")
-    stop = threading.Event()
-    _install_stop_signals(stop.set)
-    return app.run_sim_server(cfg, stop)
+    from wmr_drive.runtime.process import ProcessGuard
 
-
-def _install_stop_signals(callback: Any) -> None:
-    def handler(signum: int, frame: object) -> None:
-        callback()
-
-    signal.signal(signal.SIGTERM, handler)
-    signal.signal(signal.SIGINT, handler)
+    with ProcessGuard(crashes=False, process_ends=True) as guard:  # the stop signals end it cleanly
+        return app.run_sim_server(cfg, guard.stop)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    logging.basicConfig(
+    from wmr_drive.runtime.console import ConsoleHandler
+
+    logging.basicConfig(  # a console that blocks or is gone never holds up or ends the daemon
         level=logging.DEBUG if args.verbose else logging.INFO,
         format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+        handlers=[ConsoleHandler()],
     )
     handlers = {"run": cmd_run, "simulate": cmd_simulate, "sim": cmd_sim, "check-config": cmd_check_config}
     try:

@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
-import signal
 import sys
 import threading
 import time
@@ -20,6 +19,7 @@ from typing import Any, TextIO
 import msgspec
 import zenoh
 
+from wmr_drive.runtime.process import ProcessGuard
 from wmr_drive.telemetry.session import (
     ZenohConfigError,
     add_connection_arguments,
@@ -213,9 +213,8 @@ def _once(monitor: Monitor, args: argparse.Namespace, stream: TextIO) -> int:
 
 
 def _live(monitor: Monitor, args: argparse.Namespace, stream: TextIO) -> int:
-    stop = threading.Event()
-    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
+    with ProcessGuard(crashes=False) as guard:  # a stop signal ends the display cleanly
+        stop = guard.stop
         while not stop.is_set():
             robots = monitor.snapshot()
             if args.json:
@@ -224,9 +223,6 @@ def _live(monitor: Monitor, args: argparse.Namespace, stream: TextIO) -> int:
                 stream.write("\x1b[H\x1b[2J" + render(robots))  # cursor home, clear: update in place
             stream.flush()
             stop.wait(max(0.05, args.interval))
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
     return EXIT_OK
 
 

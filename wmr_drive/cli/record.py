@@ -13,7 +13,6 @@ import argparse
 import contextlib
 import csv
 import queue
-import signal
 import sys
 import threading
 import time
@@ -23,6 +22,7 @@ from typing import Any, TextIO
 import msgspec
 import zenoh
 
+from wmr_drive.runtime.process import ProcessGuard
 from wmr_drive.telemetry.session import (
     ZenohConfigError,
     add_connection_arguments,
@@ -105,8 +105,7 @@ def run(args: argparse.Namespace) -> int:
         except OSError as exc:
             print(f"record: cannot write {args.out}: {exc.strerror}", file=sys.stderr)
             return EXIT_BAD_OUTPUT
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            stack.callback(signal.signal, sig, signal.signal(sig, lambda *_: stop.set()))
+        stack.enter_context(ProcessGuard(stop, crashes=False))  # a stop signal ends the recording cleanly
         try:
             session = open_cli_session(args)
         except (ZenohConfigError, zenoh.ZError) as exc:

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from wmr_drive.runtime.loop_stats import LoopStats
+from wmr_drive.runtime.process import ProcessGuard
 from wmr_drive.tools.bench_procs import RESULT_TAG
 
 SMALL_RCVBUF_BYTES = 4096  # the frozen subscriber's socket buffer: its backlog fills within seconds
@@ -134,6 +135,11 @@ class PoseAges:
         return out
 
 
+def stop_on_signals() -> threading.Event:
+    """An event the stop signals (TERM, INT, HUP, QUIT) set, for the rest of this child process."""
+    return ProcessGuard(crashes=False).__enter__().stop  # never left: the process ends with it
+
+
 def _subscribe(argv: Sequence[str]) -> int:
     import zenoh
 
@@ -144,8 +150,7 @@ def _subscribe(argv: Sequence[str]) -> int:
     p.add_argument("--key", required=True)
     p.add_argument("--small-rcvbuf", action="store_true", help="a tiny TCP receive buffer (frozen run)")
     args = p.parse_args(argv)
-    stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    stop = stop_on_signals()
     mapping: dict[str, Any] = client_mapping(args.endpoint)
     if args.small_rcvbuf:
         mapping["transport/link/tcp/so_rcvbuf"] = SMALL_RCVBUF_BYTES
@@ -278,8 +283,7 @@ def _publish(argv: Sequence[str]) -> int:
     p.add_argument("--key", required=True)
     p.add_argument("--rate-hz", type=float, required=True)
     args = p.parse_args(argv)
-    stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    stop = stop_on_signals()
     session = open_session({"mode": "peer", "listen/endpoints": [args.listen], "connect/endpoints": [],
                             "scouting/multicast/enabled": False}, None)
     publisher = session.declare_publisher(args.key, encoding=zenoh.Encoding.APPLICATION_JSON,
