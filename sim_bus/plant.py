@@ -7,13 +7,17 @@ a step (zero-order hold) and the body moves along the exact arc of that step.
 
 Units: lengths m, angles rad, wheel speeds rad/s at the wheel (after the gear), times s.
 Wheel motion is integrated exactly (exponential solution of the lag) and the body follows the
-exact arc for the step's mean wheel speeds.
+exact arc for the step's mean wheel speeds. The track half-width is the true one (it may differ
+from what the robot's config believes). An optional `Ground` (sim_bus.ground) adds random slip
+noise and timed slip events between the rim and the ground; the encoders never see it.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+
+from sim_bus.ground import Ground, GroundParams
 
 TWO_PI = 2.0 * math.pi
 
@@ -85,12 +89,15 @@ class Plant:
         left: WheelParams,
         track_half_width_m: float,
         pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        ground: GroundParams | None = None,
     ) -> None:
         if track_half_width_m <= 0.0:
             raise ValueError("track_half_width_m must be > 0")
         self.right = _Wheel(right)
         self.left = _Wheel(left)
         self.track_half_width_m = track_half_width_m
+        # None when inactive: the plain path stays bit for bit what it was without a ground model.
+        self._ground = Ground(ground) if ground is not None and ground.active else None
         self.x_m, self.y_m, self.theta_rad = pose
         self.t_s = 0.0
         self.v_m_s = 0.0
@@ -121,6 +128,10 @@ class Plant:
         w_l = self.left.step(dt_s)
         rim_r = w_r * self.right.params.radius_m * (1.0 - self.right.params.slip_fraction)
         rim_l = w_l * self.left.params.radius_m * (1.0 - self.left.params.slip_fraction)
+        if self._ground is not None:
+            g = self._ground
+            rim_r = g.ground_travel_m("right", rim_r * dt_s, self.t_s, dt_s) / dt_s
+            rim_l = g.ground_travel_m("left", rim_l * dt_s, self.t_s, dt_s) / dt_s
         v = 0.5 * (rim_r + rim_l)
         omega = (rim_r - rim_l) / (2.0 * self.track_half_width_m)
         dtheta = omega * dt_s

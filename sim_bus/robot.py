@@ -43,8 +43,10 @@ import can
 from sim_bus.cia402 import Cia402DriveSim, Cia402Mount
 from sim_bus.delay_queue import DelayQueue
 from sim_bus.faults import WHEELS, FaultInjector, FaultParams
+from sim_bus.ground import GroundParams
 from sim_bus.odrive import ODRIVE_0_5_ERRORS, AxisErrorBits, AxisMount, AxisSettings, OdriveAxisSim
 from sim_bus.plant import Plant, WheelParams
+from sim_bus.pose_fixes import PoseFixParams, PoseFixSource, SimFix
 from sim_bus.sampling import SampleFn, motor_sampler
 
 log = logging.getLogger(__name__)
@@ -71,6 +73,8 @@ class SimParams:
     vel_limit_rev_s: float = math.inf  # initial velocity limit [motor rev/s] until Set_Limits
     error_bits: AxisErrorBits = ODRIVE_0_5_ERRORS
     faults: FaultParams = field(default_factory=FaultParams)
+    ground: GroundParams = field(default_factory=GroundParams)  # slip noise and slip events
+    pose_fixes: PoseFixParams | None = None  # a simulated external pose reference (take_fixes)
 
     def wheel(self, name: str) -> WheelParams:
         return self.right_wheel if name == "right" else self.left_wheel
@@ -105,7 +109,11 @@ class SimRobot:
         self.params = params
         self.bus = bus
         self.faults = faults if faults is not None else FaultInjector(params.faults)
-        self.plant = Plant(params.right_wheel, params.left_wheel, params.track_half_width_m, params.start_pose)
+        self.plant = Plant(params.right_wheel, params.left_wheel, params.track_half_width_m, params.start_pose,
+                           params.ground)
+        self._fixes = PoseFixSource(params.pose_fixes) if params.pose_fixes is not None else None
+        if self._fixes is not None:
+            self._fixes.observe(0.0, self.plant.pose)
         settings = AxisSettings(
             watchdog_timeout_s=params.watchdog_timeout_s,
             vel_ramp_rate_rev_s2=params.vel_ramp_rate_rev_s2,
@@ -161,6 +169,13 @@ class SimRobot:
         """Move the robot (ground truth) to a pose."""
         with self._lock:
             self.plant.set_pose(x_m, y_m, theta_rad)
+            if self._fixes is not None:
+                self._fixes.moved(self._t_s, self.plant.pose)
+
+    def take_fixes(self) -> list[SimFix]:
+        """The simulated pose fixes that have arrived by now (sim time), oldest arrival first; [] without a source."""
+        with self._lock:
+            return [] if self._fixes is None else self._fixes.take_due(self._t_s)
 
     def counters(self) -> dict[str, int]:
         """Robot counters plus each axis's, prefixed ("right.bad_length")."""
@@ -198,6 +213,8 @@ class SimRobot:
                 )
                 self.plant.step(nxt - self._t_s)
                 self._t_s = nxt
+                if self._fixes is not None:
+                    self._fixes.observe(nxt, self.plant.pose)
                 for axis in self.axes.values():
                     axis.update(nxt)
                 self._sync_faults()

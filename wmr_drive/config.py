@@ -29,6 +29,7 @@ from wmr_drive.config_base import ConfigError as ConfigError
 from wmr_drive.config_base import DriveSection
 from wmr_drive.config_base import Section as _Section
 from wmr_drive.config_base import WheelName as WheelName
+from wmr_drive.config_sim import PoseFixesConfig, SlipEventConfig
 
 # Bounded types: an upper bound also rejects inf; every comparison rejects NaN.
 PositiveLength = Annotated[float, msgspec.Meta(gt=0.0, le=100.0, description="m")]
@@ -132,6 +133,8 @@ class FaultsConfig(_Section, frozen=True):
     bus_stopped: bool = False  # the whole bus goes quiet
     corrupt_fraction: Fraction = 0.0  # share of device frames sent corrupted
     corrupt_mode: Literal["length", "nan"] = "nan"  # how a corrupted frame is broken
+    # The exception to "switchable at run time": a schedule in simulated time, fixed at start.
+    slip_events: list[SlipEventConfig] = msgspec.field(default_factory=list)
 
 
 class SimConfig(_Section, frozen=True):
@@ -144,6 +147,12 @@ class SimConfig(_Section, frozen=True):
     right_speed_loss_rad_s: Annotated[float, msgspec.Meta(ge=0.0, le=1000.0)] = 0.0
     left_speed_loss_rad_s: Annotated[float, msgspec.Meta(ge=0.0, le=1000.0)] = 0.0
     start_pose: tuple[Coordinate, Coordinate, Coordinate] = (0.0, 0.0, 0.0)  # x_m, y_m, theta_rad
+    # The true half track; None: the believed robot.track_half_width_m (a wrong-track test sets it).
+    track_half_width_m: PositiveLength | None = None
+    # Random slip: variance of each wheel's ground travel per metre rolled [m] (2.5e-5: 5 mm/m).
+    slip_noise_m: Annotated[float, msgspec.Meta(ge=0.0, le=1.0)] = 0.0
+    seed: Annotated[int, msgspec.Meta(ge=0, le=2**62)] = 0  # of the slip noise and the pose fixes
+    pose_fixes: PoseFixesConfig | None = None  # a simulated external pose reference from ground truth
     watchdog_timeout_s: Seconds = 0.5  # emulated ODrive watchdog; 0 disables
     heartbeat_period_s: PositiveSeconds = 0.1
     encoder_period_s: PositiveSeconds = 0.01

@@ -20,7 +20,9 @@ import threading
 from dataclasses import dataclass, field
 
 from sim_bus.faults import WHEELS, FaultInjector, FaultParams
+from sim_bus.ground import GroundParams
 from sim_bus.plant import Plant, WheelParams
+from sim_bus.pose_fixes import PoseFixParams, PoseFixSource, SimFix
 from sim_bus.roboclaw.controller import ChannelMount, ChannelSim, RoboclawControllerSim
 from sim_bus.roboclaw.protocol import PacketParser
 from sim_bus.sampling import angle_sampler
@@ -39,6 +41,8 @@ class RoboclawSimParams:
     start_counts: int = 0  # encoder registers at power-up (near 2**32 to exercise wraps)
     max_step_s: float = 0.01  # longest plant integration step [s]
     faults: FaultParams = field(default_factory=FaultParams)
+    ground: GroundParams = field(default_factory=GroundParams)  # slip noise and slip events
+    pose_fixes: PoseFixParams | None = None  # a simulated external pose reference (take_fixes)
 
     def mount(self, wheel: str) -> ChannelMount:
         return self.right if wheel == "right" else self.left
@@ -66,7 +70,11 @@ class RoboclawSimRobot:
                 raise ValueError(f"{wheel}: counts_per_rev must be >= 1")
         self.params = params
         self.faults = faults if faults is not None else FaultInjector(params.faults)
-        self.plant = Plant(params.right_wheel, params.left_wheel, params.track_half_width_m, params.start_pose)
+        self.plant = Plant(params.right_wheel, params.left_wheel, params.track_half_width_m, params.start_pose,
+                           params.ground)
+        self._fixes = PoseFixSource(params.pose_fixes) if params.pose_fixes is not None else None
+        if self._fixes is not None:
+            self._fixes.observe(0.0, self.plant.pose)
         self._lock = threading.RLock()
         self._t_s = 0.0
         by_address: dict[int, dict[str, ChannelSim]] = {}
@@ -99,6 +107,8 @@ class RoboclawSimRobot:
     def set_pose(self, x_m: float, y_m: float, theta_rad: float) -> None:
         with self._lock:
             self.plant.set_pose(x_m, y_m, theta_rad)
+            if self._fixes is not None:
+                self._fixes.moved(self._t_s, self.plant.pose)
 
     @property
     def port_open(self) -> bool:
@@ -124,6 +134,11 @@ class RoboclawSimRobot:
             return 0.0
         span_s = max(lasts) - min(firsts)
         return (n - 1) / span_s if span_s > 0 else 0.0
+
+    def take_fixes(self) -> list[SimFix]:
+        """The simulated pose fixes that have arrived by now (sim time), oldest arrival first; [] without a source."""
+        with self._lock:
+            return [] if self._fixes is None else self._fixes.take_due(self._t_s)
 
     def counters(self) -> dict[str, int]:
         """Robot counters plus each controller's, prefixed by its address ("0x80.crc_errors")."""
@@ -159,6 +174,8 @@ class RoboclawSimRobot:
                     nxt = t_s
                 self.plant.step(nxt - self._t_s)
                 self._t_s = nxt
+                if self._fixes is not None:
+                    self._fixes.observe(nxt, self.plant.pose)
             self._apply_commands()
 
     def _apply_commands(self) -> None:

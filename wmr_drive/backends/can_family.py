@@ -24,7 +24,13 @@ import can
 from drivers.base import WheelDrive
 from drivers.can_port import CanPort
 from wmr_drive.backends.base import WHEELS, Backend, EmbeddedSim, Hardware, LockstepSim, SimLink, sim_of
-from wmr_drive.backends.sim_params import sim_fault_params, sim_wheel_params
+from wmr_drive.backends.sim_params import (
+    sim_fault_params,
+    sim_ground_params,
+    sim_pose_fix_params,
+    sim_track_half_width_m,
+    sim_wheel_params,
+)
 from wmr_drive.config import Config, ConfigError
 from wmr_drive.config_base import WheelName
 
@@ -105,7 +111,7 @@ class CanBackend(Backend):
         return SimParams(
             right_wheel=wheels["right"],
             left_wheel=wheels["left"],
-            track_half_width_m=cfg.robot.track_half_width_m,
+            track_half_width_m=sim_track_half_width_m(cfg, sim),
             start_pose=sim.start_pose,
             right_axis=mounts["right"],
             left_axis=mounts["left"],
@@ -113,6 +119,8 @@ class CanBackend(Backend):
             encoder_period_s=sim.encoder_period_s,
             watchdog_timeout_s=sim.watchdog_timeout_s,
             faults=sim_fault_params(sim),
+            ground=sim_ground_params(sim),
+            pose_fixes=sim_pose_fix_params(sim),
         )
 
     @contextmanager

@@ -35,7 +35,13 @@ from wmr_drive.backends.base import (
     sim_of,
 )
 from wmr_drive.backends.roboclaw_schema import RoboclawDriveConfig
-from wmr_drive.backends.sim_params import sim_fault_params, sim_wheel_params
+from wmr_drive.backends.sim_params import (
+    sim_fault_params,
+    sim_ground_params,
+    sim_pose_fix_params,
+    sim_track_half_width_m,
+    sim_wheel_params,
+)
 from wmr_drive.config import Config, ConfigError
 from wmr_drive.config_base import WheelName
 
@@ -89,11 +95,13 @@ def sim_params_from(cfg: Config) -> RoboclawSimParams:
     return RoboclawSimParams(
         right_wheel=wheels["right"],
         left_wheel=wheels["left"],
-        track_half_width_m=cfg.robot.track_half_width_m,
+        track_half_width_m=sim_track_half_width_m(cfg, sim),
         start_pose=sim.start_pose,
         right=mounts["right"],
         left=mounts["left"],
         faults=sim_fault_params(sim),
+        ground=sim_ground_params(sim),
+        pose_fixes=sim_pose_fix_params(sim),
     )
 
 

@@ -4,12 +4,15 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from wmr_drive.config_base import WheelName
+from wmr_drive.config_base import ConfigError, WheelName
 
 if TYPE_CHECKING:  # the simulator is imported when a simulated robot is built, never for real drives
     from sim_bus.faults import FaultParams
+    from sim_bus.ground import GroundParams
     from sim_bus.plant import WheelParams
-    from wmr_drive.config import SimConfig
+    from sim_bus.pose_fixes import PoseFixParams
+    from wmr_drive.config import Config, SimConfig
+    from wmr_drive.config_sim import PoseFixesConfig
 
 
 def sim_wheel_params(sim: SimConfig, wheel: WheelName, gear_ratio: float, encoder_counts_per_rev: int) -> WheelParams:
@@ -43,4 +46,42 @@ def sim_fault_params(sim: SimConfig) -> FaultParams:
         bus_stopped=f.bus_stopped,
         corrupt_fraction=f.corrupt_fraction,
         corrupt_mode=f.corrupt_mode,
+    )
+
+
+def sim_track_half_width_m(cfg: Config, sim: SimConfig) -> float:
+    """The plant's true half track [m]: sim.track_half_width_m, else the believed robot.track_half_width_m."""
+    return sim.track_half_width_m if sim.track_half_width_m is not None else cfg.robot.track_half_width_m
+
+
+def sim_ground_params(sim: SimConfig) -> GroundParams:
+    """Slip noise (sim.slip_noise_m, seeded by sim.seed) and the timed slip events of sim.faults."""
+    from sim_bus.ground import GroundParams, SlipEvent
+
+    events = tuple(SlipEvent(e.wheel, e.start_s, e.duration_s, e.fraction) for e in sim.faults.slip_events)
+    return GroundParams(slip_noise_m=sim.slip_noise_m, slip_events=events, seed=sim.seed)
+
+
+def sim_pose_fix_params(sim: SimConfig) -> PoseFixParams | None:
+    """`sim.pose_fixes` as the simulated fix source's parameters (seeded by sim.seed), or None."""
+    f = sim.pose_fixes
+    if f is None:
+        return None
+    try:
+        return _pose_fix_params(f, sim.seed)
+    except ValueError as exc:  # the rules across fields (stop after start)
+        raise ConfigError(f"sim.{exc}") from None
+
+
+def _pose_fix_params(f: PoseFixesConfig, seed: int) -> PoseFixParams:
+    import math
+
+    from sim_bus.pose_fixes import PoseFixParams
+
+    return PoseFixParams(
+        rate_hz=f.rate_hz, sigma_xy_m=f.sigma_xy_m, sigma_theta_rad=f.sigma_theta_rad, latency_s=f.latency_s,
+        jitter_s=f.jitter_s, clock_offset_s=f.clock_offset_s, outlier_fraction=f.outlier_fraction,
+        outlier_m=f.outlier_m, start_s=f.start_s, stop_s=math.inf if f.stop_s is None else f.stop_s,
+        lever_arm_m=f.lever_arm_m, frame_scale=f.frame_scale, phase_s=f.phase_s, std_xy_m=f.std_xy_m,
+        std_theta_rad=f.std_theta_rad, source=f.source, seed=seed,
     )

@@ -12,6 +12,8 @@ Mappings (JSON-like; numbers may be int or float):
       or "centre": [x, y] instead of "radius" (the circle through the robot's position)
   {"kind": "waypoints", "points": [[0, 0], [2, 0], [2, 2]], "speed": 0.2}
   {"kind": "hold", "pose": [x, y, theta]}                              pose optional: start pose
+  {"kind": "figure8", "radius": 1.0, "speed": 0.2, "loops": 1, "first": "ccw"}   loops, first optional
+      two tangent circles of opposite direction through the start pose (wmr_drive.core.figure8)
 A circle given by radius starts tangent to the start pose, centre on the left for "ccw" and on
 the right for "cw". line / waypoints / hold / circle centre are absolute world coordinates.
 
@@ -35,6 +37,7 @@ from wmr_drive.core.angles import unwrap_near, wrap_to_pi
 
 __all__ = [
     "CircleSpec",
+    "Figure8Spec",
     "HoldSpec",
     "LineSpec",
     "Reference",
@@ -48,7 +51,7 @@ __all__ = [
 ]
 
 Pose = tuple[float, float, float]
-KINDS = ("line", "circle", "waypoints", "hold")
+KINDS = ("line", "circle", "waypoints", "hold", "figure8")
 
 
 class TrajectoryError(ValueError):
@@ -203,7 +206,28 @@ class HoldSpec(TrajectorySpec, tag="hold", frozen=True, forbid_unknown_fields=Tr
         return _Hold(x, y, unwrap_near(th, start_pose[2]))
 
 
-_SpecUnion = LineSpec | CircleSpec | WaypointsSpec | HoldSpec
+class Figure8Spec(TrajectorySpec, tag="figure8", frozen=True, forbid_unknown_fields=True, kw_only=True):
+    radius: float
+    speed: float
+    loops: float = 1.0
+    first: Literal["ccw", "cw"] = "ccw"
+
+    def validate(self, max_speed_m_s: float | None) -> None:
+        _check_speed(self.speed, max_speed_m_s)
+        _check_positive("radius", self.radius)
+        if self.radius > COORDINATE_LIMIT:
+            raise TrajectoryError(f"radius: expected at most {COORDINATE_LIMIT:g} m, got {_fmt(self.radius)}")
+        _check_positive("loops", self.loops)
+        if self.loops > MAX_TURNS:
+            raise TrajectoryError(f"loops: expected at most {MAX_TURNS:g}, got {_fmt(self.loops)}")
+
+    def build(self, start_pose: Pose) -> Trajectory:
+        from wmr_drive.core.figure8 import Figure8  # it subclasses Trajectory, defined below
+
+        return Figure8(start_pose, self.radius, self.speed, self.loops, self.first)
+
+
+_SpecUnion = LineSpec | CircleSpec | WaypointsSpec | HoldSpec | Figure8Spec
 _FIELD_IN_BACKTICKS = re.compile(r"field `([^`]*)`")
 _AT_PATH = re.compile(r" - at `\$\.?(.*)`$")
 
@@ -252,12 +276,14 @@ def parse_trajectory(
     except msgspec.ValidationError as err:
         raise _translate(err, mapping.get("kind")) from None
     spec.validate(max_speed_m_s)
-    if isinstance(spec, CircleSpec) and spec.radius is not None and max_angular_speed_rad_s is not None:
-        omega = spec.speed / spec.radius
+    turning = spec if isinstance(spec, CircleSpec | Figure8Spec) else None
+    if turning is not None and turning.radius is not None and max_angular_speed_rad_s is not None:
+        omega = turning.speed / turning.radius
         if omega > max_angular_speed_rad_s:
+            least_m = turning.speed / max_angular_speed_rad_s
             raise TrajectoryError(
                 f"radius: speed/radius = {omega:.3g} rad/s exceeds the yaw-rate limit "
-                f"{_fmt(max_angular_speed_rad_s)} rad/s (radius at least {spec.speed / max_angular_speed_rad_s:.3g} m)"
+                f"{_fmt(max_angular_speed_rad_s)} rad/s (radius at least {least_m:.3g} m)"
             )
     return spec
 
