@@ -1,0 +1,118 @@
+"""`wmr-drive calibrate`: calibrate the odometry (C_r, C_l, l_a); the robot config is never rewritten.
+
+  wmr-drive calibrate --config robot.yaml umbmark [--from-truth | --measurements FILE] [...]
+      without fixes: straight runs then UMBmark CW/CCW squares on odometry, iterated until
+      alpha and beta are small; Borenstein's E_max before and after; prints a config snippet.
+
+The runs are simulated in lock-step from the config's `sim` section (the truth as configured
+there: worn wheels, track, slip noise); `--from-truth` takes the measurements from ground truth,
+otherwise the operator types each run's measured end (or gives them all in `--measurements`).
+Exit codes: 0 done, 1 not converged, 2 usage or config error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from dataclasses import asdict
+from typing import Any
+
+from wmr_drive.config import ConfigError, load
+from wmr_drive.tools.calibrate_runs import (
+    FileMeasurer,
+    SimRunner,
+    TruthMeasurer,
+    configured_odometry,
+    prompt_measurement,
+    simulated_truth,
+    write_measurements,
+)
+from wmr_drive.tools.calibrate_umbmark import RunEnd, UmbmarkOptions, UmbmarkReport, format_report, run_umbmark
+from wmr_drive.tools.umbmark import Point
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--config", required=True, help="robot config YAML file (with a `sim` section)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY.PATH=VALUE",
+                        help="override a config value (parsed as YAML)")
+    sub = parser.add_subparsers(dest="calibrate_method", metavar="METHOD", required=True)
+    p = sub.add_parser("umbmark", help="without fixes: straight runs and UMBmark squares (docs/calibration.md)")
+    source = p.add_mutually_exclusive_group()
+    source.add_argument("--from-truth", action="store_true", help="simulator: measure each run from ground truth")
+    source.add_argument("--measurements", metavar="FILE",
+                        help="the measured ends in run order (YAML/JSON list of [x_m, y_m]); then the prompt")
+    p.add_argument("--record", metavar="FILE", help="with --from-truth: write the measurements taken (replayable)")
+    p.add_argument("--side", type=float, default=2.0, help="square side L [m] (default 2)")
+    p.add_argument("--distance", type=float, default=2.0, help="straight run length D [m] (default 2)")
+    p.add_argument("--speed", type=float, default=0.2, help="speed along the legs [m/s] (default 0.2)")
+    p.add_argument("--runs", type=int, default=5, help="squares per direction per pass (default 5)")
+    p.add_argument("--straight-runs", type=int, default=3, help="straight runs per pass (default 3)")
+    p.add_argument("--passes", type=int, default=3, help="at most this many straight + UMBmark passes (default 3)")
+    p.add_argument("--threshold-deg", type=float, default=0.1, help="done when |alpha|, |beta| are below (0.1)")
+    p.add_argument("--no-baseline", action="store_true", help="skip the E_max-before pass with the starting values")
+    p.add_argument("--seed", type=int, default=None, help="simulation: seed of the first run (default sim.seed)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+
+
+def _options(args: argparse.Namespace) -> UmbmarkOptions:
+    for name in ("side", "distance", "speed", "threshold_deg"):
+        value = getattr(args, name)
+        if not (math.isfinite(value) and value > 0.0):
+            raise ConfigError(f"--{name.replace('_', '-')}: expected a number > 0, got {value}")
+    for name in ("runs", "straight_runs", "passes"):
+        if getattr(args, name) < 1:
+            raise ConfigError(f"--{name.replace('_', '-')}: expected at least 1")
+    return UmbmarkOptions(side_m=args.side, distance_m=args.distance, speed_m_s=args.speed, runs=args.runs,
+                          straight_runs=args.straight_runs, max_passes=args.passes,
+                          threshold_rad=math.radians(args.threshold_deg), baseline=not args.no_baseline)
+
+
+class _Prompt:
+    def measure(self, label: str, end: RunEnd) -> Point:
+        return prompt_measurement(label, end)
+
+
+def report_json(report: UmbmarkReport) -> dict[str, Any]:
+    return {
+        "start": asdict(report.start),
+        "result": None if report.result is None else asdict(report.result),
+        "converged": report.converged,
+        "e_max_before_m": report.e_max_before_m,
+        "e_max_after_m": report.e_max_after_m,
+        "passes": [{"straight": {"right_scale": s.right_scale, "left_scale": s.left_scale},
+                    "alpha_rad": u.alpha_rad, "beta_rad": u.beta_rad, "e_max_m": u.e_max_m, "applied": applied}
+                   for s, u, applied in report.passes],
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    cfg = load(args.config, args.overrides)
+    if cfg.sim is None:
+        raise ConfigError(f"{args.config}: calibrate drives the simulated robot of the `sim` section; this config "
+                          "has none (on a real robot: run the same sequence and type the measured ends)")
+    opts = _options(args)
+    truth_measurer = TruthMeasurer() if args.from_truth else None
+    measurer: Any = truth_measurer or (FileMeasurer(args.measurements, prompt_measurement) if args.measurements
+                                       else _Prompt())
+    runner = SimRunner(cfg, seed=cfg.sim.seed if args.seed is None else args.seed)
+
+    def progress(text: str) -> None:
+        if not args.json:
+            print(text, file=sys.stderr, flush=True)
+
+    report = run_umbmark(runner, measurer, configured_odometry(cfg), opts, progress)
+    if args.record and truth_measurer is not None:
+        write_measurements(args.record, truth_measurer.record)
+    truth = simulated_truth(cfg) if args.from_truth else None
+    if args.json:
+        out = report_json(report)
+        out["runs"], out["sim_time_s"] = runner.runs, round(runner.sim_time_s, 3)
+        if truth is not None and report.result is not None:
+            out["truth"] = asdict(truth)
+            out["error_fraction"] = dict(zip(("right", "left", "track"), report.result.relative_to(truth), strict=True))
+        print(json.dumps(out, indent=2))
+    else:
+        print(format_report(report, truth))
+    return 0 if report.converged else 1

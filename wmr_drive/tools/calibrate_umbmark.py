@@ -1,0 +1,174 @@
+"""`wmr-drive calibrate umbmark`: odometry calibration without fixes, the sequence of runs and its report.
+
+docs/calibration.md §3.2. The robot drives on its own odometry (the fused pose off), each run
+from the same mark with heading +x; after each run the true end position in the start frame is
+measured (a tape measure, or ground truth in the simulator):
+
+0. baseline (optional): one UMBmark pass with the starting parameters, for Borenstein's E_max before;
+1. straight runs: `straight_runs` x `distance_m` straight -> C_r, C_l (scale and ratio, exact arcs);
+2. a UMBmark pass: `runs` CW and `runs` CCW squares of side `side_m` -> alpha, beta -> C_r, C_l, l_a;
+3. steps 1-2 again until |alpha| and |beta| are below `threshold_rad` (that pass's own correction,
+   below the noise, is not applied: its E_max is the E_max after), or `max_passes` passes.
+
+A `Runner` drives one run with a given odometry and says where odometry and (in simulation) the
+truth ended; a `Measurer` turns a run into the measured true end.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+from wmr_drive.tools.umbmark import (
+    Odometry,
+    Point,
+    StraightResult,
+    UmbmarkResult,
+    return_error,
+    square_points,
+    straight_correction,
+    umbmark_correction,
+)
+
+
+@dataclass(frozen=True, slots=True)
+class RunEnd:
+    """Where a run ended, in the start frame [m]: the odometry's belief, and the truth when known."""
+
+    odometry: Point
+    truth: Point | None = None
+
+
+class Runner(Protocol):
+    def drive(self, trajectory: Mapping[str, Any], odometry: Odometry, label: str) -> RunEnd:
+        """From the mark (heading +x, odometry reset to the origin), drive `trajectory` with `odometry`."""
+        ...
+
+
+class Measurer(Protocol):
+    def measure(self, label: str, end: RunEnd) -> Point:
+        """The measured true end position (x_m, y_m) of the run `label` in the start frame."""
+        ...
+
+
+@dataclass(frozen=True, slots=True)
+class UmbmarkOptions:
+    side_m: float = 2.0
+    distance_m: float = 2.0
+    speed_m_s: float = 0.2
+    runs: int = 5  # per direction
+    straight_runs: int = 3
+    max_passes: int = 3
+    threshold_rad: float = math.radians(0.1)
+    baseline: bool = True
+
+
+@dataclass
+class UmbmarkReport:
+    """Every pass, the parameters before and after, E_max before and after [m]."""
+
+    start: Odometry
+    result: Odometry | None = None
+    baseline: UmbmarkResult | None = None
+    passes: list[tuple[StraightResult, UmbmarkResult, bool]] = field(default_factory=list)  # (.., .., applied)
+    converged: bool = False
+
+    @property
+    def e_max_before_m(self) -> float | None:
+        if self.baseline is not None:
+            return self.baseline.e_max_m
+        return self.passes[0][1].e_max_m if self.passes else None
+
+    @property
+    def e_max_after_m(self) -> float | None:
+        return self.passes[-1][1].e_max_m if self.passes else None
+
+
+def _straight(runner: Runner, measurer: Measurer, odometry: Odometry, opts: UmbmarkOptions,
+              pass_no: int) -> StraightResult:
+    ends: list[Point] = []
+    distances: list[float] = []
+    spec = {"kind": "line", "start": [0.0, 0.0], "end": [opts.distance_m, 0.0], "speed": opts.speed_m_s}
+    for i in range(opts.straight_runs):
+        label = f"pass {pass_no} straight {i + 1}/{opts.straight_runs}"
+        end = runner.drive(spec, odometry, label)
+        ends.append(measurer.measure(label, end))
+        distances.append(math.hypot(*end.odometry))  # the distance odometry believes it drove
+    return straight_correction(ends, sum(distances) / len(distances), odometry)
+
+
+def _squares(runner: Runner, measurer: Measurer, odometry: Odometry, opts: UmbmarkOptions, name: str) -> UmbmarkResult:
+    errors: dict[str, list[Point]] = {"cw": [], "ccw": []}
+    for direction in ("cw", "ccw"):
+        spec = {"kind": "waypoints", "points": [list(p) for p in square_points(opts.side_m, direction)],
+                "speed": opts.speed_m_s}
+        for i in range(opts.runs):
+            label = f"{name} {direction.upper()} {i + 1}/{opts.runs}"
+            end = runner.drive(spec, odometry, label)
+            errors[direction].append(return_error(measurer.measure(label, end), end.odometry))
+    return umbmark_correction(errors["cw"], errors["ccw"], opts.side_m, odometry)
+
+
+def run_umbmark(runner: Runner, measurer: Measurer, start: Odometry, opts: UmbmarkOptions,
+                progress: Callable[[str], None] | None = None) -> UmbmarkReport:
+    """The whole sequence (module docstring) from the `start` parameters."""
+    say = progress or (lambda _text: None)
+    report = UmbmarkReport(start=start)
+    odometry = start
+    if opts.baseline:
+        report.baseline = _squares(runner, measurer, odometry, opts, "baseline")
+        say(f"baseline: E_max {report.baseline.e_max_m:.3f} m")
+    for n in range(1, opts.max_passes + 1):
+        straight = _straight(runner, measurer, odometry, opts, n)
+        odometry = straight.corrected
+        say(f"pass {n} straight: E_r {straight.right_scale:.5f}, E_l {straight.left_scale:.5f}")
+        squares = _squares(runner, measurer, odometry, opts, f"pass {n}")
+        small = abs(squares.alpha_rad) < opts.threshold_rad and abs(squares.beta_rad) < opts.threshold_rad
+        if not small:
+            odometry = squares.corrected
+        report.passes.append((straight, squares, not small))
+        say(f"pass {n} UMBmark: alpha {math.degrees(squares.alpha_rad):+.3f} deg, beta "
+            f"{math.degrees(squares.beta_rad):+.3f} deg, E_max {squares.e_max_m:.3f} m"
+            + (" (below the threshold: done)" if small else ""))
+        if small:
+            report.converged = True
+            break
+    report.result = odometry
+    return report
+
+
+def format_report(report: UmbmarkReport, truth: Odometry | None = None) -> str:
+    """The operator's summary: each pass, the parameters, E_max before/after, the config snippet."""
+    lines = ["UMBmark calibration (docs/calibration.md §3.2)"]
+    if report.baseline is not None:
+        lines.append(f"  baseline with the starting parameters: E_max {report.baseline.e_max_m:.4f} m")
+    for n, (straight, squares, applied) in enumerate(report.passes, 1):
+        ax, ay = (math.degrees(a) for a in squares.alpha_xy_rad)
+        bx, by = (math.degrees(b) for b in squares.beta_xy_rad)
+        lines.append(f"  pass {n}: straight E_r {straight.right_scale:.5f} E_l {straight.left_scale:.5f}; "
+                     f"alpha {ax:+.3f}/{ay:+.3f} deg, beta {bx:+.3f}/{by:+.3f} deg (x/y-based), "
+                     f"E_max {squares.e_max_m:.4f} m{'' if applied else ', below the threshold'}")
+    before, after = report.e_max_before_m, report.e_max_after_m
+    if before is not None and after is not None:
+        lines.append(f"  Borenstein's E_max: before {before:.4f} m, after {after:.4f} m")
+    if not report.converged:
+        lines.append("  not converged within the passes allowed: repeat, or check for slip and measuring errors")
+    result = report.result or report.start
+    names = ("right_radius_multiplier", "left_radius_multiplier", "track_half_width_m")
+    values = (result.right_radius_multiplier, result.left_radius_multiplier, result.track_half_width_m)
+    starts = (report.start.right_radius_multiplier, report.start.left_radius_multiplier,
+              report.start.track_half_width_m)
+    for i, (name, value, was) in enumerate(zip(names, values, starts, strict=True)):
+        extra = ""
+        if truth is not None:
+            extra = f"  (truth {truth_value(truth, i):.6f}, error {100.0 * result.relative_to(truth)[i]:+.3f} %)"
+        lines.append(f"  {name}: {was:.6f} -> {value:.6f}{extra}")
+    lines.append("robot:  # paste into the robot config")
+    lines.extend(f"  {name}: {value:.6f}" for name, value in zip(names, values, strict=True))
+    return "\n".join(lines)
+
+
+def truth_value(odometry: Odometry, index: int) -> float:
+    return (odometry.right_radius_multiplier, odometry.left_radius_multiplier, odometry.track_half_width_m)[index]
