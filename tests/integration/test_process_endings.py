@@ -202,11 +202,11 @@ def test_a_closed_stdout_and_stderr_neither_end_nor_fail_the_daemon(hub: int, ob
 
 # ------------------------------------------------------------------------------------ RoboClaw I/O
 def test_a_crash_of_the_roboclaw_io_thread_still_sends_zero_within_0_2_s(tmp_path: Path) -> None:
-    from sim_bus.roboclaw_sim import PtyRoboclawServer, RoboclawSimRobot
-
+    from sim_bus.roboclaw import PtyRoboclawServer, RoboclawSimRobot
     from wmr_drive.backends.roboclaw import sim_params_from
     from wmr_drive.cli.app import Daemon
     from wmr_drive.config import load
+    from wmr_drive.core.state_machine_types import StartTrajectory
     from wmr_drive.runtime.process import InjectedCrash, ProcessGuard, inject_crash
     from wmr_drive.runtime.runners import RealtimeRunner
 
@@ -224,7 +224,7 @@ def test_a_crash_of_the_roboclaw_io_thread_still_sends_zero_within_0_2_s(tmp_pat
         daemon = Daemon(cfg)
         try:
             core = daemon.core
-            core.submit("trajectory", core.validate_trajectory(json.loads(DIAGONAL)))
+            core.submit(StartTrajectory(core.validate_trajectory(json.loads(DIAGONAL))))
             runner = RealtimeRunner(core)
             with ProcessGuard() as guard:
                 guard.on_stop(core.request_shutdown)

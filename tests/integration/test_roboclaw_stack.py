@@ -240,7 +240,9 @@ def test_the_realtime_daemon_keeps_100_hz_over_a_pty_at_115200_baud_and_survives
         stats = port.exchange_stats()  # type: ignore[attr-defined]
         print(f"\ncommand rate {rate_hz:.1f} Hz; exchange per cycle mean {stats['mean_s'] * 1e3:.2f} ms, "
               f"max {stats['max_s'] * 1e3:.2f} ms over {stats['count']:.0f} cycles; counters {port.counters()}")
-        assert 80.0 <= rate_hz <= 105.0  # one 37 packet per 10 ms cycle (generous: shared machines)
+        # One 37 packet per 10 ms cycle; a packet whose ACK came late is re-sent within the cycle's
+        # budget, so a loaded machine counts more (a catch-up burst after a stall would be far above).
+        assert 80.0 <= rate_hz <= 160.0, rate_hz
         assert core.state == "TRACKING", core.fault
         assert stats["mean_s"] < 0.009  # inside the 9 ms budget on average
 
@@ -293,4 +295,5 @@ def test_wmr_drive_run_with_the_embedded_pty_simulator_arms_and_commands_at_100_
     assert m is not None, out
     print(f"\nwmr-drive run: {m.group(0)}")
     # one speed packet per 10 ms cycle from the daemon's first cycle to its last (generous bounds)
-    assert int(m.group(1)) > 250 and 80.0 <= float(m.group(3)) <= 105.0
+    # (retries within the cycle budget re-send a packet whose ACK was late: see the test above)
+    assert int(m.group(1)) > 250 and 80.0 <= float(m.group(3)) <= 160.0
