@@ -178,6 +178,34 @@ def _default_zenoh() -> dict[str, Any]:
     }
 
 
+RosName = Annotated[str, msgspec.Meta(pattern=r"^[A-Za-z0-9_]{1,64}$")]  # a frame id or joint name
+Variance = Annotated[float, msgspec.Meta(gt=0.0, le=1.0e6)]
+
+
+class Ros2Config(_Section, frozen=True):
+    """ROS 2 over Zenoh (telemetry.ros2): odom, tf, joint_states out, cmd_vel in."""
+
+    enabled: bool = False
+    prefix: Annotated[str, msgspec.Meta(pattern=r"^(/?[A-Za-z0-9_]+(/[A-Za-z0-9_]+)*/?)?$")] = ""  # ROS namespace
+    key_layout: Literal["bridge", "rmw_zenoh"] = "bridge"  # zenoh-bridge-ros2dds or rmw_zenoh keys
+    domain_id: Annotated[int, msgspec.Meta(ge=0, le=232)] = 0  # ROS_DOMAIN_ID (rmw_zenoh layout)
+    odom_frame: RosName = "odom"
+    base_frame: RosName = "base_link"
+    publish_tf: bool = True  # false when another node (e.g. robot_localization) publishes odom -> base
+    cmd_vel: bool = True  # false: publish only, never driven from ROS
+    cmd_vel_type: Literal["twist", "twist_stamped", "auto"] = "auto"
+    joint_names: tuple[RosName, RosName] = ("right_wheel_joint", "left_wheel_joint")
+    pose_variance: tuple[Variance, Variance, Variance] = (1e-3, 1e-3, 1e-2)  # x m², y m², yaw rad²
+    twist_variance: tuple[Variance, Variance] = (1e-3, 1e-2)  # v (m/s)², omega (rad/s)²
+
+
+class FoxgloveConfig(_Section, frozen=True):
+    """The Foxglove WebSocket server (telemetry.foxglove); present: served."""
+
+    host: str = "127.0.0.1"
+    port: Port = 8765
+
+
 class TelemetryConfig(_Section, frozen=True):
     enabled: bool = True
     key_prefix: str | None = None  # default: wmr/<robot.id>
@@ -186,11 +214,23 @@ class TelemetryConfig(_Section, frozen=True):
     # Inserted key by key into zenoh.Config (keys are Zenoh config paths such as "listen/endpoints").
     zenoh: dict[str, Any] = msgspec.field(default_factory=_default_zenoh)
     zenoh_config_file: str | None = None  # a JSON5 Zenoh config; replaces `zenoh` when set
-    ros2_odom: bool = False
-    ros2_prefix: str = ""
+    ros2: Ros2Config = Ros2Config()
+    foxglove: FoxgloveConfig | None = None
+    ros2_odom: bool = False  # alias of ros2.enabled (older configs)
+    ros2_prefix: str = ""  # alias of ros2.prefix (older configs)
+
+    def __post_init__(self) -> None:
+        if self.ros2_prefix and self.ros2.prefix and self.ros2_prefix.strip("/") != self.ros2.prefix.strip("/"):
+            raise ValueError(f"ros2_prefix ({self.ros2_prefix!r}) and ros2.prefix ({self.ros2.prefix!r}) differ: "
+                             "keep one")
 
     def prefix(self, robot_id: str) -> str:
         return self.key_prefix if self.key_prefix else f"wmr/{robot_id}"
+
+    def ros2_settings(self) -> Ros2Config:
+        """telemetry.ros2 with the older aliases ros2_odom and ros2_prefix folded in."""
+        r = self.ros2
+        return msgspec.structs.replace(r, enabled=r.enabled or self.ros2_odom, prefix=r.prefix or self.ros2_prefix)
 
 
 def _default_bus() -> dict[str, Any]:

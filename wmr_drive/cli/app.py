@@ -153,8 +153,12 @@ def simulate(
         except CommandError as exc:
             raise ConfigError(f"--trajectory: {exc}") from None
 
-        writer = None
-        if log_path:
+        writer = mcap_log = None
+        if log_path and log_path.lower().endswith(".mcap"):
+            from wmr_drive.cli.telemetry_build import open_simulation_log
+
+            mcap_log = open_simulation_log(log_path, cfg, core, stack)
+        elif log_path:
             fh = stack.enter_context(open(log_path, "w", newline="", encoding="utf-8"))
             writer = csv.writer(fh)
             writer.writerow(CSV_COLUMNS)
@@ -173,6 +177,8 @@ def simulate(
                     s.right_cmd_rad_s, s.left_cmd_rad_s, s.right_rad_s, s.left_rad_s,
                     tx, ty, tth, s.state,
                 ))
+            if mcap_log is not None and s is not None:
+                mcap_log.write_cycle(t_s, s, (tx, ty, tth))
             if on_cycle is not None:
                 on_cycle(t_s, core, robot)
 
@@ -275,15 +281,16 @@ def _start_telemetry(cfg: Config, core: ControlCore, stack: ExitStack) -> Any:
         raise ConfigError(f"telemetry.zenoh: cannot open the Zenoh session: {exc}") from None
     stack.callback(close_session, session)
     prefix = t.prefix(cfg.robot.id)
-    from wmr_drive.telemetry.ros2 import Ros2Unavailable
+    from wmr_drive.cli.telemetry_build import ros2_settings_from, start_foxglove
 
+    commands = CoreCommands(core)
     try:
-        server = TelemetryServer(CoreCommands(core), session, prefix, t.rate_hz, t.status_rate_hz,
-                                 ros2_odom=t.ros2_odom, ros2_prefix=t.ros2_prefix)
-    except Ros2Unavailable as exc:
-        raise ConfigError(f"telemetry.ros2_odom: {exc} (pip install 'wmr-drive[ros2]')") from None
+        server = TelemetryServer(commands, session, prefix, t.rate_hz, t.status_rate_hz, ros2=ros2_settings_from(t))
+    except ValueError as exc:
+        raise ConfigError(f"telemetry.ros2: {exc}") from None
     server.start()
     stack.callback(server.stop)
+    start_foxglove(cfg, commands, stack)
     return prefix
 
 

@@ -1,4 +1,7 @@
-"""`wmr-drive record ROBOT --out run.csv`: a robot's telemetry as CSV until SIGINT/SIGTERM.
+"""`wmr-drive record ROBOT --out run.csv|run.mcap`: a robot's telemetry until SIGINT/SIGTERM.
+
+The format follows the extension: CSV (below), or `.mcap` with the channels of the Foxglove
+server (`telemetry.mcap_writer.RecordingLog`: the same cycles, plus every status as received).
 
 One row per control cycle that was published on all of `pose`, `errors` and `wheels` (joined on
 `seq`); `state` is the latest `status` received before the row was written. The reference pose
@@ -55,6 +58,9 @@ def row_of(pose: dict[str, Any], errors: dict[str, Any], wheels: dict[str, Any],
     ]
 
 
+Parts = tuple[dict[str, Any], dict[str, Any], dict[str, Any], str]  # pose, errors, wheels, state
+
+
 class Joiner:
     """Joins pose/errors/wheels samples by seq into rows; not thread-safe (one consumer thread)."""
 
@@ -65,6 +71,10 @@ class Joiner:
 
     def add(self, topic: str, payload: dict[str, Any]) -> list[list[Any]]:
         """Feed one decoded sample; returns the rows it completes (zero or one)."""
+        return [row_of(*parts) for parts in self.add_parts(topic, payload)]
+
+    def add_parts(self, topic: str, payload: dict[str, Any]) -> list[Parts]:
+        """Feed one decoded sample; returns the cycles it completes (zero or one)."""
         if topic == "status":
             state = payload.get("state")
             if isinstance(state, str):
@@ -81,13 +91,47 @@ class Joiner:
             return []
         del self._pending[seq]
         self.rows_written += 1
-        return [row_of(parts["pose"], parts["errors"], parts["wheels"], self.state)]
+        return [(parts["pose"], parts["errors"], parts["wheels"], self.state)]
+
+
+class _CsvOut:
+    def __init__(self, out: TextIO) -> None:
+        self._out = out
+        self._writer = csv.writer(out)
+        self._writer.writerow(COLUMNS)
+        out.flush()
+
+    def cycle(self, parts: Parts, received_ns: int) -> None:
+        self._writer.writerow(row_of(*parts))
+
+    def status(self, payload: dict[str, Any], data: bytes, received_ns: int) -> None:
+        pass  # the CSV carries the state in each row
+
+    def flush(self) -> None:
+        self._out.flush()
+
+
+class _McapOut:
+    def __init__(self, log: Any) -> None:
+        self._log = log  # a telemetry.mcap_writer.RecordingLog
+
+    def cycle(self, parts: Parts, received_ns: int) -> None:
+        self._log.write_parts(*parts, received_ns)
+
+    def status(self, payload: dict[str, Any], data: bytes, received_ns: int) -> None:
+        t = payload.get("t")
+        if isinstance(t, int | float):
+            self._log.write_status(data, float(t), received_ns)
+
+    def flush(self) -> None:
+        pass  # the summary is written on close
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_connection_arguments(parser)
     parser.add_argument("--prefix", default=None, help="key prefix instead of wmr/ROBOT")
-    parser.add_argument("--out", required=True, metavar="CSV", help="output file (- for stdout)")
+    parser.add_argument("--out", required=True, metavar="FILE",
+                        help="output file: .mcap for MCAP (Foxglove channels), anything else CSV (- for stdout)")
     parser.add_argument("--duration", type=float, default=None, metavar="S",
                         help="stop after this many seconds (default: until SIGINT/SIGTERM)")
     parser.add_argument("robot", metavar="ROBOT", help="robot id (key prefix wmr/ROBOT)")
@@ -98,12 +142,12 @@ def run(args: argparse.Namespace) -> int:
     stop = threading.Event()
     with contextlib.ExitStack() as stack:
         try:
-            out: TextIO = (
-                sys.stdout if args.out == "-"
-                else stack.enter_context(Path(args.out).open("w", newline="", encoding="utf-8"))
-            )
+            sink = _open_output(args.out, stack)
         except OSError as exc:
             print(f"record: cannot write {args.out}: {exc.strerror}", file=sys.stderr)
+            return EXIT_BAD_OUTPUT
+        except ImportError as exc:  # McapUnavailable names the extra to install
+            print(f"record: {exc}", file=sys.stderr)
             return EXIT_BAD_OUTPUT
         for sig in (signal.SIGINT, signal.SIGTERM):
             stack.callback(signal.signal, sig, signal.signal(sig, lambda *_: stop.set()))
@@ -113,47 +157,63 @@ def run(args: argparse.Namespace) -> int:
             print(f"record: cannot connect: {exc}", file=sys.stderr)
             return EXIT_CONNECT
         try:
-            rows = _record(session, prefix, out, stop, args.duration)
+            rows = _record(session, prefix, sink, stop, args.duration)
         finally:
             close_session(session)
         print(f"record: {rows} rows written to {args.out}", file=sys.stderr)
         return EXIT_OK
 
 
-def _record(session: zenoh.Session, prefix: str, out: TextIO, stop: threading.Event, duration_s: float | None) -> int:
-    inbox: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
+def _open_output(path: str, stack: contextlib.ExitStack) -> _CsvOut | _McapOut:
+    if path.lower().endswith(".mcap"):
+        from wmr_drive.telemetry.mcap_writer import McapUnavailable, RecordingLog
+
+        try:
+            log = RecordingLog(path)
+        except McapUnavailable as exc:
+            raise ImportError(str(exc)) from None
+        stack.callback(log.close)
+        return _McapOut(log)
+    if path == "-":
+        return _CsvOut(sys.stdout)
+    return _CsvOut(stack.enter_context(Path(path).open("w", newline="", encoding="utf-8")))
+
+
+def _record(session: zenoh.Session, prefix: str, sink: _CsvOut | _McapOut, stop: threading.Event,
+            duration_s: float | None) -> int:
+    inbox: queue.SimpleQueue[tuple[str, bytes, int]] = queue.SimpleQueue()
 
     def on_sample(topic: str) -> Any:
         # zenoh's callback threads only queue the bytes; decoding and writing happen here.
-        return lambda sample: inbox.put((topic, sample.payload.to_bytes()))
+        return lambda sample: inbox.put((topic, sample.payload.to_bytes(), time.time_ns()))
 
     subscribers = [session.declare_subscriber(f"{prefix}/{t}", on_sample(t))
                    for t in ("status", "pose", "errors", "wheels")]
-    writer = csv.writer(out)
-    writer.writerow(COLUMNS)
-    out.flush()
     joiner = Joiner()
     end_s = None if duration_s is None else time.monotonic() + duration_s
     try:
         while not stop.is_set() and (end_s is None or time.monotonic() < end_s):
             try:
-                topic, data = inbox.get(timeout=0.1)
+                batch = [inbox.get(timeout=0.1)]
             except queue.Empty:
                 continue
-            batch = [(topic, data)]
             while True:  # drain what is there, then write and flush once
                 try:
                     batch.append(inbox.get_nowait())
                 except queue.Empty:
                     break
-            for topic, data in batch:
+            for topic, data, received_ns in batch:
                 try:
                     payload = msgspec.json.decode(data)
                 except msgspec.DecodeError:
                     continue
-                if isinstance(payload, dict):
-                    writer.writerows(joiner.add(topic, payload))
-            out.flush()
+                if not isinstance(payload, dict):
+                    continue
+                if topic == "status":
+                    sink.status(payload, data, received_ns)
+                for parts in joiner.add_parts(topic, payload):
+                    sink.cycle(parts, received_ns)
+            sink.flush()
     finally:
         for sub in subscribers:
             try:

@@ -23,11 +23,11 @@ import zenoh
 
 from wmr_drive.runtime.api import CommandError, CycleSample, DaemonCommands
 from wmr_drive.telemetry import schema
+from wmr_drive.telemetry.ros2_keys import Ros2Settings, cmd_vel_subscriptions
 
 log = logging.getLogger(__name__)
 
 JSON = zenoh.Encoding.APPLICATION_JSON
-CDR = zenoh.Encoding.APPLICATION_CDR
 _LOG_EVERY_S = 5.0  # rejected commands and failed puts are logged at most this often per kind
 
 
@@ -52,6 +52,7 @@ class TelemetryServer:
 
     `session` is opened and closed by the caller (zenoh_session.open_session/close_session);
     `start()` declares everything and starts the threads, `stop()` undeclares and joins them.
+    With `ros2` settings it also speaks ROS 2 on the same session (`ros2_link.Ros2Link`).
     """
 
     def __init__(
@@ -61,8 +62,7 @@ class TelemetryServer:
         prefix: str,
         rate_hz: float,
         status_rate_hz: float,
-        ros2_odom: bool = False,
-        ros2_prefix: str = "",
+        ros2: Ros2Settings | None = None,
     ) -> None:
         if not (math.isfinite(rate_hz) and rate_hz > 0 and math.isfinite(status_rate_hz) and status_rate_hz > 0):
             raise ValueError("rate_hz and status_rate_hz must be positive and finite")
@@ -71,12 +71,13 @@ class TelemetryServer:
         self._prefix = prefix.rstrip("/")
         self._period_s = 1.0 / rate_hz
         self._status_period_s = 1.0 / status_rate_hz
-        self._ros2_odom = ros2_odom
-        self._ros2_prefix = ros2_prefix
-        if ros2_odom:
-            from wmr_drive.telemetry import ros2  # optional dependency pycdr2
-
-            ros2.check_available()
+        self._ros2 = ros2
+        self._ros2_link: Any = None  # a Ros2Link once started
+        if ros2 is not None and ros2.cmd_vel:
+            json_key = f"{self._prefix}/cmd_vel"
+            if any(key == json_key for key, _ in cmd_vel_subscriptions(ros2)):
+                raise ValueError(f"the ROS 2 cmd_vel key {json_key} is also the JSON cmd_vel key: "
+                                 "give telemetry.ros2.prefix another namespace than the key prefix")
         self._counters = _Counters(
             (
                 "rejected_commands", "telemetry_dropped", "telemetry_published",
@@ -110,10 +111,11 @@ class TelemetryServer:
         try:
             for name in ("pose", "errors", "wheels", "status"):
                 self._publishers[name] = self._declare_publisher(f"{p}/{name}", JSON)
-            if self._ros2_odom:
-                from wmr_drive.telemetry.ros2 import odom_key
+            if self._ros2 is not None:
+                from wmr_drive.telemetry.ros2_link import Ros2Link
 
-                self._publishers["odom"] = self._declare_publisher(odom_key(self._ros2_prefix), CDR)
+                self._ros2_link = Ros2Link(self._commands, self._session, self._ros2, self._reject_cmd_vel)
+                self._ros2_link.start()
             handlers: dict[str, Callable[[bytes | None], dict[str, Any]]] = {
                 "trajectory": self._cmd_trajectory,
                 "stop": self._cmd_stop,
@@ -162,6 +164,9 @@ class TelemetryServer:
             self._undeclare(obj)
         self._declared.clear()
         self._publishers.clear()
+        if self._ros2_link is not None:
+            self._ros2_link.stop()
+            self._ros2_link = None
 
     @staticmethod
     def _undeclare(obj: Any) -> None:
@@ -199,15 +204,15 @@ class TelemetryServer:
         return True
 
     def publish_sample(self, sample: CycleSample) -> None:
-        """Encode and put one cycle's pose, errors, wheels (and odom when enabled)."""
+        """Encode and put one cycle's pose, errors, wheels (and the ROS 2 messages when enabled)."""
         enc = self._encoder.encode
         ok = self._put("pose", enc(schema.pose_of(sample)))
         ok = self._put("errors", enc(schema.errors_of(sample))) and ok
         ok = self._put("wheels", enc(schema.wheels_of(sample))) and ok
-        if self._ros2_odom:
-            from wmr_drive.telemetry.ros2 import encode_odometry
-
-            ok = self._put("odom", encode_odometry(sample)) and ok
+        link = self._ros2_link
+        if link is not None and not link.publish(sample):
+            self._counters.add("telemetry_dropped")
+            ok = False
         if ok:
             self._counters.add("telemetry_published")
 
@@ -387,10 +392,14 @@ class TelemetryServer:
             cmd = schema.decode_command(sample.payload.to_bytes(), schema.CmdVel)
             self._commands.cmd_vel(cmd.v_m_s, cmd.omega_rad_s)
         except (schema.RejectedCommand, CommandError) as exc:
-            self._counters.add("rejected_commands")
-            self._log_limited("cmd_vel", "rejected cmd_vel: %s", exc)
+            self._reject_cmd_vel(str(exc))
         except Exception:
             log.exception("cmd_vel failed")
+
+    def _reject_cmd_vel(self, reason: str) -> None:
+        """A cmd_vel (JSON or ROS 2) refused: counted, logged at most every few seconds."""
+        self._counters.add("rejected_commands")
+        self._log_limited("cmd_vel", "rejected cmd_vel: %s", reason)
 
     def _log_limited(self, kind: str, msg: str, *args: object) -> None:
         now_s = time.monotonic()

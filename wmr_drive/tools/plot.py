@@ -257,7 +257,8 @@ def trajectory_figure(
 
 # ---------------------------------------------------------------------------- CLI
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("csv", nargs="+", help="run log(s) from `wmr-drive simulate --log` or `wmr-drive record`")
+    parser.add_argument("csv", nargs="+",
+                        help="run log(s) (CSV or .mcap) from `wmr-drive simulate --log` or `wmr-drive record`")
     parser.add_argument("--out", help="PNG file (default: the first CSV with .png)")
     parser.add_argument("--title", help="figure title (default: the CSV names)")
     parser.add_argument("--truth", action="store_true",
@@ -270,12 +271,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--left-radius-multiplier", type=float, default=1.0, help="C2 (default 1)")
 
 
+def _load_run(path: str) -> RunLog:
+    """A CSV log, or an MCAP one (`.mcap`: tools.mcap_log)."""
+    if path.lower().endswith(".mcap"):
+        from wmr_drive.tools.mcap_log import load_run_mcap
+
+        return load_run_mcap(path)
+    return load_run_csv(path)
+
+
 def run(args: argparse.Namespace) -> int:
     """Plot the CSV(s); 0 on success, 2 on a bad file or a missing matplotlib."""
     try:
         geometry = DiffDriveGeometry(args.wheel_radius_m, args.track_half_width_m,
                                      args.right_radius_multiplier, args.left_radius_multiplier)
-        series = [Series(Path(p).stem, load_run_csv(p), geometry) for p in args.csv]
+        series = [Series(Path(p).stem, _load_run(p), geometry) for p in args.csv]
         for p, s in zip(args.csv, series, strict=True):
             if len(s.log) == 0:
                 raise ValueError(f"{p}: no rows")
