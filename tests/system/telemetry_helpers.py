@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import itertools
 import math
 import os
 import signal
@@ -273,6 +274,7 @@ def run_cli(module: str, *args: str, timeout_s: float = 20.0) -> subprocess.Comp
 
 
 def _serve(argv: list[str]) -> int:
+    from wmr_drive.telemetry.ros2_keys import Ros2Settings
     from wmr_drive.telemetry.server import TelemetryServer
 
     p = argparse.ArgumentParser()
@@ -284,6 +286,9 @@ def _serve(argv: list[str]) -> int:
     p.add_argument("--zenoh-config", default=None)
     p.add_argument("--ros2", action="store_true")
     p.add_argument("--ros2-prefix", default="")
+    p.add_argument("--ros2-layout", default="bridge", choices=("bridge", "rmw_zenoh"))
+    p.add_argument("--ros2-cmd-vel-type", default="auto", choices=("twist", "twist_stamped", "auto"))
+    p.add_argument("--ros2-no-tf", action="store_true")
     args = p.parse_args(argv)
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
@@ -296,8 +301,9 @@ def _serve(argv: list[str]) -> int:
     else:
         session = open_session(peer_mapping(args.port), None)
     daemon = FakeDaemon().start()
-    server = TelemetryServer(daemon, session, args.prefix, args.rate_hz, args.status_rate_hz,
-                             ros2_odom=args.ros2, ros2_prefix=args.ros2_prefix)
+    ros2 = Ros2Settings(prefix=args.ros2_prefix, key_layout=args.ros2_layout, cmd_vel_type=args.ros2_cmd_vel_type,
+                        publish_tf=not args.ros2_no_tf) if args.ros2 else None
+    server = TelemetryServer(daemon, session, args.prefix, args.rate_hz, args.status_rate_hz, ros2=ros2)
     try:
         server.start()
         print("READY", flush=True)
@@ -355,6 +361,46 @@ def _blast(argv: list[str]) -> int:
     return 0
 
 
+def _foxglove_subscribe(argv: list[str]) -> int:
+    """A Foxglove WebSocket client subscribed to every channel, reading until SIGTERM (the stall
+    test SIGSTOPs it); prints READY, and at the end its frame count and longest gap between poses."""
+    import json
+    import struct
+
+    from websockets.sync.client import connect
+
+    p = argparse.ArgumentParser()
+    p.add_argument("--port", type=int, required=True)
+    args = p.parse_args(argv)
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)  # a stopped reader fills it at once
+    sock.connect(("127.0.0.1", args.port))
+    frames, pose_times = 0, []
+    with connect(f"ws://127.0.0.1:{args.port}", sock=sock, subprotocols=["foxglove.sdk.v1"], max_size=None,
+                 max_queue=1, close_timeout=1.0) as ws:
+        ws.recv(timeout=5)  # serverInfo
+        channels = json.loads(ws.recv(timeout=5))["channels"]
+        ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": c["id"], "channelId": c["id"]}
+                                                                  for c in channels]}))
+        pose_id = next(c["id"] for c in channels if c["topic"] == "/pose")
+        print("READY", flush=True)
+        while not stop.is_set():
+            try:
+                frame = ws.recv(timeout=0.1)
+            except TimeoutError:
+                continue
+            if isinstance(frame, bytes) and frame[0] == 0x01:
+                frames += 1
+                sub_id, log_time_ns = struct.unpack_from("<IQ", frame, 1)
+                if sub_id == pose_id:
+                    pose_times.append(log_time_ns)
+        gap_ms = max((b - a for a, b in itertools.pairwise(pose_times)), default=0) / 1e6
+        print(f"frames {frames} max_pose_gap_ms {gap_ms:.0f}", flush=True)
+    return 0
+
+
 if __name__ == "__main__":
-    modes = {"serve": _serve, "subscribe": _subscribe, "blast": _blast}
+    modes = {"serve": _serve, "subscribe": _subscribe, "blast": _blast, "foxglove-subscribe": _foxglove_subscribe}
     sys.exit(modes[sys.argv[1]](sys.argv[2:]))

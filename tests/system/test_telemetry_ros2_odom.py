@@ -1,4 +1,4 @@
-"""nav_msgs/msg/Odometry in CDR: pycdr2's bytes against a serializer written here with struct."""
+"""nav_msgs/msg/Odometry in CDR: our bytes against a serializer written here with struct."""
 
 from __future__ import annotations
 
@@ -8,12 +8,8 @@ import sys
 import threading
 from pathlib import Path
 
-import pytest
-
-pytest.importorskip("pycdr2")
-
 from wmr_drive.runtime.api import CycleSample
-from wmr_drive.telemetry.ros2 import encode_odometry, odom_key, stamp_of
+from wmr_drive.telemetry.ros2 import CONSTRAINED_VARIANCE, encode_odometry, odom_key, stamp_of
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import telemetry_helpers as th
@@ -42,6 +38,10 @@ class _Cdr:
         return b"\x00\x01\x00\x00" + bytes(self.body)  # CDR_LE encapsulation, options 0
 
 
+def _covariance(diagonal: tuple[float, ...]) -> list[float]:
+    return [diagonal[i // 6] if i // 6 == i % 6 else 0.0 for i in range(36)]
+
+
 def _reference_odometry(sec: int, nanosec: int, x: float, y: float, th_rad: float, v: float, w: float) -> bytes:
     c = _Cdr()
     c.prim("i", sec)
@@ -50,12 +50,13 @@ def _reference_odometry(sec: int, nanosec: int, x: float, y: float, th_rad: floa
     c.string("base_link")
     for value in (x, y, 0.0, 0.0, 0.0, math.sin(th_rad / 2), math.cos(th_rad / 2)):  # position, quaternion
         c.prim("d", value)
-    for _ in range(36):
-        c.prim("d", 0.0)
+    k = CONSTRAINED_VARIANCE
+    for value in _covariance((1e-3, 1e-3, k, k, k, 1e-2)):  # the defaults: x, y, yaw estimated
+        c.prim("d", value)
     for value in (v, 0.0, 0.0, 0.0, 0.0, w):  # twist.linear, twist.angular
         c.prim("d", value)
-    for _ in range(36):
-        c.prim("d", 0.0)
+    for value in _covariance((1e-3, k, k, k, k, 1e-2)):  # v and omega estimated
+        c.prim("d", value)
     return c.bytes()
 
 

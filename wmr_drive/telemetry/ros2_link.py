@@ -85,9 +85,11 @@ class Ros2Link:
                 gid = keys.gid_of(token)
                 self._token(token)
             self._outlets[topic] = _Outlet(publisher, encode, gid)
-        if not s.cmd_vel:
-            return
-        for key, kind in keys.cmd_vel_subscriptions(s):
+        subscriptions = keys.cmd_vel_subscriptions(s) if s.cmd_vel else []
+        log.info("ROS 2 over Zenoh (%s key layout): publishing %s; cmd_vel %s", s.key_layout,
+                 ", ".join(str(o.publisher.key_expr) for o in self._outlets.values()),
+                 "on " + ", ".join(key for key, _ in subscriptions) if subscriptions else "not subscribed")
+        for key, kind in subscriptions:
             self._declared.append(self._session.declare_subscriber(key, self._cmd_vel_callback(kind)))
             if rmw:
                 entity_id += 1
