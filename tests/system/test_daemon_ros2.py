@@ -12,6 +12,7 @@ import json
 import math
 import os
 import signal
+import socket
 import struct
 import subprocess
 import sys
@@ -187,3 +188,26 @@ def test_foxglove_shows_the_running_daemon(robot: Robot) -> None:
     assert pose["pose"]["position"]["x"] == pytest.approx(odom.position.x, abs=1e-3)
     assert abs(log_time_ns / 1e9 - time.time()) < 5.0
     assert math.isclose(pose["pose"]["orientation"]["w"] ** 2 + pose["pose"]["orientation"]["z"] ** 2, 1.0)
+
+
+def _run_expecting_config_error(*sets: str) -> str:
+    port = free_port()
+    zenoh_cfg = (f'telemetry.zenoh={{mode: peer, listen/endpoints: ["tcp/127.0.0.1:{port}"], '
+                 'scouting/multicast/enabled: false}')
+    args = [sys.executable, "-m", "wmr_drive.cli", "run", "--config", str(REPO / "config" / "sim.yaml"),
+            "--set", f"bus.channel=wmr-ros2-{uuid.uuid4().hex[:8]}", "--set", zenoh_cfg]
+    for item in sets:
+        args += ["--set", item]
+    done = subprocess.run(args, capture_output=True, text=True, cwd=REPO, timeout=30)
+    assert done.returncode == 2, (done.returncode, done.stderr[-2000:])
+    return done.stderr
+
+
+def test_a_ros_cmd_vel_key_on_the_json_one_or_a_busy_foxglove_port_is_a_config_error() -> None:
+    err = _run_expecting_config_error("telemetry.ros2={enabled: true, prefix: wmr/sim1}")
+    assert "telemetry.ros2:" in err and "JSON cmd_vel key" in err
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        err = _run_expecting_config_error(f"telemetry.foxglove={{port: {busy.getsockname()[1]}}}")
+    assert "telemetry.foxglove: cannot serve on 127.0.0.1:" in err

@@ -2,7 +2,8 @@
 
 Per sample: `/tf` (FrameTransform odom -> base_link), `/pose` and `/reference_pose`
 (PoseInFrame in odom), `/odometry`, `/errors`, `/wheels` (the Zenoh payloads) and, when the
-robot or its reference moved, `/path/driven` and `/path/reference` (SceneUpdate). A path is a
+robot or its reference moved, `/path/driven` and `/path/reference` (SceneUpdate; the reference
+path grows while TRACKING only, each trajectory its own line). A path is a
 polyline of points at least `min_step_m` apart, split into entities of `chunk_points` points:
 an update re-sends only the entity still growing (bounded size whatever the run's length), and
 `replay()` sends them all (for a client that subscribes mid-run). The oldest entities are
@@ -55,6 +56,7 @@ class PathTrace:
         self._chunks: deque[tuple[int, list[tuple[float, float]]]] = deque()
         self._next_index = 0
         self._deleted: list[str] = []
+        self._broken = False
 
     def __len__(self) -> int:
         """Points held (a point shared by two entities counts twice)."""
@@ -67,11 +69,16 @@ class PathTrace:
             index, _ = self._chunks.popleft()
             self._deleted.append(f"{self._id}/{index}")
 
+    def break_line(self) -> None:
+        """The next point starts a new entity: no line from the last one (a new trajectory)."""
+        self._broken = True
+
     def add(self, x_m: float, y_m: float) -> bool:
         """Append a point if it is far enough from the last one; True if the path changed."""
         if not (math.isfinite(x_m) and math.isfinite(y_m)):
             return False
-        if not self._chunks:
+        if not self._chunks or self._broken:
+            self._broken = False
             self._new_chunk([(x_m, y_m)])
             return True
         points = self._chunks[-1][1]
@@ -123,6 +130,7 @@ class FoxgloveFeed:
         self.driven = PathTrace("driven", odom_frame, DRIVEN_COLOR, 0.02)
         self.reference = PathTrace("reference", odom_frame, REFERENCE_COLOR, 0.01)
         self._last_t_s = 0.0
+        self._last_state = ""
 
     def sample_messages(self, s: CycleSample) -> list[Message]:
         t_s = s.wall_time_s
@@ -137,8 +145,13 @@ class FoxgloveFeed:
             (fs.REFERENCE_POSE_TOPIC, _encode({"timestamp": stamp, "frame_id": self.odom_frame,
                                                "pose": _pose(s.x_ref_m, s.y_ref_m, s.theta_ref_rad)})),
         ]
-        if self.reference.add(s.x_ref_m, s.y_ref_m):
-            out.append((fs.REFERENCE_PATH_TOPIC, self.reference.update(t_s)))
+        # The reference path is the trajectories' (outside TRACKING the reference is the pose).
+        if s.state == "TRACKING":
+            if self._last_state != "TRACKING":
+                self.reference.break_line()
+            if self.reference.add(s.x_ref_m, s.y_ref_m):
+                out.append((fs.REFERENCE_PATH_TOPIC, self.reference.update(t_s)))
+        self._last_state = s.state
         if self.driven.add(s.x_m, s.y_m):
             out.append((fs.DRIVEN_PATH_TOPIC, self.driven.update(t_s)))
         out += [
@@ -149,11 +162,10 @@ class FoxgloveFeed:
         return out
 
     def replay(self) -> list[Message]:
-        """Both whole paths, stamped with the latest sample's time."""
-        if len(self.reference) == 0:
-            return []
-        return [(fs.REFERENCE_PATH_TOPIC, self.reference.snapshot(self._last_t_s)),
-                (fs.DRIVEN_PATH_TOPIC, self.driven.snapshot(self._last_t_s))]
+        """Both whole paths (those that have points), stamped with the latest sample's time."""
+        return [(topic, trace.snapshot(self._last_t_s))
+                for topic, trace in ((fs.REFERENCE_PATH_TOPIC, self.reference), (fs.DRIVEN_PATH_TOPIC, self.driven))
+                if len(trace)]
 
     @staticmethod
     def status_message(status: schema.Status) -> Message:

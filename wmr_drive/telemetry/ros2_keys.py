@@ -1,8 +1,9 @@
 """Where ROS 2 topics live in the Zenoh key space: zenoh-bridge-ros2dds or rmw_zenoh layout.
 
 ``bridge`` (zenoh-bridge-ros2dds): ROS topic ``/<ns>/odom`` is key ``<ns>/odom`` (``odom``
-without a namespace; the bridge's own `namespace` setting adds nothing here), the payload is the
-raw CDR, and the bridge creates the DDS readers and writers itself.
+without a namespace), the payload is the raw CDR, and the bridge creates the DDS readers and
+writers itself. A bridge started with ``--namespace /<ns>`` strips that namespace on its side:
+key ``<ns>/odom`` is ``/odom`` for the ROS nodes behind it.
 
 ``rmw_zenoh`` (ROS 2's own Zenoh middleware, Jazzy and later): a topic is key
 ``<domain_id>/<ns>/odom/nav_msgs::msg::dds_::Odometry_/RIHS01_<sha256>`` (DDS type name and the
