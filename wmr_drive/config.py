@@ -179,6 +179,7 @@ def _default_zenoh() -> dict[str, Any]:
 
 
 RosName = Annotated[str, msgspec.Meta(pattern=r"^[A-Za-z0-9_]{1,64}$")]  # a frame id or joint name
+ROS_NAMESPACE_PATTERN = r"^(/?[A-Za-z0-9_]+(/[A-Za-z0-9_]+)*/?)?$"
 Variance = Annotated[float, msgspec.Meta(gt=0.0, le=1.0e6)]
 
 
@@ -186,7 +187,7 @@ class Ros2Config(_Section, frozen=True):
     """ROS 2 over Zenoh (telemetry.ros2): odom, tf, joint_states out, cmd_vel in."""
 
     enabled: bool = False
-    prefix: Annotated[str, msgspec.Meta(pattern=r"^(/?[A-Za-z0-9_]+(/[A-Za-z0-9_]+)*/?)?$")] = ""  # ROS namespace
+    prefix: Annotated[str, msgspec.Meta(pattern=ROS_NAMESPACE_PATTERN)] = ""  # ROS namespace, e.g. robot1
     key_layout: Literal["bridge", "rmw_zenoh"] = "bridge"  # zenoh-bridge-ros2dds or rmw_zenoh keys
     domain_id: Annotated[int, msgspec.Meta(ge=0, le=232)] = 0  # ROS_DOMAIN_ID (rmw_zenoh layout)
     odom_frame: RosName = "odom"
@@ -220,6 +221,8 @@ class TelemetryConfig(_Section, frozen=True):
     ros2_prefix: str = ""  # alias of ros2.prefix (older configs)
 
     def __post_init__(self) -> None:
+        if not re.match(ROS_NAMESPACE_PATTERN, self.ros2_prefix):
+            raise ValueError(f"ros2_prefix: {self.ros2_prefix!r} is not a ROS namespace such as robot1")
         if self.ros2_prefix and self.ros2.prefix and self.ros2_prefix.strip("/") != self.ros2.prefix.strip("/"):
             raise ValueError(f"ros2_prefix ({self.ros2_prefix!r}) and ros2.prefix ({self.ros2.prefix!r}) differ: "
                              "keep one")

@@ -60,3 +60,8 @@ def test_foxglove_section_defaults_to_loopback_and_checks_the_port() -> None:
     assert from_mapping({"telemetry": {"foxglove": {}}}).telemetry.foxglove.port == 8765  # type: ignore[union-attr]
     with pytest.raises(ConfigError, match=r"telemetry\.foxglove\.port"):
         from_mapping({"telemetry": {"foxglove": {"port": 70000}}}, "robot.yaml")
+
+
+def test_the_older_prefix_key_is_checked_as_a_namespace_too() -> None:
+    with pytest.raises(ConfigError, match=r"ros2_prefix: 'a\*' is not a ROS namespace"):
+        from_mapping({"telemetry": {"ros2_prefix": "a*"}}, "robot.yaml")
