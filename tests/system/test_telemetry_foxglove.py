@@ -156,6 +156,10 @@ def test_a_late_subscriber_gets_the_whole_driven_path_then_its_growth(served: An
     assert later["entities"][0]["lines"][0]["points"][-1]["x"] != points[-1]["x"]
 
 
+FREE_S = 1.5  # the baseline phase, no client
+STALL_S = 4.0  # the stopped-client phase: long enough to fill every buffer on a loaded machine
+
+
 def _phase(daemon: th.FakeDaemon, server: FoxgloveServer, seconds: float) -> tuple[int, float, float]:
     """(samples published, loop lateness p99 s, loop lateness max s) over one phase."""
     published0, start = server.published, len(daemon.lateness_s)
@@ -177,11 +181,11 @@ def test_a_client_that_never_reads_leaves_the_control_loop_and_the_publisher_alo
     server.start()
     child = None
     try:
-        free = _phase(daemon, server, 1.5)
+        free = _phase(daemon, server, FREE_S)
         child = th.spawn("foxglove-subscribe", "--port", str(server.port))
         th.wait_ready(child)
         os.kill(child.pid, signal.SIGSTOP)
-        stalled = _phase(daemon, server, 3.0)
+        stalled = _phase(daemon, server, STALL_S)
         log_max_s = server.log_max_s
         os.kill(child.pid, signal.SIGCONT)
         time.sleep(1.0)  # it reads what the server still held for it, then the new messages
@@ -199,8 +203,8 @@ def test_a_client_that_never_reads_leaves_the_control_loop_and_the_publisher_alo
     # of holding them, or waiting): after it resumed, its poses jump over most of the stall.
     gap_ms = float(out.split("max_pose_gap_ms")[1])
     assert gap_ms > 300, out
-    # Twice as long a phase: about twice the samples, if nothing waits on the client.
-    assert stalled[0] >= 0.8 * 2 * free[0], (free, stalled)
+    # A phase STALL_S / FREE_S as long: about that many times the samples, if nothing waits on the client.
+    assert stalled[0] >= 0.8 * (STALL_S / FREE_S) * free[0], (free, stalled)
     assert log_max_s < 0.1, log_max_s  # handing a message to the SDK never waits for a client
     # The loop thread never touches the network (sanity bounds: the machine is shared).
     assert stalled[1] < 2 * free[1] + 0.005, (free, stalled)
