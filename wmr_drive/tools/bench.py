@@ -61,9 +61,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="length of each measured phase [s] (default 10; three real-time runs)")
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
     parser.add_argument("--repeat", type=int, default=1, help="run the whole bench this many times; report medians")
+    parser.add_argument("--calibration", action="store_true",
+                        help="instead: the calibration acceptance benchmark (issue 14), lock-step, per scenario x seed")
+    parser.add_argument("--seeds", type=int, default=20, help="with --calibration: seeds per scenario (default 20)")
+    parser.add_argument("--scenario", action="append", default=None, metavar="NAME",
+                        help="with --calibration: only this scenario (repeatable)")
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.calibration:
+        return _run_calibration(args)
     seconds = float(args.seconds)
     if not (math.isfinite(seconds) and seconds > 0):
         print("bench: --seconds must be > 0", file=sys.stderr)
@@ -78,6 +85,26 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(bench_report.render_table(results))
     return 0
+
+
+def _run_calibration(args: argparse.Namespace) -> int:
+    from wmr_drive.tools import bench_calibration, bench_calibration_report
+
+    if args.seeds < 1:
+        print("bench: --seeds must be >= 1", file=sys.stderr)
+        return 2
+    try:
+        result = bench_calibration.run_benchmark(range(1, args.seeds + 1), args.scenario,
+                                                 progress=None if args.json else _progress)
+    except KeyError as exc:
+        print(f"bench: {exc.args[0]}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(result, indent=2, default=str))
+    else:
+        print(bench_calibration_report.render(result))
+    passed = all(c["passed"] for sc in result["scenarios"].values() for c in sc["checks"])
+    return 0 if passed else 1
 
 
 def _progress(text: str) -> None:

@@ -79,11 +79,13 @@ def report_json(report: UmbmarkReport) -> dict[str, Any]:
         "start": asdict(report.start),
         "result": None if report.result is None else asdict(report.result),
         "converged": report.converged,
+        "averaged_passes": report.averaged,
         "e_max_before_m": report.e_max_before_m,
         "e_max_after_m": report.e_max_after_m,
         "passes": [{"straight": {"right_scale": s.right_scale, "left_scale": s.left_scale},
-                    "alpha_rad": u.alpha_rad, "beta_rad": u.beta_rad, "e_max_m": u.e_max_m, "applied": applied}
-                   for s, u, applied in report.passes],
+                    "alpha_rad": u.alpha_rad, "beta_rad": u.beta_rad, "e_max_m": u.e_max_m,
+                    "estimate": asdict(u.corrected)}
+                   for s, u in report.passes],
     }
 
 

@@ -5,10 +5,24 @@ from the same mark with heading +x; after each run the true end position in the 
 measured (a tape measure, or ground truth in the simulator):
 
 0. baseline (optional): one UMBmark pass with the starting parameters, for Borenstein's E_max before;
-1. straight runs: `straight_runs` x `distance_m` straight -> C_r, C_l (scale and ratio, exact arcs);
-2. a UMBmark pass: `runs` CW and `runs` CCW squares of side `side_m` -> alpha, beta -> C_r, C_l, l_a;
-3. steps 1-2 again until |alpha| and |beta| are below `threshold_rad` (that pass's own correction,
-   below the noise, is not applied: its E_max is the E_max after), or `max_passes` passes.
+1. straight runs: `straight_runs` x `distance_m` straight -> C_r, C_l (scale and ratio, exact arcs;
+   from the second pass on l_a is scaled with them, so the turns UMBmark calibrated stay calibrated);
+2. a UMBmark pass: `runs` CW and `runs` CCW squares of side `side_m` -> alpha, beta -> C_r, C_l, l_a:
+   this pass's estimate of the parameters;
+3. steps 1-2 again from the mean of the passes' estimates, until |alpha| and |beta| are below
+   `threshold_rad` or twice their 1-sigma from the run-to-run scatter, whichever is larger, after
+   at least `min_passes`; or `max_passes` passes. The result is the mean of the estimates of the
+   passes whose |alpha| and |beta| were below `linear_rad` (1 deg: the formulas' second-order
+   error is then below 0.02 %); the last pass's estimate if none was.
+
+Departures from the note (§3.2), both against the noise: its fixed 0.1 deg is below the scatter
+that slip noise of 5 mm per metre leaves on 5 + 5 squares of 2 m (about 0.15 deg), so on its own
+every calibration would run all passes; and once the straight runs have removed the large errors
+(exactly: they are arcs of any size), every pass is in UMBmark's linear range and measures the
+parameters afresh with independent noise, so the passes are averaged rather than the last one
+kept (with 2-3 passes the noise of the result drops by 1.4-1.7x). A pass that still saw large
+errors (a track 3 % off: alpha 2.7 deg) is left out of the mean: its estimate carries the
+linearisation's error (0.05 % of l_a there), which the next pass no longer has.
 
 A `Runner` drives one run with a given odometry and says where odometry and (in simulation) the
 truth ended; a `Measurer` turns a run into the measured true end.
@@ -26,6 +40,7 @@ from wmr_drive.tools.umbmark import (
     Point,
     StraightResult,
     UmbmarkResult,
+    mean_odometry,
     return_error,
     square_points,
     straight_correction,
@@ -63,6 +78,8 @@ class UmbmarkOptions:
     max_passes: int = 3
     threshold_rad: float = math.radians(0.1)
     baseline: bool = True
+    min_passes: int = 2
+    linear_rad: float = math.radians(1.0)
 
 
 @dataclass
@@ -72,8 +89,9 @@ class UmbmarkReport:
     start: Odometry
     result: Odometry | None = None
     baseline: UmbmarkResult | None = None
-    passes: list[tuple[StraightResult, UmbmarkResult, bool]] = field(default_factory=list)  # (.., .., applied)
+    passes: list[tuple[StraightResult, UmbmarkResult]] = field(default_factory=list)
     converged: bool = False
+    averaged: int = 0  # passes in the mean (0: the last pass's estimate)
 
     @property
     def e_max_before_m(self) -> float | None:
@@ -88,6 +106,7 @@ class UmbmarkReport:
 
 def _straight(runner: Runner, measurer: Measurer, odometry: Odometry, opts: UmbmarkOptions,
               pass_no: int) -> StraightResult:
+    """Straight runs on `odometry`; from pass 2 on l_a keeps the turn ratio the squares calibrated."""
     ends: list[Point] = []
     distances: list[float] = []
     spec = {"kind": "line", "start": [0.0, 0.0], "end": [opts.distance_m, 0.0], "speed": opts.speed_m_s}
@@ -96,7 +115,7 @@ def _straight(runner: Runner, measurer: Measurer, odometry: Odometry, opts: Umbm
         end = runner.drive(spec, odometry, label)
         ends.append(measurer.measure(label, end))
         distances.append(math.hypot(*end.odometry))  # the distance odometry believes it drove
-    return straight_correction(ends, sum(distances) / len(distances), odometry)
+    return straight_correction(ends, sum(distances) / len(distances), odometry, keep_turn=pass_no > 1)
 
 
 def _squares(runner: Runner, measurer: Measurer, odometry: Odometry, opts: UmbmarkOptions, name: str) -> UmbmarkResult:
@@ -111,6 +130,14 @@ def _squares(runner: Runner, measurer: Measurer, odometry: Odometry, opts: Umbma
     return umbmark_correction(errors["cw"], errors["ccw"], opts.side_m, odometry)
 
 
+def _below_noise(result: UmbmarkResult, threshold_rad: float) -> bool:
+    """|alpha| and |beta| below the threshold or twice their 1-sigma (nan: one run, the threshold only)."""
+    def limit(sigma: float) -> float:
+        return max(threshold_rad, 2.0 * sigma) if math.isfinite(sigma) else threshold_rad
+
+    return abs(result.alpha_rad) < limit(result.alpha_sigma_rad) and abs(result.beta_rad) < limit(result.beta_sigma_rad)
+
+
 def run_umbmark(runner: Runner, measurer: Measurer, start: Odometry, opts: UmbmarkOptions,
                 progress: Callable[[str], None] | None = None) -> UmbmarkReport:
     """The whole sequence (module docstring) from the `start` parameters."""
@@ -120,22 +147,25 @@ def run_umbmark(runner: Runner, measurer: Measurer, start: Odometry, opts: Umbma
     if opts.baseline:
         report.baseline = _squares(runner, measurer, odometry, opts, "baseline")
         say(f"baseline: E_max {report.baseline.e_max_m:.3f} m")
+    estimates: list[Odometry] = []
     for n in range(1, opts.max_passes + 1):
         straight = _straight(runner, measurer, odometry, opts, n)
-        odometry = straight.corrected
         say(f"pass {n} straight: E_r {straight.right_scale:.5f}, E_l {straight.left_scale:.5f}")
-        squares = _squares(runner, measurer, odometry, opts, f"pass {n}")
-        small = abs(squares.alpha_rad) < opts.threshold_rad and abs(squares.beta_rad) < opts.threshold_rad
-        if not small:
-            odometry = squares.corrected
-        report.passes.append((straight, squares, not small))
+        squares = _squares(runner, measurer, straight.corrected, opts, f"pass {n}")
+        if max(abs(squares.alpha_rad), abs(squares.beta_rad)) < opts.linear_rad:
+            estimates.append(squares.corrected)
+        odometry = mean_odometry(estimates) if estimates else squares.corrected
+        report.passes.append((straight, squares))
+        small = _below_noise(squares, opts.threshold_rad)
+        done = small and n >= opts.min_passes
         say(f"pass {n} UMBmark: alpha {math.degrees(squares.alpha_rad):+.3f} deg, beta "
-            f"{math.degrees(squares.beta_rad):+.3f} deg, E_max {squares.e_max_m:.3f} m"
-            + (" (below the threshold: done)" if small else ""))
-        if small:
+            f"{math.degrees(squares.beta_rad):+.3f} deg (+-{math.degrees(squares.alpha_sigma_rad):.3f}), "
+            f"E_max {squares.e_max_m:.3f} m" + (" (below the threshold and the noise: done)" if done else ""))
+        if done:
             report.converged = True
             break
     report.result = odometry
+    report.averaged = len(estimates)
     return report
 
 
@@ -144,17 +174,18 @@ def format_report(report: UmbmarkReport, truth: Odometry | None = None) -> str:
     lines = ["UMBmark calibration (docs/calibration.md §3.2)"]
     if report.baseline is not None:
         lines.append(f"  baseline with the starting parameters: E_max {report.baseline.e_max_m:.4f} m")
-    for n, (straight, squares, applied) in enumerate(report.passes, 1):
+    for n, (straight, squares) in enumerate(report.passes, 1):
         ax, ay = (math.degrees(a) for a in squares.alpha_xy_rad)
         bx, by = (math.degrees(b) for b in squares.beta_xy_rad)
         lines.append(f"  pass {n}: straight E_r {straight.right_scale:.5f} E_l {straight.left_scale:.5f}; "
-                     f"alpha {ax:+.3f}/{ay:+.3f} deg, beta {bx:+.3f}/{by:+.3f} deg (x/y-based), "
-                     f"E_max {squares.e_max_m:.4f} m{'' if applied else ', below the threshold'}")
+                     f"alpha {ax:+.3f}/{ay:+.3f} deg, beta {bx:+.3f}/{by:+.3f} deg (x/y-based, "
+                     f"+-{math.degrees(squares.alpha_sigma_rad):.3f}), E_max {squares.e_max_m:.4f} m")
     before, after = report.e_max_before_m, report.e_max_after_m
     if before is not None and after is not None:
         lines.append(f"  Borenstein's E_max: before {before:.4f} m, after {after:.4f} m")
     if not report.converged:
-        lines.append("  not converged within the passes allowed: repeat, or check for slip and measuring errors")
+        lines.append("  the last pass's alpha or beta is still above its noise: another pass (--passes) may help; "
+                     "check for slip and measuring errors")
     result = report.result or report.start
     names = ("right_radius_multiplier", "left_radius_multiplier", "track_half_width_m")
     values = (result.right_radius_multiplier, result.left_radius_multiplier, result.track_half_width_m)
@@ -165,6 +196,8 @@ def format_report(report: UmbmarkReport, truth: Odometry | None = None) -> str:
         if truth is not None:
             extra = f"  (truth {truth_value(truth, i):.6f}, error {100.0 * result.relative_to(truth)[i]:+.3f} %)"
         lines.append(f"  {name}: {was:.6f} -> {value:.6f}{extra}")
+    lines.append(f"  the result is the mean of {report.averaged} passes' estimates (those with |alpha|, |beta| < 1 deg)"
+                 if report.averaged else "  the result is the last pass's estimate (every pass saw errors > 1 deg)")
     lines.append("robot:  # paste into the robot config")
     lines.extend(f"  {name}: {value:.6f}" for name, value in zip(names, values, strict=True))
     return "\n".join(lines)

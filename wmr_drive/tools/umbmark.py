@@ -77,6 +77,10 @@ class UmbmarkResult:
     track_scale: float  # E_b
     diameter_ratio: float  # E_d
     corrected: Odometry
+    # 1-sigma of alpha and beta from the run-to-run scatter (nan with one run per direction):
+    # corrections below about twice these are noise, not systematic error.
+    alpha_sigma_rad: float = math.nan
+    beta_sigma_rad: float = math.nan
 
 
 def _mean(points: Sequence[Point]) -> Point:
@@ -85,8 +89,13 @@ def _mean(points: Sequence[Point]) -> Point:
     return (statistics.fmean(p[0] for p in points), statistics.fmean(p[1] for p in points))
 
 
-def straight_correction(ends: Sequence[Point], distance_m: float, odometry: Odometry) -> StraightResult:
-    """Step 0 from the true end points of runs that drove distance_m [m] straight on `odometry`."""
+def straight_correction(ends: Sequence[Point], distance_m: float, odometry: Odometry, *,
+                        keep_turn: bool = False) -> StraightResult:
+    """Step 0 from the true end points of runs that drove distance_m [m] straight on `odometry`.
+
+    keep_turn: scale l_a with the mean of C_r, C_l, keeping (C_r + C_l) / l_a (what a turn on the
+    spot depends on) as it was: once UMBmark has calibrated the turns, a new scale must not undo them.
+    """
     if not (math.isfinite(distance_m) and distance_m > 0.0):
         raise ValueError(f"distance_m: expected > 0, got {distance_m!r}")
     x_e, y_e = _mean(ends)
@@ -98,9 +107,34 @@ def straight_correction(ends: Sequence[Point], distance_m: float, odometry: Odom
     l_a = odometry.track_half_width_m
     e_r = (arc + l_a * beta) / distance_m
     e_l = (arc - l_a * beta) / distance_m
-    corrected = replace(odometry, right_radius_multiplier=e_r * odometry.right_radius_multiplier,
-                        left_radius_multiplier=e_l * odometry.left_radius_multiplier)
+    c_r, c_l = e_r * odometry.right_radius_multiplier, e_l * odometry.left_radius_multiplier
+    l_a_new = l_a * (c_r + c_l) / (odometry.right_radius_multiplier + odometry.left_radius_multiplier) if keep_turn \
+        else l_a
+    corrected = replace(odometry, right_radius_multiplier=c_r, left_radius_multiplier=c_l, track_half_width_m=l_a_new)
     return StraightResult((x_e, y_e), beta, e_r, e_l, corrected)
+
+
+def mean_odometry(estimates: Sequence[Odometry]) -> Odometry:
+    """The mean of independent estimates (each pass's own result)."""
+    if not estimates:
+        raise ValueError("no estimates")
+    return Odometry(statistics.fmean(e.right_radius_multiplier for e in estimates),
+                    statistics.fmean(e.left_radius_multiplier for e in estimates),
+                    statistics.fmean(e.track_half_width_m for e in estimates))
+
+
+def _sigma_of_mean(values: Sequence[float]) -> float:
+    return statistics.stdev(values) / math.sqrt(len(values)) if len(values) > 1 else math.nan
+
+
+def _angle_sigmas(cw: Sequence[Point], ccw: Sequence[Point], side_m: float) -> float:
+    """1-sigma of alpha (and of beta: the same sums with other signs) from the scatter of the runs.
+
+    Each is the mean of an x- and a y-based estimate, (a +- b) / (-4 L) of two per-direction means.
+    """
+    var_x = _sigma_of_mean([p[0] for p in cw]) ** 2 + _sigma_of_mean([p[0] for p in ccw]) ** 2
+    var_y = _sigma_of_mean([p[1] for p in cw]) ** 2 + _sigma_of_mean([p[1] for p in ccw]) ** 2
+    return 0.5 * math.sqrt(var_x + var_y) / (4.0 * side_m)
 
 
 def umbmark_correction(cw: Sequence[Point], ccw: Sequence[Point], side_m: float, odometry: Odometry) -> UmbmarkResult:
@@ -125,8 +159,9 @@ def umbmark_correction(cw: Sequence[Point], ccw: Sequence[Point], side_m: float,
         track_half_width_m=e_b * odometry.track_half_width_m,
     )
     e_max = max(math.hypot(x_cw, y_cw), math.hypot(x_ccw, y_ccw))
+    sigma = _angle_sigmas(cw, ccw, side_m)
     return UmbmarkResult((x_cw, y_cw), (x_ccw, y_ccw), alpha, beta, (alpha_x, alpha_y), (beta_x, beta_y),
-                         e_max, e_b, e_d, corrected)
+                         e_max, e_b, e_d, corrected, sigma, sigma)
 
 
 def return_error(true_end: Point, odometry_end: Point) -> Point:

@@ -1,0 +1,96 @@
+"""What one calibration benchmark run records every cycle, and the figures computed from it.
+
+Everything is judged on ground truth (docs/calibration.md §4.4, trap 3): the cross-track error
+is the *true* position against the reference (a line: the perpendicular distance to it; any
+other path: the distance to the reference point of the same instant), never the fused pose.
+Parameter errors are the estimate against the simulated truth, as fractions.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+Line = tuple[tuple[float, float], tuple[float, float]]
+
+
+@dataclass
+class Trace:
+    """Per-cycle columns of one run (lists of floats, simulated time t_s [s])."""
+
+    t_s: list[float] = field(default_factory=list)
+    true_x_m: list[float] = field(default_factory=list)
+    true_y_m: list[float] = field(default_factory=list)
+    ref_x_m: list[float] = field(default_factory=list)
+    ref_y_m: list[float] = field(default_factory=list)
+    c_r: list[float] = field(default_factory=list)  # estimates (the configured value until the filter starts)
+    c_l: list[float] = field(default_factory=list)
+    l_a_m: list[float] = field(default_factory=list)
+    l_a_sigma_m: list[float] = field(default_factory=list)
+    moving: list[bool] = field(default_factory=list)  # a trajectory is being followed (not yet ended)
+    final: Any = None  # the last cycle's localization status (NIS, counts)
+
+
+def settle_time_s(t_s: Sequence[float], errors: Sequence[float], tolerance: float) -> float:
+    """The first time after which |error| stays below tolerance [s]; inf if it ends above."""
+    last_bad = -1
+    for i, e in enumerate(errors):
+        if not abs(e) < tolerance:
+            last_bad = i
+    if last_bad == len(errors) - 1:
+        return math.inf
+    return t_s[last_bad + 1]
+
+
+def value_at(t_s: Sequence[float], values: Sequence[float], at_s: float) -> float:
+    """values at the first sample with t >= at_s (the last one if the run is shorter)."""
+    for t, v in zip(t_s, values, strict=True):
+        if t >= at_s - 1e-9:
+            return v
+    return values[-1]
+
+
+def cross_track_m(trace: Trace, line: Line | None) -> list[float]:
+    """True cross-track per cycle [m]: to the line, or to the reference point of the same instant."""
+    if line is None:
+        return [math.hypot(x - rx, y - ry) for x, y, rx, ry in
+                zip(trace.true_x_m, trace.true_y_m, trace.ref_x_m, trace.ref_y_m, strict=True)]
+    (x0, y0), (x1, y1) = line
+    length = math.hypot(x1 - x0, y1 - y0)
+    ux, uy = (x1 - x0) / length, (y1 - y0) / length
+    return [abs(-uy * (x - x0) + ux * (y - y0)) for x, y in zip(trace.true_x_m, trace.true_y_m, strict=True)]
+
+
+def window_stats(trace: Trace, errors: Sequence[float], from_s: float, to_s: float) -> tuple[float, float]:
+    """(RMS, max) of errors over from_s <= t <= to_s while the trajectory runs (nan if none)."""
+    sel = [e for t, e, moving in zip(trace.t_s, errors, trace.moving, strict=True)
+           if from_s - 1e-9 <= t <= to_s + 1e-9 and moving]
+    if not sel:
+        return (math.nan, math.nan)
+    return (math.sqrt(sum(e * e for e in sel) / len(sel)), max(abs(e) for e in sel))
+
+
+def relative_errors(values: Sequence[float], truth: float) -> list[float]:
+    return [v / truth - 1.0 for v in values]
+
+
+def percentile(values: Sequence[float], q: float) -> float:
+    """The q-quantile (0..1) by linear interpolation; nan for no values; inf values sort last."""
+    xs = sorted(values)
+    if not xs:
+        return math.nan
+    pos = q * (len(xs) - 1)
+    lo = math.floor(pos)
+    hi = min(lo + 1, len(xs) - 1)
+    if xs[hi] == math.inf:
+        return math.inf if pos > lo or xs[lo] == math.inf else xs[lo]
+    return xs[lo] + (pos - lo) * (xs[hi] - xs[lo])
+
+
+def rms(values: Sequence[float]) -> float:
+    finite = [v for v in values if math.isfinite(v)]
+    if len(finite) < len(values) or not finite:
+        return math.inf if values else math.nan
+    return math.sqrt(sum(v * v for v in finite) / len(finite))
