@@ -10,8 +10,8 @@ robot:
 
 control:
   rate_hz: 100
-  controller: kanayama          # conventional | position_orientation | proposed | kanayama
-  feedforward: false
+  controller: proposed          # proposed | kanayama | conventional | position_orientation
+  # feedforward unset: the controller's default (on for proposed)
   gains: {}                     # paper symbols; empty: each controller's defaults
 
 limits:
@@ -19,6 +19,7 @@ limits:
   wheel_accel_rad_s2: 100.0
   linear_speed_m_s: 1.5
   angular_speed_rad_s: 6.0
+  linear_accel_m_s2: 0.5        # trajectories' speed profiles and cmd/stop [m/s^2]
 
 safety:
   feedback_timeout_s: 0.05

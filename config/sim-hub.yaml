@@ -7,7 +7,7 @@ robot:
   track_half_width_m: 0.32
 
 control:
-  controller: kanayama
+  controller: proposed
 
 safety:
   # The simulator is another Python process on the same (possibly busy) machine, reached over

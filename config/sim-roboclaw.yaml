@@ -11,8 +11,8 @@ robot:
 
 control:
   rate_hz: 100                  # one serial exchange per cycle: 43 bytes = 3.7 ms at 115200 baud
-  controller: kanayama          # conventional | position_orientation | proposed | kanayama
-  feedforward: false
+  controller: proposed          # proposed | kanayama | conventional | position_orientation
+  # feedforward unset: the controller's default (on for proposed)
   gains: {}                     # paper symbols; empty: each controller's defaults
 
 limits:
@@ -20,6 +20,7 @@ limits:
   wheel_accel_rad_s2: 100.0
   linear_speed_m_s: 1.5
   angular_speed_rad_s: 6.0
+  linear_accel_m_s2: 0.5        # trajectories' speed profiles and cmd/stop [m/s^2]
 
 safety:
   feedback_timeout_s: 0.1       # ten cycles without a good encoder + speed reading: FAULT. Serial is

@@ -57,6 +57,7 @@ class GainsConfig(_Section, frozen=True):
     Kx: Gain | None = None  # kanayama along-track gain
     Ky: Gain | None = None  # kanayama cross-track gain
     Ktheta: Gain | None = None  # kanayama heading gain
+    Kn: Gain | None = None  # proposed: cross-track gain [1/s] (lateral error steers the heading; 0: the paper)
 
     def as_dict(self) -> dict[str, float]:
         """The gains that are set, by symbol."""
@@ -65,9 +66,11 @@ class GainsConfig(_Section, frozen=True):
 
 class ControlConfig(_Section, frozen=True):
     rate_hz: Annotated[float, msgspec.Meta(ge=1.0, le=1000.0)] = 100.0
-    controller: ControllerName = "kanayama"
+    controller: ControllerName = "proposed"
     gains: GainsConfig = GainsConfig()
-    feedforward: bool = False  # add the reference (v_r, omega_r) to the feedback law
+    # Add the reference velocity (and, for proposed, acceleration) to the feedback law;
+    # unset: the controller's default (on for proposed, off for the paper's A and B).
+    feedforward: bool | None = None
     compensator: Literal["reference", "literal"] = "reference"  # proposed controller's E_ref
     realtime: bool = False  # SCHED_FIFO for the control thread and locked memory
     realtime_priority: Annotated[int, msgspec.Meta(ge=1, le=99)] = 50
@@ -78,6 +81,8 @@ class LimitsConfig(_Section, frozen=True):
     wheel_accel_rad_s2: Annotated[float, msgspec.Meta(gt=0.0, le=1.0e6)] = 100.0
     linear_speed_m_s: Annotated[float, msgspec.Meta(gt=0.0, le=100.0)] = 1.5
     angular_speed_rad_s: Annotated[float, msgspec.Meta(gt=0.0, le=100.0)] = 6.0
+    # Reference acceleration along the path [m/s^2]: trajectories' speed profiles and cmd/stop.
+    linear_accel_m_s2: Annotated[float, msgspec.Meta(gt=0.0, le=1000.0)] = 0.5
 
 
 class SafetyConfig(_Section, frozen=True):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import itertools
 import json
 import subprocess
 import sys
@@ -14,7 +15,7 @@ import pytest
 REPO = Path(__file__).resolve().parents[2]
 COLUMNS = ("t_s, x_m, y_m, theta_rad, x_ref_m, y_ref_m, theta_ref_rad, along_track_m, cross_track_m, "
            "distance_m, heading_err_rad, right_cmd_rad_s, left_cmd_rad_s, right_rad_s, left_rad_s, "
-           "true_x_m, true_y_m, true_theta_rad, state").split(", ")
+           "true_x_m, true_y_m, true_theta_rad, state, v_ref_m_s, omega_ref_rad_s").split(", ")
 LINE = json.dumps({"kind": "line", "start": [0, 0], "end": [1, 0], "speed": 0.2})
 
 
@@ -39,7 +40,10 @@ def test_simulate_writes_the_run_csv_and_a_can_log_with_both_directions(tmp_path
         assert next(reader) == COLUMNS
         rows = list(reader)
     assert len(rows) == 201
-    assert rows[-1][-1] == "TRACKING"
+    assert rows[-1][COLUMNS.index("state")] == "TRACKING"
+    v_ref = [float(r[COLUMNS.index("v_ref_m_s")]) for r in rows]
+    assert max(v_ref) == pytest.approx(0.2)  # the line's speed, reached by a ramp from rest:
+    assert max(abs(b - a) for a, b in itertools.pairwise(v_ref)) <= 0.5 * 0.01 + 1e-12
     frames = list(can.LogReader(str(can_log)))
     ids = {m.arbitration_id for m in frames}
     # Sent by the daemon: Set_Input_Vel of nodes 0 and 1; received: their encoder estimates.

@@ -87,7 +87,9 @@ def test_position_orientation_lags_along_track_by_v_over_kp(tmp_path: Path) -> N
 
 
 def test_proposed_started_aligned_lags_25_mm_with_sub_millimetre_cross_track(tmp_path: Path) -> None:
-    cfg = config("control.controller=proposed", "sim.start_pose=[0, 0, 0.7853981633974483]", *IDEAL, *WIDE_LIMITS)
+    # The paper's law (spec §6C as printed): no feed-forward, no cross-track term.
+    cfg = config("control.controller=proposed", "control.feedforward=false", "control.gains={Kn: 0}",
+                 "sim.start_pose=[0, 0, 0.7853981633974483]", *IDEAL, *WIDE_LIMITS)
     _, rows = run_rows(cfg, 40.0, tmp_path)
     # v_r / Kp = 0.1 / 4 = 25 mm (spec §8), within 3 %.
     assert steady(rows, "along_track_m") == pytest.approx(0.025, rel=0.03)

@@ -11,9 +11,9 @@ import pytest
 
 from wmr_drive.cli.app import simulate
 from wmr_drive.config import Config, load
-from wmr_drive.core.trajectories import TrajectoryError, parse_trajectory
 from wmr_drive.runtime.api import CommandError
 from wmr_drive.runtime.commands import CoreCommands
+from wmr_drive.runtime.trajectory_specs import TrajectoryError, parse_trajectory
 from wmr_drive.telemetry.schema import RejectedCommand, decode_trajectory
 
 REPO = Path(__file__).resolve().parents[2]

@@ -12,7 +12,8 @@ from wmr_drive.core.controllers.proposed import ProposedController
 from wmr_drive.core.kinematics import DiffDriveGeometry
 from wmr_drive.core.limits import Limiter, measurement_fault
 from wmr_drive.core.tracking import TrackingErrors
-from wmr_drive.core.trajectories import Reference, hold_at, parse_trajectory
+from wmr_drive.core.trajectories import Reference, hold_at
+from wmr_drive.runtime.trajectory_specs import parse_trajectory
 
 R, LA = 0.11, 0.32
 GEO = DiffDriveGeometry(R, LA)
@@ -31,7 +32,8 @@ def test_registry_knows_the_four_laws_and_the_paper_defaults() -> None:
     assert set(CONTROLLER_NAMES) == {"conventional", "position_orientation", "proposed", "kanayama"}
     assert DEFAULT_GAINS["conventional"] == {"K": 90.0}
     assert DEFAULT_GAINS["position_orientation"] == {"Kp": 20.0, "Ko": 14.0}
-    assert DEFAULT_GAINS["proposed"] == {"Kp": 4.0, "Ko": 3.0, "K1": 1.0, "K2": 1.0, "K3": 1.0, "K4": 1.0}
+    # The paper's Table VI, plus the cross-track gain of the repaired law (0 is the paper).
+    assert DEFAULT_GAINS["proposed"] == {"Kp": 4.0, "Ko": 3.0, "K1": 1.0, "K2": 1.0, "K3": 1.0, "K4": 1.0, "Kn": 0.4}
     assert DEFAULT_GAINS["kanayama"] == {"Kx": 5.0, "Ky": 100.0, "Ktheta": 20.0}
     for name in CONTROLLER_NAMES:
         ctrl = make_controller(name, GEO, {})
@@ -216,3 +218,87 @@ def test_measurement_fault_is_none_for_finite_values_and_names_each_field() -> N
     assert measurement_fault(math.nan, 0, 0, 0) == "right_angle_rad: non-finite measurement nan"
     assert measurement_fault(0, math.inf, 0, 0) == "left_angle_rad: non-finite measurement inf"
     assert measurement_fault(0, 0, 0, -math.inf) == "left_speed_rad_s: non-finite measurement -inf"
+
+
+def test_feedforward_is_on_by_default_for_proposed_only() -> None:
+    assert make_controller("proposed", GEO).feedforward is True
+    assert make_controller("proposed", GEO, feedforward=False).feedforward is False
+    for name in ("conventional", "position_orientation", "kanayama"):
+        assert make_controller(name, GEO).feedforward is False
+        assert make_controller(name, GEO, feedforward=True).feedforward is True
+
+
+def test_proposed_feedforward_adds_the_reference_wheel_speed_and_acceleration() -> None:
+    ctrl = make_controller("proposed", GEO, {"Kn": 0.0})
+    ctrl.start(LINE, ORIGIN, 0.0, 0.0)
+    ref = Reference(0.0, 0.0, 0.0, 0.1, 0.05, 0.5, 0.2)  # v_r, omega_r, a_r, alpha_r
+    right, left = _step(ctrl, 0.0, 0.0, ref=ref)
+    # No error, w^ = 0, K1 = K2 = 1: alpha_i = K_i w_ff,i + accel_ff,i, integrated once.
+    w_ff = ((0.1 + 0.32 * 0.05) / 0.11, (0.1 - 0.32 * 0.05) / 0.11)
+    a_ff = ((0.5 + 0.32 * 0.2) / 0.11, (0.5 - 0.32 * 0.2) / 0.11)
+    assert right == pytest.approx(0.01 * (w_ff[0] + a_ff[0]))
+    assert left == pytest.approx(0.01 * (w_ff[1] + a_ff[1]))
+
+
+def test_proposed_cross_track_term_steers_the_heading_toward_the_path() -> None:
+    kn, e_n, v_r = 0.4, 0.05, 0.1
+    ctrl = make_controller("proposed", GEO, {"Kn": kn}, feedforward=False)
+    ctrl.start(LINE, ORIGIN, 0.0, 0.0)
+    ref = Reference(0.0, 0.0, 0.0, v_r, 0.0)
+    right, left = _step(ctrl, 0.0, 0.0, e_n=e_n, ref=ref)
+    # delta = atan(Kn e_n v_r / (v_r^2 + V_F^2)), V_F = 0.02 m/s: the reference to the left
+    # (e_n > 0) turns the heading target left by delta; the orientation term is Ko * delta and the
+    # compensator's reference 2 l_a delta (E = -2 l_a delta: CVW3 = K3 E + K4 E dt).
+    delta = math.atan(kn * e_n * v_r / (v_r**2 + 0.02**2))
+    assert delta == pytest.approx(0.18999, abs=1e-5)  # 10.9 degrees for 5 cm at 0.1 m/s
+    e = -2 * 0.32 * delta
+    cvw3 = e + e * 0.01
+    turn = 0.32 * 3.0 * delta / 0.11
+    assert right == pytest.approx(0.01 * (turn - cvw3))
+    assert left == pytest.approx(0.01 * (-turn + cvw3))
+    assert right > 0 > left  # turn left, toward the path
+    assert ctrl.wheel_travel_error_m[0] == pytest.approx(e)
+
+
+@pytest.mark.parametrize("v_r", [0.0, -0.1])
+def test_proposed_cross_track_term_vanishes_at_rest_and_reverses_when_backing(v_r: float) -> None:
+    ctrl = make_controller("proposed", GEO, {}, feedforward=False)
+    ctrl.start(LINE, ORIGIN, 0.0, 0.0)
+    right, left = _step(ctrl, 0.0, 0.0, e_n=0.05, ref=Reference(0.0, 0.0, 0.0, v_r, 0.0))
+    if v_r == 0.0:
+        assert (right, left) == (0.0, 0.0)  # at rest a lateral error is not corrected
+    else:
+        assert right < 0 < left  # backing: the heading turns the other way to close e_n
+
+
+def _paper_law(dt: float, e_t: float, e_th: float, phi: tuple[float, float], w_hat: tuple[float, float],
+               state: list[float]) -> tuple[float, float]:
+    """Eqs. 15-23 as printed (spec §6C, literal: E_ref = 0, C1 = C2 = 1), written out here."""
+    kp, ko, k1, k2, k3, k4 = 4.0, 3.0, 1.0, 1.0, 1.0, 1.0
+    u1 = (kp * e_t + LA * ko * e_th) / R
+    u2 = (kp * e_t - LA * ko * e_th) / R
+    e = R * phi[0] - R * phi[1]
+    state[2] += e * dt  # int E dt
+    cvw3 = k3 * e + k4 * state[2]
+    state[0] += (u1 - cvw3 - k1 * w_hat[0]) * dt
+    state[1] += (u2 + cvw3 - k2 * w_hat[1]) * dt
+    return (state[0], state[1])
+
+
+def test_literal_without_cross_track_and_feedforward_is_the_paper_law_exactly() -> None:
+    rng = np.random.default_rng(16)
+    ctrl = make_controller("proposed", GEO, {"Kn": 0.0}, feedforward=False, compensator="literal")
+    ctrl.start(LINE, ORIGIN, 0.0, 0.0)
+    state = [math.nan, math.nan, 0.0]  # w_cmd (right, left), int E dt
+    for _ in range(500):
+        e_t, e_n, e_th = rng.uniform(-0.5, 0.5, size=3)
+        phi = (float(rng.uniform(-50, 50)), float(rng.uniform(-50, 50)))
+        w_hat = (float(rng.uniform(-5, 5)), float(rng.uniform(-5, 5)))
+        ref = Reference(*rng.uniform(-5, 5, size=3), *rng.uniform(-0.5, 0.5, size=4))  # ignored by this law
+        got = ctrl.update(0.01, ORIGIN, ref, TrackingErrors(e_t, e_n, math.hypot(e_t, e_n), e_th),
+                          phi[0], phi[1], w_hat[0], w_hat[1])
+        if math.isnan(state[0]):  # spec §6C leaves w_cmd's start open: both start from w^
+            state[0], state[1] = w_hat
+        want = _paper_law(0.01, e_t, e_th, phi, w_hat, state)
+        assert got == pytest.approx(want, rel=1e-12, abs=1e-12)
+        ctrl.notify_applied(*got)

@@ -26,6 +26,8 @@ V_R = 0.1  # m/s, the paper's speed
 CIRCLE_D2_CCW = {"kind": "circle", "radius": 2.0, "speed": V_R, "direction": "ccw", "turns": 1}
 ALIGNED = (0.0, 0.0, math.pi / 4)
 ALL = ["conventional", "position_orientation", "proposed", "kanayama"]
+# The paper's proposed law (spec §6C as printed): no cross-track term, no feed-forward.
+PAPER_C: dict[str, object] = {"gains": {"Kn": 0.0}, "feedforward": False}
 
 
 @pytest.mark.parametrize("controller", ["kanayama", "position_orientation"])
@@ -46,21 +48,21 @@ def test_odometry_stays_within_2_mm_of_the_truth_over_the_14_m_run(controller: s
 
 def test_position_orientation_lags_v_r_over_kp_along_the_line() -> None:
     r = run("position_orientation")
-    lag = r.tail(r.along_m)
+    lag = r.cruise_tail(r.along_m)
     expected = V_R / 20.0  # v = Kp e_t = v_r in steady state: e_t = 0.1 / 20 = 5.0 mm
     assert np.all(np.abs(lag - expected) < 0.03 * expected)
 
 
 def test_position_orientation_lags_omega_r_over_ko_in_heading_on_a_circle() -> None:
     r = run("position_orientation", CIRCLE_D2_CCW)
-    lag = r.tail(r.heading_rad)
+    lag = r.cruise_tail(r.heading_rad)
     expected = (V_R / 2.0) / 14.0  # omega_r = v / D = 0.05 rad/s; Ko e_th = omega_r: 3.571 mrad
     assert np.all(np.abs(lag - expected) < 0.05 * expected)
 
 
 def test_proposed_started_aligned_lags_v_r_over_kp_with_no_cross_track_error() -> None:
-    r = run("proposed", start_pose=ALIGNED)
-    lag = r.tail(r.along_m)
+    r = run("proposed", start_pose=ALIGNED, **PAPER_C)  # type: ignore[arg-type]
+    lag = r.cruise_tail(r.along_m)
     expected = V_R / 4.0  # eq. 23 steady: K1 w = u - CVW3 with E -> 0: e_t = K1 v_r / Kp = 25 mm
     assert np.all(np.abs(lag - expected) < 0.03 * expected)
     assert np.all(np.abs(r.tail(r.cross_m)) < 1e-3)
@@ -118,18 +120,18 @@ def test_worn_right_wheel_with_c1_rounded_to_0_818_drifts_as_the_radius_error_pr
 def test_literal_compensator_fails_on_the_diagonal_from_heading_zero() -> None:
     # E_ref = 0 drags the heading back to theta_0 = 0 against Ko e_th: the robot drives along x
     # while the reference goes up the diagonal (observed: e_th -> pi/4, ~9 m across at the end).
-    r = run("proposed", compensator="literal")
+    r = run("proposed", compensator="literal", **PAPER_C)  # type: ignore[arg-type]
     assert np.all(np.abs(r.tail(r.heading_rad) - math.pi / 4) < 0.05)
     assert abs(r.cross_m[-1]) > 5.0
     # The same start with the reference compensator turns onto the line's heading.
-    ok = run("proposed", compensator="reference")
+    ok = run("proposed", compensator="reference", **PAPER_C)  # type: ignore[arg-type]
     assert np.all(np.abs(ok.tail(ok.heading_rad)) < 1e-3)
-    assert np.all(np.abs(ok.tail(ok.along_m) - V_R / 4.0) < 0.03 * V_R / 4.0)
+    assert np.all(np.abs(ok.cruise_tail(ok.along_m) - V_R / 4.0) < 0.03 * V_R / 4.0)
 
 
 def test_literal_compensator_started_aligned_behaves_like_the_paper() -> None:
-    r = run("proposed", compensator="literal", start_pose=ALIGNED)
-    assert np.all(np.abs(r.tail(r.along_m) - V_R / 4.0) < 0.03 * V_R / 4.0)
+    r = run("proposed", compensator="literal", start_pose=ALIGNED, **PAPER_C)  # type: ignore[arg-type]
+    assert np.all(np.abs(r.cruise_tail(r.along_m) - V_R / 4.0) < 0.03 * V_R / 4.0)
     assert np.all(np.abs(r.tail(r.cross_m)) < 1e-3)
 
 
@@ -148,7 +150,7 @@ def test_proposed_with_tight_wheel_limits_still_settles_thanks_to_anti_windup() 
     geo = DiffDriveGeometry(0.11, TRACK_HALF_WIDTH_M)
     limiter = Limiter(geo, wheel_speed_rad_s=3.0, wheel_accel_rad_s2=20.0, linear_speed_m_s=1.5,
                       angular_speed_rad_s=6.0)  # fmt: skip
-    r = run("proposed", limiter=limiter)
+    r = run("proposed", limiter=limiter, **PAPER_C)  # type: ignore[arg-type]
     assert np.abs(r.cmd).max() == pytest.approx(3.0)  # the limit did bind during the turn
-    assert np.all(np.abs(r.tail(r.along_m) - V_R / 4.0) < 0.03 * V_R / 4.0)
+    assert np.all(np.abs(r.cruise_tail(r.along_m) - V_R / 4.0) < 0.03 * V_R / 4.0)
     assert np.all(np.abs(r.tail(r.heading_rad)) < 1e-3)

@@ -30,7 +30,7 @@ CSV_COLUMNS = (
     "t_s", "x_m", "y_m", "theta_rad", "x_ref_m", "y_ref_m", "theta_ref_rad",
     "along_track_m", "cross_track_m", "distance_m", "heading_err_rad",
     "right_cmd_rad_s", "left_cmd_rad_s", "right_rad_s", "left_rad_s",
-    "true_x_m", "true_y_m", "true_theta_rad", "state",
+    "true_x_m", "true_y_m", "true_theta_rad", "state", "v_ref_m_s", "omega_ref_rad_s",
 )
 
 
@@ -71,6 +71,7 @@ def core_params_from(cfg: Config) -> CoreParams:
         wheel_accel_limit_rad_s2=lim.wheel_accel_rad_s2,
         linear_speed_limit_m_s=lim.linear_speed_m_s,
         angular_speed_limit_rad_s=lim.angular_speed_rad_s,
+        linear_accel_limit_m_s2=lim.linear_accel_m_s2,
         feedback_timeout_s=s.feedback_timeout_s,
         heartbeat_timeout_s=s.heartbeat_timeout_s,
         cmd_vel_timeout_s=s.cmd_vel_timeout_s,
@@ -171,7 +172,7 @@ def simulate(
                     f"{t_s:.4f}", s.x_m, s.y_m, s.theta_rad, s.x_ref_m, s.y_ref_m, s.theta_ref_rad,
                     s.along_track_m, s.cross_track_m, s.distance_m, s.heading_rad,
                     s.right_cmd_rad_s, s.left_cmd_rad_s, s.right_rad_s, s.left_rad_s,
-                    tx, ty, tth, s.state,
+                    tx, ty, tth, s.state, s.v_ref_m_s, s.omega_ref_rad_s,
                 ))
             if on_cycle is not None:
                 on_cycle(t_s, core, robot)

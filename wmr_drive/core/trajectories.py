@@ -1,54 +1,42 @@
-"""Reference trajectories: validated specs (from plain mappings) and their samplers.
+"""Reference trajectories: geometry and speed profile, sampled in time. Pure: no I/O, no clock.
 
 # spec: controllers.md §4. A trajectory gives, at time t [s] since it started, the reference
-# pose (x_d, y_d [m], theta_d [rad]) and velocity (v_r [m/s], omega_r [rad/s]); after its end
-# it holds the final pose with v_r = omega_r = 0. theta_d is unwrapped and continuous, and
-# `build()` puts it on the branch nearest the start heading, so theta_d - theta_0 (the proposed
-# controller's E_ref) never carries a spurious 2 pi.
+# pose (x_d, y_d [m], theta_d [rad]), velocity (v_r [m/s], omega_r [rad/s]) and acceleration
+# (a_r [m/s^2], alpha_r [rad/s^2], for feed-forward); after its end it holds the final pose at
+# rest. theta_d is unwrapped and continuous, on the branch nearest the start heading, so
+# theta_d - theta_0 (the proposed controller's E_ref) never carries a spurious 2 pi.
 
-Mappings (JSON-like; numbers may be int or float):
-  {"kind": "line", "start": [0, 0], "end": [10, 10], "speed": 0.1}   start optional: robot position
-  {"kind": "circle", "radius": 2.0, "speed": 0.1, "direction": "ccw", "turns": 1}
-      or "centre": [x, y] instead of "radius" (the circle through the robot's position)
-  {"kind": "waypoints", "points": [[0, 0], [2, 0], [2, 2]], "speed": 0.2}
-  {"kind": "hold", "pose": [x, y, theta]}                              pose optional: start pose
-A circle given by radius starts tangent to the start pose, centre on the left for "ccw" and on
-the right for "cw". line / waypoints / hold / circle centre are absolute world coordinates.
+Every moving kind follows a trapezoidal speed profile along its path (wmr_drive.core.profile):
+it starts from the robot's current speed, reaches its cruise speed at `MotionLimits.accel_m_s2`
+and stops at its end the same way, so the reference never steps in speed. `stopping(t)` turns
+any trajectory into one that leaves it at t and decelerates along the same path to rest.
 
-Pure: no clock; `sample(t_s)` is O(1) (O(log n) for waypoints) and allocation-free when an
-output `Reference` is passed in.
+Builders: `line`, `circle`, `waypoints` (wmr_drive.core.waypoints), `hold_at`, `decelerate`.
+Parsing of wire mappings lives in wmr_drive.runtime.trajectory_specs, not here.
+`sample(t_s)` is O(1) (O(log n) for waypoints) and allocation-free when `out` is given.
 """
 
 from __future__ import annotations
 
-import bisect
-import itertools
 import math
-import re
-from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Literal
 
-import msgspec
-
-from wmr_drive.core.angles import unwrap_near, wrap_to_pi
+from wmr_drive.core.angles import unwrap_near
+from wmr_drive.core.profile import TrapezoidProfile
 
 __all__ = [
-    "CircleSpec",
-    "HoldSpec",
-    "LineSpec",
+    "MotionLimits",
     "Reference",
     "Trajectory",
     "TrajectoryError",
-    "TrajectorySpec",
-    "WaypointsSpec",
-    "from_mapping",
+    "circle",
+    "circle_start",
+    "decelerate",
     "hold_at",
-    "parse_trajectory",
+    "line",
 ]
 
 Pose = tuple[float, float, float]
-KINDS = ("line", "circle", "waypoints", "hold")
 
 
 class TrajectoryError(ValueError):
@@ -57,225 +45,57 @@ class TrajectoryError(ValueError):
 
 @dataclass(slots=True)
 class Reference:
-    """The reference at one instant: pose [m, m, rad] (theta unwrapped) and velocity [m/s, rad/s]."""
+    """The reference at one instant: pose [m, m, rad] (theta unwrapped), velocity [m/s, rad/s]
+    and acceleration [m/s^2, rad/s^2]."""
 
     x_m: float = 0.0
     y_m: float = 0.0
     theta_rad: float = 0.0
     v_m_s: float = 0.0
     omega_rad_s: float = 0.0
+    a_m_s2: float = 0.0
+    alpha_rad_s2: float = 0.0
 
 
-def _fmt(value: float) -> str:
-    if math.isfinite(value) and float(value).is_integer():
-        return str(int(value))
-    return repr(float(value))
+@dataclass(frozen=True, slots=True)
+class MotionLimits:
+    """How hard a reference may move: along the path [m/s^2], turning [rad/s, rad/s^2].
 
-
-def _check_positive(field: str, value: float) -> None:
-    if not (math.isfinite(value) and value > 0.0):
-        raise TrajectoryError(f"{field}: expected a finite number > 0, got {_fmt(value)}")
-
-
-COORDINATE_LIMIT = 1.0e6  # |x|, |y| [m] and |theta| [rad] beyond this are rejected (as pose commands)
-MAX_TURNS = 1.0e4
-
-
-def _check_finite(field: str, values: tuple[float, ...]) -> None:
-    for i, v in enumerate(values):
-        if not (math.isfinite(v) and abs(v) <= COORDINATE_LIMIT):
-            raise TrajectoryError(
-                f"{field}[{i}]: expected a finite number within ±{COORDINATE_LIMIT:g}, got {_fmt(v)}"
-            )
-
-
-def _check_speed(value: float, max_speed_m_s: float | None) -> None:
-    _check_positive("speed", value)
-    if max_speed_m_s is not None and value > max_speed_m_s:
-        raise TrajectoryError(f"speed: expected at most the speed limit {_fmt(max_speed_m_s)} m/s, got {_fmt(value)}")
-
-
-# --------------------------------------------------------------------------- specs (validated input)
-
-
-class TrajectorySpec(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True, tag_field="kind"):
-    """A validated trajectory request. `build(start_pose)` turns it into a samplable Trajectory."""
-
-    def validate(self, max_speed_m_s: float | None) -> None:
-        """Checks msgspec's types cannot express (finiteness, signs, limits); raises TrajectoryError."""
-        raise NotImplementedError
-
-    def build(self, start_pose: Pose) -> Trajectory:
-        """The trajectory started at `start_pose` (x_m, y_m, theta_rad); may raise TrajectoryError."""
-        raise NotImplementedError
-
-
-class LineSpec(TrajectorySpec, tag="line", frozen=True, forbid_unknown_fields=True, kw_only=True):
-    end: tuple[float, float]
-    speed: float
-    start: tuple[float, float] | None = None
-
-    def validate(self, max_speed_m_s: float | None) -> None:
-        _check_speed(self.speed, max_speed_m_s)
-        _check_finite("end", self.end)
-        if self.start is not None:
-            _check_finite("start", self.start)
-            if self.start == self.end:
-                raise TrajectoryError("end: must differ from start (zero-length line)")
-
-    def build(self, start_pose: Pose) -> Trajectory:
-        start = self.start if self.start is not None else (start_pose[0], start_pose[1])
-        if start == self.end:
-            raise TrajectoryError("end: equals the start position (zero-length line)")
-        return _Polyline("line", (start, self.end), self.speed, start_pose[2])
-
-
-class CircleSpec(TrajectorySpec, tag="circle", frozen=True, forbid_unknown_fields=True, kw_only=True):
-    speed: float
-    radius: float | None = None
-    centre: tuple[float, float] | None = None
-    direction: Literal["ccw", "cw"] = "ccw"
-    turns: float = 1.0
-
-    def validate(self, max_speed_m_s: float | None) -> None:
-        _check_speed(self.speed, max_speed_m_s)
-        if (self.radius is None) == (self.centre is None):
-            raise TrajectoryError("radius: give exactly one of radius or centre")
-        if self.radius is not None:
-            _check_positive("radius", self.radius)
-            if self.radius > COORDINATE_LIMIT:
-                raise TrajectoryError(f"radius: expected at most {COORDINATE_LIMIT:g} m, got {_fmt(self.radius)}")
-        if self.centre is not None:
-            _check_finite("centre", self.centre)
-        _check_positive("turns", self.turns)
-        if self.turns > MAX_TURNS:
-            raise TrajectoryError(f"turns: expected at most {MAX_TURNS:g}, got {_fmt(self.turns)}")
-
-    def build(self, start_pose: Pose) -> Trajectory:
-        x0, y0, th0 = start_pose
-        sign = 1.0 if self.direction == "ccw" else -1.0
-        if self.radius is not None:
-            radius = self.radius
-            # Centre on the left of the start heading for ccw, on the right for cw.
-            cx = x0 - sign * radius * math.sin(th0)
-            cy = y0 + sign * radius * math.cos(th0)
-            theta_start = th0
-        else:
-            assert self.centre is not None
-            cx, cy = self.centre
-            dx, dy = x0 - cx, y0 - cy
-            radius = math.hypot(dx, dy)
-            if not radius > 0.0:
-                raise TrajectoryError("centre: equals the start position (zero radius)")
-            # Position on the circle is c + sign * D * (sin th, -cos th): solve for th.
-            theta_start = unwrap_near(math.atan2(sign * dx, -sign * dy), th0)
-        return _Circle(cx, cy, radius, self.speed, sign, self.turns, theta_start)
-
-
-class WaypointsSpec(TrajectorySpec, tag="waypoints", frozen=True, forbid_unknown_fields=True, kw_only=True):
-    points: list[tuple[float, float]]
-    speed: float
-
-    def validate(self, max_speed_m_s: float | None) -> None:
-        _check_speed(self.speed, max_speed_m_s)
-        if len(self.points) < 2:
-            raise TrajectoryError(f"points: expected at least 2 points, got {len(self.points)}")
-        for i, p in enumerate(self.points):
-            _check_finite(f"points[{i}]", p)
-            if i > 0 and p == self.points[i - 1]:
-                raise TrajectoryError(f"points[{i}]: equals points[{i - 1}] (zero-length segment)")
-
-    def build(self, start_pose: Pose) -> Trajectory:
-        return _Polyline("waypoints", tuple(self.points), self.speed, start_pose[2])
-
-
-class HoldSpec(TrajectorySpec, tag="hold", frozen=True, forbid_unknown_fields=True, kw_only=True):
-    pose: tuple[float, float, float] | None = None
-
-    def validate(self, max_speed_m_s: float | None) -> None:
-        if self.pose is not None:
-            _check_finite("pose", self.pose)
-
-    def build(self, start_pose: Pose) -> Trajectory:
-        if self.pose is None:
-            return _Hold(*start_pose)
-        x, y, th = self.pose
-        return _Hold(x, y, unwrap_near(th, start_pose[2]))
-
-
-_SpecUnion = LineSpec | CircleSpec | WaypointsSpec | HoldSpec
-_FIELD_IN_BACKTICKS = re.compile(r"field `([^`]*)`")
-_AT_PATH = re.compile(r" - at `\$\.?(.*)`$")
-
-
-def _translate(err: msgspec.ValidationError, kind: object) -> TrajectoryError:
-    """msgspec's message -> `field: what was wrong`."""
-    text = str(err)
-    m = _AT_PATH.search(text)
-    path = m.group(1) if m else ""
-    what = text[: m.start()] if m else text
-    named = _FIELD_IN_BACKTICKS.search(what)
-    if what.startswith("Object contains unknown field") and named:
-        field = f"{path}.{named.group(1)}" if path else named.group(1)
-        return TrajectoryError(f"{field}: unknown field for kind {kind!r}")
-    if what.startswith("Object missing required field") and named:
-        field = f"{path}.{named.group(1)}" if path else named.group(1)
-        return TrajectoryError(f"{field}: missing required field")
-    if path == "kind":
-        return TrajectoryError(f"kind: expected one of {', '.join(KINDS)}, got {kind!r}")
-    what = what[:1].lower() + what[1:]
-    return TrajectoryError(f"{path or '(top level)'}: {what}")
-
-
-def parse_trajectory(
-    mapping: Mapping[str, Any],
-    *,
-    max_speed_m_s: float | None = None,
-    max_waypoints: int = 10_000,
-    max_angular_speed_rad_s: float | None = None,
-) -> TrajectorySpec:
-    """Validate a trajectory mapping (see the module docstring) into a TrajectorySpec.
-
-    Rejects unknown kinds and fields, wrong types, NaN/inf, coordinates beyond ±1e6, non-positive
-    or over-limit speeds (max_speed_m_s [m/s], None: no limit), circles whose yaw rate
-    speed/radius exceeds max_angular_speed_rad_s [rad/s], zero-length lines/segments and more
-    than max_waypoints points. Raises TrajectoryError whose message names the field.
+    The defaults are the config's (`limits.linear_accel_m_s2`, `limits.angular_speed_rad_s`);
+    angular_accel_rad_s2 defaults to accel / l_a with Table I's l_a = 0.32 m, so that turning on
+    the spot accelerates each wheel's rim at `accel_m_s2` too (the runtime passes its own l_a).
     """
-    if not isinstance(mapping, Mapping):
-        raise TrajectoryError(f"(top level): expected a mapping, got {type(mapping).__name__}")
-    points = mapping.get("points")
-    if isinstance(points, list | tuple) and len(points) > max_waypoints:
-        # Checked before conversion so a huge request costs nothing.
-        raise TrajectoryError(f"points: expected at most {max_waypoints} points, got {len(points)}")
-    try:
-        spec: TrajectorySpec = msgspec.convert(dict(mapping), _SpecUnion)
-    except msgspec.ValidationError as err:
-        raise _translate(err, mapping.get("kind")) from None
-    spec.validate(max_speed_m_s)
-    if isinstance(spec, CircleSpec) and spec.radius is not None and max_angular_speed_rad_s is not None:
-        omega = spec.speed / spec.radius
-        if omega > max_angular_speed_rad_s:
-            raise TrajectoryError(
-                f"radius: speed/radius = {omega:.3g} rad/s exceeds the yaw-rate limit "
-                f"{_fmt(max_angular_speed_rad_s)} rad/s (radius at least {spec.speed / max_angular_speed_rad_s:.3g} m)"
-            )
-    return spec
+
+    accel_m_s2: float = 0.5
+    angular_speed_rad_s: float = 6.0
+    angular_accel_rad_s2: float = 0.5 / 0.32
+
+    def __post_init__(self) -> None:
+        for name in ("accel_m_s2", "angular_speed_rad_s", "angular_accel_rad_s2"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise TrajectoryError(f"{name}: expected a finite number > 0, got {value!r}")
 
 
-from_mapping = parse_trajectory  # the name daemon_api.py refers to
+def _arc_offset(s_m: float, kappa: float, theta0: float) -> tuple[float, float]:
+    """Displacement (dx, dy) [m] after s_m along an arc of curvature kappa [1/m] from heading theta0.
 
-
-# --------------------------------------------------------------------------- samplers
+    The chord s * sinc(k s / 2) in the direction theta0 + k s / 2: exact, and stable for k -> 0.
+    """
+    half = 0.5 * kappa * s_m
+    chord = s_m if abs(half) < 1e-9 else s_m * math.sin(half) / half
+    return (chord * math.cos(theta0 + half), chord * math.sin(theta0 + half))
 
 
 class Trajectory:
-    """A reference trajectory started at t = 0. Subclasses implement `_sample_moving`."""
+    """A reference trajectory started at t = 0. Subclasses implement `_sample_moving`/`_stop_state`."""
 
-    __slots__ = ("_final", "circle_direction", "circle_radius_m", "duration_s", "kind")
+    __slots__ = ("_final", "_next", "circle_direction", "circle_radius_m", "duration_s", "kind")
 
     def __init__(self, kind: str, duration_s: float, final_pose: Pose) -> None:
+        self._next = Reference()  # scratch for the period-mean acceleration (control thread only)
         self.kind = kind
-        self.duration_s = duration_s  # [s]; 0 for hold
+        self.duration_s = duration_s  # [s], including the speed profile; 0 for hold
         self.circle_radius_m: float | None = None  # D [m] for circles (the literal compensator needs it)
         self.circle_direction: str | None = None  # "ccw" / "cw" for circles
         self._final = final_pose
@@ -291,13 +111,26 @@ class Trajectory:
             return 1.0
         return max(0.0, t_s / self.duration_s)
 
-    def sample(self, t_s: float, out: Reference | None = None) -> Reference:
-        """The reference at t_s [s] since start (clamped to >= 0); fills and returns `out` if given."""
-        ref = out if out is not None else Reference()
+    def sample(self, t_s: float, out: Reference | None = None, period_s: float = 0.0) -> Reference:
+        """The reference at t_s [s] since start (clamped to >= 0); fills and returns `out` if given.
+
+        period_s > 0 [s]: a_m_s2 and alpha_rad_s2 are the mean accelerations over the coming
+        period [t_s, t_s + period_s], (v(t + T) - v(t)) / T: what a controller that holds its
+        command for one period must add to reach the reference speed at the next sample, also
+        across a profile's phase change (the instantaneous value there is off for a fraction of
+        the period, which leaves a speed offset).
+        """
+        ref = self._fill(t_s, out if out is not None else Reference())
+        if period_s > 0.0:
+            nxt = self._fill(t_s + period_s, self._next)
+            ref.a_m_s2 = (nxt.v_m_s - ref.v_m_s) / period_s
+            ref.alpha_rad_s2 = (nxt.omega_rad_s - ref.omega_rad_s) / period_s
+        return ref
+
+    def _fill(self, t_s: float, ref: Reference) -> Reference:
         if not t_s < self.duration_s:  # also the NaN case: hold the end
             ref.x_m, ref.y_m, ref.theta_rad = self._final
-            ref.v_m_s = 0.0
-            ref.omega_rad_s = 0.0
+            ref.v_m_s = ref.omega_rad_s = ref.a_m_s2 = ref.alpha_rad_s2 = 0.0
             return ref
         self._sample_moving(t_s if t_s > 0.0 else 0.0, ref)
         return ref
@@ -305,67 +138,88 @@ class Trajectory:
     def _sample_moving(self, t_s: float, ref: Reference) -> None:
         raise NotImplementedError
 
+    def _stop_state(self, t_s: float) -> tuple[Reference, float]:
+        """The reference at t_s and how far [m, or rad when turning on the spot] the current
+        piece of path still goes (math.inf: no end to respect)."""
+        return (self.sample(t_s), math.inf)
 
-class _Polyline(Trajectory):
-    """Constant speed along straight segments; heading follows each segment (steps at corners)."""
+    def stopping(self, t_s: float, limits: MotionLimits) -> Trajectory:
+        """This trajectory until t_s [s], then decelerating along the same path to rest.
 
-    __slots__ = ("_cum_m", "_headings", "_px", "_py", "_speed", "_ux", "_uy")
+        Same time base (t = 0 is still this trajectory's start), so a controller tracking it
+        needs no restart. Deceleration: limits.accel_m_s2 (angular_accel_rad_s2 when turning on
+        the spot), or harder if the current piece of path (a line's end, a waypoint corner) comes
+        first; never harder than this trajectory's own braking.
+        """
+        if not t_s < self.duration_s:
+            return self
+        t_s = max(0.0, t_s)
+        ref, remaining = self._stop_state(t_s)
+        tail = _Decelerate("stop", ref, limits, remaining)
+        return _Stopping(self, t_s, tail)
 
-    def __init__(self, kind: str, points: tuple[tuple[float, float], ...], speed_m_s: float, theta0_rad: float) -> None:
-        px, py, ux, uy, headings, cum = [], [], [], [], [], [0.0]
-        heading = theta0_rad
-        for (xa, ya), (xb, yb) in itertools.pairwise(points):
-            length = math.hypot(xb - xa, yb - ya)
-            if not length > 0.0:
-                raise TrajectoryError("points: zero-length segment")
-            heading = heading + wrap_to_pi(math.atan2(yb - ya, xb - xa) - heading)
-            px.append(xa)
-            py.append(ya)
-            ux.append((xb - xa) / length)
-            uy.append((yb - ya) / length)
-            headings.append(heading)
-            cum.append(cum[-1] + length)
-        end = points[-1]
-        super().__init__(kind, cum[-1] / speed_m_s, (end[0], end[1], heading))
-        self._px, self._py, self._ux, self._uy = tuple(px), tuple(py), tuple(ux), tuple(uy)
-        self._headings = tuple(headings)
-        self._cum_m = tuple(cum)
-        self._speed = speed_m_s
 
-    @property
-    def length_m(self) -> float:
-        """Total path length [m]."""
-        return self._cum_m[-1]
+class _Line(Trajectory):
+    """A straight segment under a trapezoidal profile; heading constant."""
+
+    __slots__ = ("_heading", "_profile", "_ux", "_uy", "_x0", "_y0")
+
+    def __init__(self, start: tuple[float, float], end: tuple[float, float], profile: TrapezoidProfile,
+                 heading_rad: float) -> None:
+        length = profile.length
+        self._x0, self._y0 = start
+        self._ux, self._uy = (end[0] - start[0]) / length, (end[1] - start[1]) / length
+        self._heading = heading_rad
+        self._profile = profile
+        super().__init__("line", profile.duration_s, (end[0], end[1], heading_rad))
 
     def _sample_moving(self, t_s: float, ref: Reference) -> None:
-        s = self._speed * t_s
-        i = bisect.bisect_right(self._cum_m, s) - 1
-        i = min(max(i, 0), len(self._headings) - 1)
-        along = s - self._cum_m[i]
-        ref.x_m = self._px[i] + self._ux[i] * along
-        ref.y_m = self._py[i] + self._uy[i] * along
-        ref.theta_rad = self._headings[i]
-        ref.v_m_s = self._speed
-        ref.omega_rad_s = 0.0
+        s, v, a = self._profile.sample(t_s)
+        ref.x_m = self._x0 + self._ux * s
+        ref.y_m = self._y0 + self._uy * s
+        ref.theta_rad = self._heading
+        ref.v_m_s, ref.a_m_s2 = v, a
+        ref.omega_rad_s = ref.alpha_rad_s2 = 0.0
+
+    def _stop_state(self, t_s: float) -> tuple[Reference, float]:
+        return (self.sample(t_s), self._profile.remaining(t_s))
+
+
+def line(
+    start: tuple[float, float],
+    end: tuple[float, float],
+    speed_m_s: float,
+    *,
+    theta0_rad: float = 0.0,
+    start_speed_m_s: float = 0.0,
+    limits: MotionLimits = MotionLimits(),
+) -> Trajectory:
+    """From `start` to `end` [m] at up to speed_m_s, starting at start_speed_m_s [m/s].
+
+    The heading is the segment's direction on the branch nearest theta0_rad (the robot's).
+    """
+    length = math.hypot(end[0] - start[0], end[1] - start[1])
+    if not length > 0.0:
+        raise TrajectoryError("end: equals the start position (zero-length line)")
+    heading = unwrap_near(math.atan2(end[1] - start[1], end[0] - start[0]), theta0_rad)
+    profile = TrapezoidProfile(length, max(0.0, start_speed_m_s), speed_m_s, limits.accel_m_s2)
+    return _Line(start, end, profile, heading)
 
 
 class _Circle(Trajectory):
-    """Constant speed on a circle: p = c + sign D (sin th, -cos th), th = th0 + sign v t / D."""
+    """p = c + sign D (sin th, -cos th), th = th0 + sign s / D, s from a trapezoidal profile."""
 
-    __slots__ = ("_cx", "_cy", "_omega", "_radius", "_sign", "_speed", "_theta0")
+    __slots__ = ("_cx", "_cy", "_profile", "_radius", "_sign", "_theta0")
 
-    def __init__(
-        self, cx: float, cy: float, radius_m: float, speed_m_s: float, sign: float, turns: float, theta0: float
-    ) -> None:
-        duration = turns * 2.0 * math.pi * radius_m / speed_m_s
-        omega = sign * speed_m_s / radius_m
-        th_end = theta0 + omega * duration
+    def __init__(self, cx: float, cy: float, radius_m: float, sign: float, theta0: float,
+                 profile: TrapezoidProfile) -> None:
+        th_end = theta0 + sign * profile.length / radius_m
         final = (cx + sign * radius_m * math.sin(th_end), cy - sign * radius_m * math.cos(th_end), th_end)
-        super().__init__("circle", duration, final)
+        super().__init__("circle", profile.duration_s, final)
         self.circle_radius_m = radius_m
         self.circle_direction = "ccw" if sign > 0 else "cw"
         self._cx, self._cy, self._radius, self._sign = cx, cy, radius_m, sign
-        self._speed, self._omega, self._theta0 = speed_m_s, omega, theta0
+        self._theta0, self._profile = theta0, profile
 
     @property
     def centre(self) -> tuple[float, float]:
@@ -373,13 +227,66 @@ class _Circle(Trajectory):
         return (self._cx, self._cy)
 
     def _sample_moving(self, t_s: float, ref: Reference) -> None:
-        th = self._theta0 + self._omega * t_s
+        s, v, a = self._profile.sample(t_s)
+        k = self._sign / self._radius  # signed curvature [1/m]
+        th = self._theta0 + k * s
         d = self._sign * self._radius
         ref.x_m = self._cx + d * math.sin(th)
         ref.y_m = self._cy - d * math.cos(th)
         ref.theta_rad = th
-        ref.v_m_s = self._speed
-        ref.omega_rad_s = self._omega
+        ref.v_m_s, ref.a_m_s2 = v, a
+        ref.omega_rad_s, ref.alpha_rad_s2 = k * v, k * a
+
+    def _stop_state(self, t_s: float) -> tuple[Reference, float]:
+        return (self.sample(t_s), self._profile.remaining(t_s))
+
+
+def circle_start(start_pose: Pose, direction: str, *, radius_m: float | None = None,
+                 centre: tuple[float, float] | None = None) -> tuple[float, float, float, float]:
+    """(cx, cy, radius_m, theta_start_rad) of the circle a robot at start_pose starts on.
+
+    By radius: tangent to the start pose, centre on the left for "ccw", on the right for "cw".
+    By centre: the circle through the start position; theta_start is the tangent heading of the
+    direction of travel there, on the branch nearest the robot's heading.
+    """
+    x0, y0, th0 = start_pose
+    sign = 1.0 if direction == "ccw" else -1.0
+    if radius_m is not None:
+        return (x0 - sign * radius_m * math.sin(th0), y0 + sign * radius_m * math.cos(th0), radius_m, th0)
+    if centre is None:
+        raise TrajectoryError("radius: give exactly one of radius or centre")
+    cx, cy = centre
+    dx, dy = x0 - cx, y0 - cy
+    radius = math.hypot(dx, dy)
+    if not radius > 0.0:
+        raise TrajectoryError("centre: equals the start position (zero radius)")
+    # Position on the circle is c + sign * D * (sin th, -cos th): solve for th.
+    return (cx, cy, radius, unwrap_near(math.atan2(sign * dx, -sign * dy), th0))
+
+
+def circle(
+    centre: tuple[float, float],
+    radius_m: float,
+    speed_m_s: float,
+    *,
+    direction: str = "ccw",
+    turns: float = 1.0,
+    theta_start_rad: float = 0.0,
+    start_speed_m_s: float = 0.0,
+    limits: MotionLimits = MotionLimits(),
+) -> Trajectory:
+    """`turns` turns of a circle around `centre` starting at tangent heading theta_start_rad.
+
+    Speed is capped so that speed / radius stays within limits.angular_speed_rad_s, and the
+    path acceleration so that the yaw acceleration stays within limits.angular_accel_rad_s2.
+    """
+    if not (math.isfinite(radius_m) and radius_m > 0.0):
+        raise TrajectoryError(f"radius: expected a finite number > 0, got {radius_m!r}")
+    sign = 1.0 if direction == "ccw" else -1.0
+    v_max = min(speed_m_s, limits.angular_speed_rad_s * radius_m)
+    accel = min(limits.accel_m_s2, limits.angular_accel_rad_s2 * radius_m)
+    profile = TrapezoidProfile(turns * 2.0 * math.pi * radius_m, min(max(0.0, start_speed_m_s), v_max), v_max, accel)
+    return _Circle(centre[0], centre[1], radius_m, sign, theta_start_rad, profile)
 
 
 class _Hold(Trajectory):
@@ -397,3 +304,96 @@ def hold_at(pose: Pose) -> Trajectory:
     if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
         raise TrajectoryError(f"pose: expected finite numbers, got {pose!r}")
     return _Hold(x, y, th)
+
+
+# --------------------------------------------------------------------------- stopping
+class _Decelerate(Trajectory):
+    """From a moving reference state to rest along its current arc (or spin), at constant rate.
+
+    Moving (v != 0): curvature k = omega / v kept, |v| falls at a = accel, lowered so that the
+    yaw deceleration k a stays within the angular limit, and raised if `remaining` [m] is too
+    short to stop in. Turning on the spot (v = 0): |omega| falls at the angular limit (raised
+    likewise for `remaining` [rad]).
+    """
+
+    __slots__ = ("_a", "_k", "_rate0", "_sign", "_spin", "_th0", "_x0", "_y0")
+
+    def __init__(self, kind: str, ref: Reference, limits: MotionLimits, remaining: float) -> None:
+        self._x0, self._y0, self._th0 = ref.x_m, ref.y_m, ref.theta_rad
+        v, omega = ref.v_m_s, ref.omega_rad_s
+        self._spin = v == 0.0
+        rate0 = abs(omega) if self._spin else abs(v)
+        self._sign = math.copysign(1.0, omega if self._spin else v)
+        self._k = 0.0 if self._spin else omega / v
+        if self._spin:
+            a = limits.angular_accel_rad_s2
+        else:
+            a = limits.accel_m_s2
+            if self._k != 0.0:
+                a = min(a, limits.angular_accel_rad_s2 / abs(self._k))
+        if remaining > 0.0 and rate0 * rate0 > 2.0 * a * remaining:
+            a = rate0 * rate0 / (2.0 * remaining)  # the path ends first: brake as it requires
+        self._a, self._rate0 = a, rate0
+        duration = rate0 / a if rate0 > 0.0 else 0.0
+        super().__init__(kind, duration, (0.0, 0.0, 0.0))
+        self._final = self._pose_at(duration)
+
+    def _pose_at(self, tau: float) -> Pose:
+        q = self._sign * (self._rate0 * tau - 0.5 * self._a * tau * tau)  # signed progress [m or rad]
+        if self._spin:
+            return (self._x0, self._y0, self._th0 + q)
+        dx, dy = _arc_offset(q, self._k, self._th0)
+        return (self._x0 + dx, self._y0 + dy, self._th0 + self._k * q)
+
+    def _sample_moving(self, t_s: float, ref: Reference) -> None:
+        ref.x_m, ref.y_m, ref.theta_rad = self._pose_at(t_s)
+        rate = self._sign * (self._rate0 - self._a * t_s)
+        acc = -self._sign * self._a
+        if self._spin:
+            ref.v_m_s = ref.a_m_s2 = 0.0
+            ref.omega_rad_s, ref.alpha_rad_s2 = rate, acc
+        else:
+            ref.v_m_s, ref.a_m_s2 = rate, acc
+            ref.omega_rad_s, ref.alpha_rad_s2 = self._k * rate, self._k * acc
+
+    def _stop_state(self, t_s: float) -> tuple[Reference, float]:
+        ref = self.sample(t_s)
+        if not t_s < self.duration_s:
+            return (ref, 0.0)
+        left = self.duration_s - max(0.0, t_s)
+        return (ref, 0.5 * self._a * left * left)
+
+
+class _Stopping(Trajectory):
+    """`base` until t_stop [s], then `tail` (a _Decelerate started at t_stop)."""
+
+    __slots__ = ("_base", "_t_stop", "_tail")
+
+    def __init__(self, base: Trajectory, t_stop: float, tail: Trajectory) -> None:
+        super().__init__(base.kind, t_stop + tail.duration_s, tail.final_pose)
+        self.circle_radius_m, self.circle_direction = base.circle_radius_m, base.circle_direction
+        self._base, self._t_stop, self._tail = base, t_stop, tail
+
+    def _sample_moving(self, t_s: float, ref: Reference) -> None:
+        if t_s < self._t_stop:
+            self._base.sample(t_s, ref)
+        else:
+            self._tail.sample(t_s - self._t_stop, ref)
+
+    def _stop_state(self, t_s: float) -> tuple[Reference, float]:
+        if t_s < self._t_stop:
+            return self._base._stop_state(t_s)
+        ref, remaining = self._tail._stop_state(t_s - self._t_stop)
+        return (ref, remaining)
+
+
+def decelerate(pose: Pose, v_m_s: float, omega_rad_s: float,
+               limits: MotionLimits = MotionLimits()) -> Trajectory:
+    """From `pose` moving at (v_m_s, omega_rad_s) to rest along the current arc (kind "stop").
+
+    For a stop while not following a trajectory (teleoperation) or a hold commanded on the move.
+    """
+    x, y, th = pose
+    if not all(math.isfinite(q) for q in (x, y, th, v_m_s, omega_rad_s)):
+        raise TrajectoryError(f"pose: expected finite numbers, got {pose!r} at ({v_m_s!r}, {omega_rad_s!r})")
+    return _Decelerate("stop", Reference(x, y, th, v_m_s, omega_rad_s), limits, math.inf)

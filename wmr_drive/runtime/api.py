@@ -34,6 +34,8 @@ class CycleSample:
     x_ref_m: float = 0.0
     y_ref_m: float = 0.0
     theta_ref_rad: float = 0.0
+    v_ref_m_s: float = 0.0  # reference velocity (0 when nothing is tracked)
+    omega_ref_rad_s: float = 0.0
     # Tracking errors (spec §5).
     along_track_m: float = 0.0
     cross_track_m: float = 0.0
@@ -70,7 +72,7 @@ class DaemonCommands(Protocol):
     """Commands the daemon accepts from any thread; each returns a JSON-able reply or raises CommandError."""
 
     def start_trajectory(self, spec: Mapping[str, Any]) -> dict[str, Any]:
-        """Validate and start a trajectory (the mapping of trajectories.from_mapping) from the current pose."""
+        """Validate and start a trajectory (a mapping for trajectory_specs.parse_trajectory) from the current pose."""
         ...
 
     def stop(self) -> dict[str, Any]:

@@ -31,9 +31,10 @@ from wmr_drive.core.limits import Limiter
 from wmr_drive.core.odometry import Odometry
 from wmr_drive.core.safety import SafetyLimits, drive_fault, feedback_fault, wheel_fault
 from wmr_drive.core.tracking import tracking_errors
-from wmr_drive.core.trajectories import Trajectory, TrajectoryError, WaypointsSpec, hold_at, parse_trajectory
+from wmr_drive.core.trajectories import MotionLimits, Trajectory, TrajectoryError, decelerate, hold_at
 from wmr_drive.runtime.api import CommandError, CycleSample, StatusSnapshot
 from wmr_drive.runtime.loop_stats import LoopStats
+from wmr_drive.runtime.trajectory_specs import PrebuiltWaypoints, WaypointsSpec, parse_trajectory
 
 ARMED_STATES = frozenset({"IDLE", "TRACKING", "TELEOP"})
 
@@ -45,7 +46,7 @@ class CoreParams:
     rate_hz: float
     controller: str
     gains: Mapping[str, float]
-    feedforward: bool
+    feedforward: bool | None  # None: the controller's default
     compensator: str
     wheel_speed_limit_rad_s: float
     wheel_accel_limit_rad_s2: float
@@ -57,6 +58,7 @@ class CoreParams:
     arm_timeout_s: float
     loop_stall_timeout_s: float = 0.2  # a gap between cycles longer than this faults (supervisor was blind)
     start_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    linear_accel_limit_m_s2: float = 0.5  # reference acceleration along the path (profiles, stop)
 
 
 class ControlCore:
@@ -97,6 +99,8 @@ class ControlCore:
             params.linear_speed_limit_m_s,
             params.angular_speed_limit_rad_s,
         )
+        self.motion = _motion_limits(params, geometry)
+        self._stopping = False  # TRACKING a deceleration to rest (cmd/stop): IDLE once at rest
         self.stats = LoopStats(params.rate_hz)
         self.state = "STARTING"
         self.fault: str | None = None
@@ -205,7 +209,13 @@ class ControlCore:
             else:
                 want_r, want_l = self.geometry.inverse(cmd[0], cmd[1])
         elif self.state == "TRACKING" and self._trajectory is not None:
-            ref = self._trajectory.sample(now_s - self._trajectory_t0_s)
+            t_s = now_s - self._trajectory_t0_s
+            if self._stopping and t_s >= self._trajectory.duration_s:
+                self._stopping = False  # at rest: the stop is done
+                self._trajectory = None
+                self._set_state("IDLE")
+                return self._update_armed(now_s, dt_s, fb_r, fb_l)
+            ref = self._trajectory.sample(t_s, period_s=self.period_s)
             err = tracking_errors(x, y, th, ref)
             self._errors = err  # published this cycle: computed once
             want_r, want_l = self.controller.update(
@@ -305,6 +315,7 @@ class ControlCore:
     def _begin_trajectory(self, traj: Trajectory, now_s: float, fb_r: WheelFeedback, fb_l: WheelFeedback) -> None:
         pose = (self.odometry.x_m, self.odometry.y_m, self.odometry.theta_rad)
         self.controller.start(traj, pose, fb_r.angle_rad, fb_l.angle_rad)
+        self._stopping = False
         self._trajectory = traj
         self._trajectory_t0_s = now_s
         self._cmd_vel = None
@@ -329,6 +340,7 @@ class ControlCore:
         if ref is not None:
             err = self._errors if self._errors is not None else tracking_errors(odo.x_m, odo.y_m, odo.theta_rad, ref)
             s.x_ref_m, s.y_ref_m, s.theta_ref_rad = ref.x_m, ref.y_m, ref.theta_rad
+            s.v_ref_m_s, s.omega_ref_rad_s = ref.v_m_s, ref.omega_rad_s
             s.along_track_m, s.cross_track_m = err.along_track_m, err.cross_track_m
             s.distance_m, s.heading_rad = err.distance_m, err.heading_rad
         else:
@@ -380,7 +392,10 @@ class ControlCore:
             if self.state != "STARTING" and (self.state not in ARMED_STATES or fb_r is None or fb_l is None):
                 raise CommandError(self._not_armed_reason())
             try:
-                traj = arg.build(self._pose())  # from the current pose (a circle starts tangent to it)
+                # From the current pose (a circle starts tangent to it) and speed (no speed step).
+                v, omega = (0.0, 0.0) if fb_r is None or fb_l is None else \
+                    self.geometry.forward(fb_r.speed_rad_s, fb_l.speed_rad_s)
+                traj = arg.build(self._pose(), self.motion, v, omega)
             except TrajectoryError as exc:
                 raise CommandError(f"trajectory: {exc}") from None
             if self.state == "STARTING":
@@ -391,11 +406,7 @@ class ControlCore:
             return {"ok": True, "state": self.state, "kind": traj.kind, "duration_s": traj.duration_s}
         if name == "stop":
             self._pending_trajectory = None  # a trajectory queued during start-up must not start
-            if self.state in ARMED_STATES:
-                self._trajectory = None
-                self._cmd_vel = None
-                self._set_state("IDLE")  # zero target: the limiter decelerates within its limits
-            return {"ok": True, "state": self.state}
+            return self._stop(now_s, fb_r, fb_l)
         if name == "estop":
             self._enter_fault("e-stop requested", now_s, state="ESTOP")
             return {"ok": True, "state": self.state}
@@ -425,6 +436,28 @@ class ControlCore:
             self._set_state("TELEOP")
             return {"ok": True}
         raise CommandError(f"unknown command {name!r}")
+
+    def _stop(self, now_s: float, fb_r: WheelFeedback | None, fb_l: WheelFeedback | None) -> dict[str, Any]:
+        """Decelerate to rest at the motion limits along the path being followed (or, in TELEOP,
+        along the current arc), then IDLE; the reply says how long the deceleration takes."""
+        if self.state not in ARMED_STATES:
+            return {"ok": True, "state": self.state}
+        traj, t_s = self._trajectory, now_s - self._trajectory_t0_s
+        if self.state == "TRACKING" and traj is not None and t_s < traj.duration_s:
+            self._trajectory = traj.stopping(t_s, self.motion)  # same time base: no controller restart
+            self._stopping = True
+            return {"ok": True, "state": self.state, "stop_s": self._trajectory.duration_s - t_s}
+        if self.state == "TELEOP" and fb_r is not None and fb_l is not None:
+            v, omega = self.geometry.forward(fb_r.speed_rad_s, fb_l.speed_rad_s)
+            stop = decelerate(self._pose(), v, omega, self.motion)
+            self._begin_trajectory(stop, now_s, fb_r, fb_l)
+            self._stopping = True
+            return {"ok": True, "state": self.state, "stop_s": stop.duration_s}
+        self._trajectory = None
+        self._cmd_vel = None
+        self._stopping = False
+        self._set_state("IDLE")  # at rest (or holding a pose): nothing to decelerate
+        return {"ok": True, "state": self.state}
 
     def _pose(self) -> tuple[float, float, float]:
         return (self.odometry.x_m, self.odometry.y_m, self.odometry.theta_rad)
@@ -457,11 +490,11 @@ class ControlCore:
         """Parse (and where possible build) a trajectory on the caller's thread, not the loop's."""
         try:
             parsed = parse_trajectory(spec, max_speed_m_s=self.params.linear_speed_limit_m_s,
-                                      max_angular_speed_rad_s=self.params.angular_speed_limit_rad_s)
+                                      max_angular_speed_rad_s=self.params.angular_speed_limit_rad_s,
+                                      max_accel_m_s2=self.params.linear_accel_limit_m_s2)
             if isinstance(parsed, WaypointsSpec):
-                # Up to 10,000 points: build here. Absolute points need only the heading, to pick
-                # the branch of each segment's heading nearest the robot's (stable over one cycle).
-                return _Prebuilt(parsed.build((0.0, 0.0, self.odometry.theta_rad)))
+                # Up to 10,000 points: build here (the start speed is applied in O(1) at start).
+                return PrebuiltWaypoints(parsed, self.odometry.theta_rad, self.motion)
             return parsed
         except TrajectoryError as exc:
             raise CommandError(f"trajectory: {exc}") from None
@@ -544,16 +577,10 @@ class ControlCore:
         return hold_at(self._pose())
 
 
-class _Prebuilt:
-    """A trajectory built off the control thread; build() hands it over unchanged."""
-
-    __slots__ = ("trajectory",)
-
-    def __init__(self, trajectory: Trajectory) -> None:
-        self.trajectory = trajectory
-
-    def build(self, start_pose: tuple[float, float, float]) -> Trajectory:
-        return self.trajectory
+def _motion_limits(params: CoreParams, geometry: DiffDriveGeometry) -> MotionLimits:
+    """How hard references move; turning on the spot at accel / l_a moves each rim at accel too."""
+    accel = params.linear_accel_limit_m_s2
+    return MotionLimits(accel, params.angular_speed_limit_rad_s, accel / geometry.track_half_width_m)
 
 
 def _resolve(fut: Future[dict[str, Any]], outcome: dict[str, Any] | BaseException) -> None:

@@ -10,7 +10,7 @@ P/errors           put        `Errors` at telemetry.rate_hz
 P/wheels           put        `Wheels` at telemetry.rate_hz
 P/status           put        `Status` at telemetry.status_rate_hz and on every state change
 P/alive            token      liveliness token while the daemon runs
-P/cmd/trajectory   queryable  a trajectory mapping (checked by the daemon's trajectories module)
+P/cmd/trajectory   queryable  a trajectory mapping (checked by runtime.trajectory_specs)
 P/cmd/stop         queryable  empty or ``{}``
 P/cmd/estop        queryable  empty or ``{}``
 P/cmd/reset        queryable  empty or ``{}``
@@ -32,10 +32,10 @@ from typing import Annotated, Any, TypeVar, cast
 import msgspec
 
 from wmr_drive.runtime.api import CycleSample, StatusSnapshot
+from wmr_drive.runtime.trajectory_specs import KINDS as TRAJECTORY_KINDS
 
 MAX_COMMAND_BYTES = 1 << 20  # 1 MiB: larger payloads are rejected before parsing
 MAX_NESTING = 32  # a trajectory mapping is shallow; deeper JSON is rejected as malformed
-TRAJECTORY_KINDS = ("line", "circle", "waypoints", "hold")
 
 T = TypeVar("T")
 
@@ -205,7 +205,7 @@ def _reason(exc: msgspec.DecodeError) -> str:
 def decode_trajectory(payload: bytes | None) -> dict[str, Any]:
     """A trajectory mapping: a JSON object with a known `kind` and only finite numbers.
 
-    Field names, counts and speed limits are checked by the daemon (trajectories.from_mapping),
+    Field names, counts and speed limits are checked by the daemon (trajectory_specs.parse_trajectory),
     which answers with CommandError.
     """
     data = _raw(payload)

@@ -21,6 +21,7 @@ __all__ = [
     "COMMAND_BOUND_RAD_S",
     "COMPENSATORS",
     "CONTROLLER_NAMES",
+    "DEFAULT_FEEDFORWARD",
     "DEFAULT_GAINS",
     "Controller",
     "ConventionalController",
@@ -41,6 +42,7 @@ _CLASSES: dict[str, type[Controller]] = {
 }
 CONTROLLER_NAMES: tuple[str, ...] = tuple(_CLASSES)
 DEFAULT_GAINS: dict[str, dict[str, float]] = {name: dict(cls.DEFAULT_GAINS) for name, cls in _CLASSES.items()}
+DEFAULT_FEEDFORWARD: dict[str, bool] = {name: cls.DEFAULT_FEEDFORWARD for name, cls in _CLASSES.items()}
 
 
 def make_controller(
@@ -48,13 +50,14 @@ def make_controller(
     geometry: DiffDriveGeometry,
     gains: Mapping[str, float] | None = None,
     *,
-    feedforward: bool = False,
+    feedforward: bool | None = None,
     compensator: str = "reference",
 ) -> Controller:
     """A new controller `name` for `geometry`.
 
     `gains` by symbol; a symbol the controller does not use is an error (a typo must not be
-    ignored silently). `compensator` ("reference" | "literal") only affects "proposed".
+    ignored silently). `feedforward` None: the controller's default (on for "proposed" only).
+    `compensator` ("reference" | "literal") only affects "proposed".
     Raises ValueError naming the unknown controller, gain symbol or bad value.
     """
     if compensator not in COMPENSATORS:

@@ -39,19 +39,22 @@ class Controller(ABC):
     """Base of the tracking laws.
 
     Subclasses set `name`, `DEFAULT_GAINS` (the paper's values, by the paper's symbols) and
-    implement `update`. `feedforward` adds the reference (v_r, omega_r) to the feedback law.
+    implement `update`. `feedforward` adds the reference (v_r, omega_r) to the feedback law;
+    None takes the controller's `DEFAULT_FEEDFORWARD` (on for `proposed` only).
     """
 
     __slots__ = ("_gains", "feedforward", "geometry")
 
     name: ClassVar[str] = ""
     DEFAULT_GAINS: ClassVar[Mapping[str, float]] = {}
+    DEFAULT_FEEDFORWARD: ClassVar[bool] = False
 
     def __init__(
-        self, geometry: DiffDriveGeometry, gains: Mapping[str, float] | None = None, *, feedforward: bool = False
+        self, geometry: DiffDriveGeometry, gains: Mapping[str, float] | None = None, *,
+        feedforward: bool | None = None,
     ) -> None:
         self.geometry = geometry
-        self.feedforward = bool(feedforward)
+        self.feedforward = self.DEFAULT_FEEDFORWARD if feedforward is None else bool(feedforward)
         self._gains = self.resolve_gains(gains or {})
         self._configure()
 
@@ -113,6 +116,8 @@ class Controller(ABC):
             and isfinite(ref.theta_rad)
             and isfinite(ref.v_m_s)
             and isfinite(ref.omega_rad_s)
+            and isfinite(ref.a_m_s2)
+            and isfinite(ref.alpha_rad_s2)
             and isfinite(errors.along_track_m)
             and isfinite(errors.cross_track_m)
             and isfinite(errors.heading_rad)

@@ -1,7 +1,8 @@
 """C. The paper's proposed controller (eqs. 15-23): wheel-acceleration law with a wheel-travel PI.
 
 # spec: controllers.md §6C. Per period dt, with d_i = C_i R (phi_i - phi_i(start)):
-#   u_1 = (Kp e_t + l_a Ko e_th) / (C1 R),  u_2 = (Kp e_t - l_a Ko e_th) / (C2 R)   (J+M term)
+#   u_1 = (Kp e_t + l_a Ko e_c) / (C1 R),  u_2 = (Kp e_t - l_a Ko e_c) / (C2 R)    (J+M term)
+#   (e_c = wrap(theta_c - theta): the heading error to the corrected target below; e_th if Kn = 0)
 #   E = (d_1 - d_2) - E_ref                                                          (eq. 20)
 #   CVW3 = K3 E + K4 int(E dt)                                                       (eq. 22)
 #   alpha_1 = u_1 - CVW3 - K1 w^_1,  alpha_2 = u_2 + CVW3 - K2 w^_2                  (eq. 23)
@@ -16,36 +17,48 @@
 #   wheel 2 = left; mirrored to the right wheel on cw circles); 1 on every other kind. This
 #   factor multiplies the calibration multiplier C_i, it does not replace it. D <= l_a is
 #   rejected in start() (eq. 19 is undefined or negative there).
-# - Feed-forward (option): the steady wheel speed of eq. 23 is (u_i -+ CVW3) / K_i, so the
-#   reference wheel speed w_ff,i (from v_r, omega_r by §2) is added to u_i as K_i * w_ff,i;
-#   with the paper's K1 = K2 = 1 this is exactly "add (v_r, omega_r) to v, omega".
 # - Anti-windup: notify_applied() sets w_cmd to the commands the limiter let through, and
 #   while the limiter is cutting the output int(E dt) is frozen (conditional integration).
 # - Every state is clamped to a finite bound so finite inputs always give finite outputs.
-# Observed (tests/unit/test_spec_figures.py, dt = 0.01 s, paper gains): the law has no
-# cross-track feedback, so an initial heading error leaves a constant cross-track offset
-# (51 mm from theta_0 = 0 on the paper line); on a D = 2 m circle the reference compensator
-# pins theta to theta_d(t) while the position lags v_r/Kp, giving ~113 mm steady cross-track
-# (the literal one: ~2 mm, but 17 mrad heading lag).
+# Repair (issue 16; reasoning, poles and the default of Kn in the README, "The proposed
+# controller"): the orientation loop steers to a corrected heading theta_c = theta_d + delta,
+#   delta = atan(Kn e_n v_r / (v_r^2 + V_F^2)),  V_F = LATERAL_FADE_SPEED_M_S,
+# and the compensator's reference follows it: E_ref = 2 l_a (theta_c - theta_0). The lateral
+# error steers the heading as Kanayama's Ky term does; Kn [1/s] is the rate at which e_n decays
+# at cruise (|v_r| >> V_F), the term fades smoothly to 0 at v_r = 0 (a robot at rest cannot
+# correct sideways; turning toward the path would only leave a heading error at the hold).
+# Both E_ref and the J+M term use theta_c: with theta_d alone, the PI on E would remember the
+# starting lateral offset and hold part of it (e_n steady = 2 R K4 c / (Kn-term + 2 R K4)).
+# - Feed-forward (on by default for this controller): the steady wheel speed of eq. 23 is
+#   (u_i -+ CVW3) / K_i, so the reference wheel speed w_ff,i (from v_r, omega_r by §2) is added
+#   to u_i as K_i * w_ff,i, and the reference wheel acceleration (from a_r, alpha_r) is added as
+#   itself (alpha_i is a wheel acceleration): w_cmd then follows a speed profile without lag.
+#   With the paper's K1 = K2 = 1 the speed part is exactly "add (v_r, omega_r) to v, omega".
+# Kn = 0, feedforward off and compensator literal is the paper's law exactly.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import ClassVar
 
+from wmr_drive.core.angles import wrap_to_pi
 from wmr_drive.core.controllers.base import COMMAND_BOUND_RAD_S, Controller, Pose, bound
 from wmr_drive.core.kinematics import DiffDriveGeometry
 from wmr_drive.core.tracking import TrackingErrors
 from wmr_drive.core.trajectories import Reference, Trajectory
 
-__all__ = ["COMPENSATORS", "ProposedController"]
+__all__ = ["COMPENSATORS", "LATERAL_FADE_SPEED_M_S", "ProposedController"]
 
 COMPENSATORS = ("reference", "literal")
 # |int(E dt)| bound [m s]: far beyond any real use, keeps the state finite.
 _INTEGRAL_BOUND = 1.0e6
 # A limited command differing from ours by more than this [rad/s] counts as "limited".
 _LIMITED_TOL_RAD_S = 1.0e-9
+# V_F [m/s]: below about this reference speed the cross-track term fades out (half strength at
+# V_F, 96 % at 0.1 m/s, 0 at rest); small enough to act through a whole speed-profile ramp.
+LATERAL_FADE_SPEED_M_S = 0.02
 
 
 class ProposedController(Controller):
@@ -56,6 +69,7 @@ class ProposedController(Controller):
         "_k2",
         "_k3",
         "_k4",
+        "_kn",
         "_ko",
         "_kp",
         "_last_e",
@@ -79,14 +93,16 @@ class ProposedController(Controller):
         "K2": 1.0,
         "K3": 1.0,
         "K4": 1.0,
+        "Kn": 0.4,
     }
+    DEFAULT_FEEDFORWARD: ClassVar[bool] = True
 
     def __init__(
         self,
         geometry: DiffDriveGeometry,
         gains: Mapping[str, float] | None = None,
         *,
-        feedforward: bool = False,
+        feedforward: bool | None = None,
         compensator: str = "reference",
     ) -> None:
         if compensator not in COMPENSATORS:
@@ -98,6 +114,7 @@ class ProposedController(Controller):
         g = self._gains
         self._kp, self._ko = g["Kp"], g["Ko"]
         self._k1, self._k2, self._k3, self._k4 = g["K1"], g["K2"], g["K3"], g["K4"]
+        self._kn = g["Kn"]
         self._started = False
         self._right0 = self._left0 = self._theta0 = 0.0
         self._right_scale = self._left_scale = 1.0
@@ -154,18 +171,22 @@ class ProposedController(Controller):
             self._w_left = bound(left_speed_rad_s)
             self._needs_seed = False
         rr, rl, la = geo.right_radius_m, geo.left_radius_m, geo.track_half_width_m
+        v_r = ref.v_m_s
+        # Corrected heading target theta_c = theta_d + delta: the lateral error steers the heading.
+        delta = math.atan(self._kn * errors.cross_track_m * v_r / (v_r * v_r + LATERAL_FADE_SPEED_M_S**2))
         lin = self._kp * errors.along_track_m
-        turn = la * self._ko * errors.heading_rad
+        turn = la * self._ko * wrap_to_pi(errors.heading_rad + delta)
         u_right = (lin + turn) / rr
         u_left = (lin - turn) / rl
         if self.feedforward:
             ff_turn = la * ref.omega_rad_s
-            u_right += self._k1 * (ref.v_m_s + ff_turn) / rr
-            u_left += self._k2 * (ref.v_m_s - ff_turn) / rl
+            ff_accel_turn = la * ref.alpha_rad_s2
+            u_right += (self._k1 * (v_r + ff_turn) + ref.a_m_s2 + ff_accel_turn) / rr
+            u_left += (self._k2 * (v_r - ff_turn) + ref.a_m_s2 - ff_accel_turn) / rl
         d_right = rr * (right_angle_rad - self._right0)
         d_left = rl * (left_angle_rad - self._left0)
         if self.compensator == "reference":
-            e = (d_right - d_left) - 2.0 * la * (ref.theta_rad - self._theta0)
+            e = (d_right - d_left) - 2.0 * la * (ref.theta_rad + delta - self._theta0)
         else:
             e = self._right_scale * d_right - self._left_scale * d_left
         self._last_e = e
