@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 # The pure core: no I/O, no clock. mypy --strict runs on exactly these files.
 CORE := wmr_drive/core
 
-.PHONY: venv run test lint typecheck clean paper
+.PHONY: venv run test lint typecheck clean paper acceptance
 
 venv: $(VENV)/.installed
 
@@ -33,6 +33,10 @@ typecheck: venv
 
 test: venv lint typecheck
 	$(BIN)/python -m pytest -q
+
+# The long acceptance runs of issue 16 (whole trajectories through the full stack, ~1 min).
+acceptance: venv
+	WMR_DRIVE_ACCEPTANCE=1 $(BIN)/python -m pytest -q -m acceptance tests/integration
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .mypy_cache .ruff_cache

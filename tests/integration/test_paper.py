@@ -10,6 +10,7 @@ import csv
 import importlib.util
 import json
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +19,7 @@ import pytest
 
 from wmr_drive.cli import main as cli
 from wmr_drive.tools.paper import GROUPS
+from wmr_drive.tools.paper_published import DEFAULT_TABLES, load_published
 
 HAS_MATPLOTLIB = importlib.util.find_spec("matplotlib") is not None
 needs_matplotlib = pytest.mark.skipif(not HAS_MATPLOTLIB, reason="matplotlib (the `plot` extra) is not installed")
@@ -65,7 +67,7 @@ def _table(report: Path, heading: str) -> dict[tuple[str, str], list[str]]:
         if line.startswith("## "):
             break
         if line.startswith("| ") and not line.startswith("| run ") and not line.startswith("| ---"):
-            cells = [c.strip() for c in line.strip().strip("|").split("|")]
+            cells = [c.strip().replace("\\|", "|") for c in re.split(r"(?<!\\)\|", line.strip()[1:-1])]
             rows[(cells[0], cells[1])] = cells[2:]
     return rows
 
@@ -78,8 +80,9 @@ def _runs(report: Path) -> list[tuple[dict[str, Any], dict[str, Any], tuple[str,
 def test_every_experiment_ran_to_the_end_and_left_its_csv(report: Path) -> None:
     runs = _index(report)["runs"]
     names = {r["name"] for r in runs}
-    assert {"conventional", "position_orientation", "proposed_literal", "proposed", "kanayama", "proposed_ff",
-            "conventional_worn", "position_orientation_worn_c1", "proposed_worn_c1"} <= names
+    assert {"conventional", "position_orientation", "proposed_literal", "proposed_reference", "proposed",
+            "proposed_profiled", "kanayama", "proposed_ff", "conventional_worn", "position_orientation_worn_c1",
+            "proposed_worn_c1", "proposed_literal_worn_left"} <= names
     for r in runs:
         log = _read_csv(report / r["csv"])
         assert r["summary"]["fault"] is None, r["name"]
@@ -94,7 +97,6 @@ def test_table_v_average_wheel_speeds_match_the_csv_logs(report: Path) -> None:
         cells = table[key]
         assert float(cells[0]) == pytest.approx(right, abs=6e-5), key  # printed with 4 decimals
         assert float(cells[1]) == pytest.approx(left, abs=6e-5), key
-        assert cells[2] == "n/a"  # no published value is available: none may be invented
 
 
 def test_table_iii_orientation_limits_match_the_csv_logs(report: Path) -> None:
@@ -118,8 +120,8 @@ def test_table_iv_body_velocity_limits_match_the_csv_logs(report: Path) -> None:
         cells = table[key]
         assert float(cells[0]) == pytest.approx(float(v.min()), abs=6e-5), key
         assert float(cells[1]) == pytest.approx(float(v.max()), abs=6e-5), key
-        assert float(cells[3]) == pytest.approx(float(omega.min()), abs=6e-4), key
-        assert float(cells[4]) == pytest.approx(float(omega.max()), abs=6e-4), key
+        assert float(cells[2]) == pytest.approx(float(omega.min()), abs=6e-4), key
+        assert float(cells[3]) == pytest.approx(float(omega.max()), abs=6e-4), key
 
 
 def _converged_below(t: np.ndarray, error: np.ndarray, threshold: float) -> float | None:
@@ -142,6 +144,37 @@ def test_table_ii_convergence_below_1_cm_matches_the_csv_logs(report: Path) -> N
             assert cell == "never", key
         else:
             assert float(cell) == pytest.approx(expected, abs=0.006), key
+
+
+def test_the_paper_columns_carry_the_published_values_and_only_on_the_paper_s_rows(report: Path) -> None:
+    pub = load_published(DEFAULT_TABLES)
+    assert pub.data, f"{DEFAULT_TABLES} is part of the shared reference"
+    tables = {name: _table(report, name) for name in ("Table II", "Table III", "Table IV", "Table V")}
+    letters = {r["name"]: r for r in _index(report)["runs"]}
+    a = ("A conventional (K=90)", GROUPS["equal"])
+    b = ("B position_orientation (Kp=20, Ko=14)", GROUPS["equal"])
+    c = ("C proposed as printed (literal, Kn=0, no ff)", GROUPS["equal"])
+    c_worn = (c[0], GROUPS["worn_left"])
+    # Table II: x and y convergence times and rate, as printed; 0.001 s cannot be a sampled figure.
+    assert tables["Table II"][a][-2] == "x 2.87 s, y 2.75 s; continuous vibration"
+    assert tables["Table II"][b][-2] == "x 0.77 s, y 0.64 s; good"
+    assert tables["Table II"][c][-2] == "x 0.001 s, y 0.012 s; very good"
+    assert "below one 10 ms control period" in tables["Table II"][c][-1]
+    assert tables["Table III"][b][-2] == "limit 1.34~0.23 rad; converges 0.877 s"
+    assert tables["Table III"][c][-2] == "limit 0.75 rad; converges 0.002 s"
+    assert tables["Table IV"][a][-2] == "-1.695 / 1.641"
+    assert tables["Table IV"][c][-2] == "0.092 / 0.103"
+    assert tables["Table V"][c][-2] == "0.288 / 0.285"
+    assert tables["Table V"][c_worn][-2] == "0.286 / 0.36"
+    for name, table in tables.items():
+        for key, cells in table.items():
+            verdict = cells[-1]
+            assert verdict == "n/a" or verdict.startswith(("agrees", "differs")), (name, key, verdict)
+            if key not in (a, b, c, c_worn):  # nothing invented for runs the paper did not make
+                assert cells[-2:] == ["n/a", "n/a"], (name, key)
+    assert len(letters) == len({k for t in tables.values() for k in t})
+    text = _table(report, "Figures stated in the paper's text")
+    assert any(k[0].startswith("C: uniform orientation error") for k in text)
 
 
 def test_ground_truth_table_matches_the_last_rows_of_the_logs(report: Path) -> None:
@@ -200,6 +233,9 @@ def test_plot_draws_a_simulate_csv(report: Path, tmp_path: Path, capsys: pytest.
     rc = cli.main(["plot", str(report / "runs" / "kanayama.csv"), "--out", str(out), "--truth"])
     assert rc == 0
     assert out.read_bytes()[:8] == PNG_MAGIC
+    rc = cli.main(["plot", str(report / "runs" / "proposed.csv"), "--out", str(out), "--log-time"])  # paper layout
+    assert rc == 0
+    assert out.read_bytes()[:8] == PNG_MAGIC
     assert str(out) in capsys.readouterr().out
 
 
@@ -227,3 +263,23 @@ def test_plot_refuses_a_csv_that_is_not_a_run_log(tmp_path: Path) -> None:
     bad.write_text("a,b\n1,2\n", encoding="utf-8")
     assert cli.main(["plot", str(bad), "--out", str(tmp_path / "bad.png")]) == 2
     assert not (tmp_path / "bad.png").exists()
+
+
+@needs_matplotlib
+def test_plot_time_axes_are_linear_unless_log_time_is_asked(report: Path, tmp_path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    from wmr_drive.tools import plot
+    from wmr_drive.tools.run_metrics import load_run_csv
+
+    series = [plot.Series("proposed", load_run_csv(report / "runs" / "proposed.csv"))]
+    scales = {}
+    for log_time in (False, True):
+        plot.layout_figure(series, tmp_path / f"f{log_time}.png", title="t", log_time=log_time)
+        fig = plt.figure()  # the figure above is closed; redraw its axes' scales through the helper
+        axes = [fig.add_subplot(4, 4, i + 1) for i in range(13)]
+        plot._style_axes(axes, "odometry", log_time)
+        scales[log_time] = {ax.get_xscale() for ax in axes[4:]}
+        plt.close(fig)
+    assert scales[False] == {"linear"}
+    assert scales[True] == {"symlog"}

@@ -188,3 +188,18 @@ def test_a_csv_without_the_run_columns_is_refused(tmp_path: Path) -> None:
     path.write_text("a,b\n1,2\n", encoding="utf-8")
     with pytest.raises(ValueError, match="not a run log"):
         load_run_csv(path)
+
+
+def test_x_and_y_errors_are_the_paper_s_axes_with_their_convergence_and_peak() -> None:
+    log = _straight_log(offset_m=0.02)  # 2 cm behind, but only once x_ref exceeds 2 cm
+    cols = dict(log.columns)
+    t = cols["t_s"]
+    y_err = 0.05 * np.exp(-(t - 0.02) / 0.5) * (t >= 0.02)  # a lateral error decaying from 5 cm
+    cols["y_m"] = cols["y_ref_m"] - y_err
+    m = run_metrics(RunLog(cols, log.state), PAPER)
+    assert m.x_err_peak_m == pytest.approx(0.02)
+    assert m.converge_x_s is None  # still 2 cm behind at the end of the motion window
+    assert m.y_err_peak_m == pytest.approx(0.05) and m.y_err_peak_t_s == pytest.approx(0.0)
+    assert m.converge_y_s == pytest.approx(0.5 * math.log(5.0), abs=0.011)  # 5 cm -> 1 cm
+    assert 0.0 < m.steady_y_err_m < 0.05 * math.exp(-2.4 / 0.5)  # the mean over t = 2.4..3.0 s
+    assert m.steady_omega_rms_rad_s == 0.0  # equal wheel speeds: no yaw, no "vibration"

@@ -4,7 +4,9 @@ Panels (our assignment; the paper's exact panel order is not available here):
 (a) trajectory y(x) over the reference, (b) x(t), (c) x error, (d) y(t), (e) y error,
 (f) theta(t), (g) heading error, (h) along-track error, (i) cross-track error,
 (j) right wheel speed, (k) left wheel speed, (l) body v, (m) body omega, and, when the log has
-the simulator's truth, (n) |odometry - truth|. Time is since the trajectory start [s].
+the simulator's truth, (n) |odometry - truth|. Time is since the trajectory start [s], on a
+linear axis (`--log-time`: linear to 1 s and logarithmic after, the paper's layout). Simulate
+logs also carry the reference velocity, drawn dotted in (l) and (m).
 
 matplotlib is an optional extra (`pip install wmr-drive[plot]`); it is imported lazily and
 always with the non-interactive Agg backend.
@@ -93,6 +95,8 @@ class _Curves:
     v_m_s: Array
     omega_rad_s: Array
     odom_truth_m: Array | None
+    v_ref_m_s: Array | None  # the reference velocity, when the log has it (simulate logs)
+    omega_ref_rad_s: Array | None
 
 
 def _curves(s: Series, pose: PoseSource) -> _Curves:
@@ -110,7 +114,10 @@ def _curves(s: Series, pose: PoseSource) -> _Curves:
     odom_truth = None
     if log.has_truth:
         odom_truth = np.hypot(log["x_m"][rows] - log["true_x_m"][rows], log["y_m"][rows] - log["true_y_m"][rows])
-    return _Curves(log["t_s"][rows] - t0, x, y, th, *ref, along, cross, heading, right, left, v, omega, odom_truth)
+    v_ref = log.columns.get("v_ref_m_s")
+    omega_ref = log.columns.get("omega_ref_rad_s")
+    return _Curves(log["t_s"][rows] - t0, x, y, th, *ref, along, cross, heading, right, left, v, omega, odom_truth,
+                   None if v_ref is None else v_ref[rows], None if omega_ref is None else omega_ref[rows])
 
 
 def _style(s: Series, index: int) -> dict[str, Any]:
@@ -124,48 +131,29 @@ def _reference_of(series: Sequence[Series]) -> tuple[Array, Array]:
     return log["x_ref_m"][i0:], log["y_ref_m"][i0:]
 
 
-def layout_figure(
-    series: Sequence[Series],
-    out_path: str | Path,
-    *,
-    title: str,
-    pose: PoseSource = "odometry",
-    dpi: int = 80,
-) -> Path:
-    """Write the 13(+1)-panel figure of `series` to a PNG; return its path.
+# (title, y label, y scale, whether it depends on the pose source), in axes order (b)..(n).
+_PANELS = [
+    ("(b) x position", "x [m]", "linear", True),
+    ("(c) x error x_ref − x", "error [m] (symlog)", "err", True),
+    ("(d) y position", "y [m]", "linear", True),
+    ("(e) y error y_ref − y", "error [m] (symlog)", "err", True),
+    ("(f) orientation θ", "θ [rad]", "linear", True),
+    ("(g) orientation error θ_ref − θ", "error [rad] (symlog)", "err", True),
+    ("(h) along-track error e_t", "e_t [m] (symlog)", "err", True),
+    ("(i) cross-track error e_n", "e_n [m] (symlog)", "err", True),
+    ("(j) right wheel speed ω₁", "ω₁ [rad/s] (symlog)", "wheel", False),
+    ("(k) left wheel speed ω₂", "ω₂ [rad/s] (symlog)", "wheel", False),
+    ("(l) body velocity v", "v [m/s]", "linear", False),
+    ("(m) body yaw rate ω", "ω [rad/s] (symlog)", "yaw", False),
+    ("(n) |odometry − truth|", "distance [m] (symlog)", "dist", False),
+]
+_SYMLOG = {"err": 1e-3, "wheel": 1.0, "yaw": 0.1, "dist": 1e-4}  # linear thresholds of the y axes
 
-    pose: which pose the position/orientation/error panels show: the odometry (the controller's
-    view) or the simulator's ground truth (needs the truth columns; falls back to odometry).
-    """
-    if not series:
-        raise ValueError("layout_figure: no series to plot")
-    plt = _pyplot()
-    which = "true" if pose == "truth" else "odometry"
-    fig = plt.figure(figsize=(15, 19), dpi=dpi, layout="constrained")
-    gs = fig.add_gridspec(5, 3)
-    ax_traj = fig.add_subplot(gs[0:2, 0])
-    cells = [gs[0, 1], gs[0, 2], gs[1, 1], gs[1, 2]] + [gs[r, c] for r in range(2, 5) for c in range(3)]
-    axes = [fig.add_subplot(cell) for cell in cells]
-    # (title, y label, y scale, whether it depends on the pose source)
-    panels = [
-        ("(b) x position", "x [m]", "linear", True),
-        ("(c) x error x_ref − x", "error [m] (symlog)", "err", True),
-        ("(d) y position", "y [m]", "linear", True),
-        ("(e) y error y_ref − y", "error [m] (symlog)", "err", True),
-        ("(f) orientation θ", "θ [rad]", "linear", True),
-        ("(g) orientation error θ_ref − θ", "error [rad] (symlog)", "err", True),
-        ("(h) along-track error e_t", "e_t [m] (symlog)", "err", True),
-        ("(i) cross-track error e_n", "e_n [m] (symlog)", "err", True),
-        ("(j) right wheel speed ω₁", "ω₁ [rad/s] (symlog)", "wheel", False),
-        ("(k) left wheel speed ω₂", "ω₂ [rad/s] (symlog)", "wheel", False),
-        ("(l) body velocity v", "v [m/s]", "linear", False),
-        ("(m) body yaw rate ω", "ω [rad/s] (symlog)", "yaw", False),
-        ("(n) |odometry − truth|", "distance [m] (symlog)", "dist", False),
-    ]
+
+def _draw_series(ax_traj: Any, axes: Sequence[Any], series: Sequence[Series], curves: Sequence[_Curves]) -> None:
+    """Every run's curves, and the reference (dotted black) from the first one."""
     x_ref, y_ref = _reference_of(series)
     ax_traj.plot(x_ref, y_ref, color="black", linestyle=":", linewidth=2.0, label="reference")
-    t_ref: Array | None = None
-    curves = [_curves(s, pose) for s in series]
     for k, (s, c) in enumerate(zip(series, curves, strict=True)):
         st = _style(s, k)
         ax_traj.plot(c.x_m, c.y_m, label=s.label, **st)
@@ -176,36 +164,67 @@ def layout_figure(
         for ax, values in zip(axes, ys, strict=True):
             if values is not None:
                 ax.plot(c.t_s, values, **st)
-        if t_ref is None:
-            t_ref = c.t_s
-            for ax, values in ((axes[0], c.x_ref_m), (axes[2], c.y_ref_m), (axes[4], c.theta_ref_rad)):
-                ax.plot(c.t_s, values, color="black", linestyle=":", linewidth=2.0)
+    first = curves[0]
+    refs = [(axes[0], first.x_ref_m), (axes[2], first.y_ref_m), (axes[4], first.theta_ref_rad)]
+    if first.v_ref_m_s is not None and first.omega_ref_rad_s is not None:
+        refs += [(axes[10], first.v_ref_m_s), (axes[11], first.omega_ref_rad_s)]
+    for ax, values in refs:
+        ax.plot(first.t_s, values, color="black", linestyle=":", linewidth=2.0)
+
+
+def _style_axes(axes: Sequence[Any], which: str, log_time: bool) -> None:
+    for ax, (name, ylabel, scale, by_pose) in zip(axes, _PANELS, strict=True):
+        ax.set_title(f"{name} ({which})" if by_pose else name)
+        if log_time:  # linear to 1 s, logarithmic after: the first-second transients and a 140 s line both show
+            ax.set_xscale("symlog", linthresh=1.0)
+            ax.set_xlabel("time since trajectory start [s] (symlog)")
+        else:
+            ax.set_xlabel("time since trajectory start [s]")
+        ax.set_ylabel(ylabel)
+        ax.grid(True, alpha=0.3)
+        if scale in _SYMLOG:
+            ax.set_yscale("symlog", linthresh=_SYMLOG[scale])
+        if scale == "dist":
+            ax.set_ylim(bottom=0.0)
+    for ax in (axes[0], axes[2]):  # positions grow linearly over the whole run: linear time reads best
+        ax.set_xscale("linear")
+        ax.set_xlabel("time since trajectory start [s]")
+
+
+def layout_figure(
+    series: Sequence[Series],
+    out_path: str | Path,
+    *,
+    title: str,
+    pose: PoseSource = "odometry",
+    dpi: int = 80,
+    log_time: bool = False,
+) -> Path:
+    """Write the 13(+1)-panel figure of `series` to a PNG; return its path.
+
+    pose: which pose the position/orientation/error panels show: the odometry (the controller's
+    view) or the simulator's ground truth (needs the truth columns; falls back to odometry).
+    log_time: time axes linear to 1 s and logarithmic after (the paper's figure layout);
+    default: linear time.
+    """
+    if not series:
+        raise ValueError("layout_figure: no series to plot")
+    plt = _pyplot()
+    which = "true" if pose == "truth" else "odometry"
+    fig = plt.figure(figsize=(15, 19), dpi=dpi, layout="constrained")
+    gs = fig.add_gridspec(5, 3)
+    ax_traj = fig.add_subplot(gs[0:2, 0])
+    cells = [gs[0, 1], gs[0, 2], gs[1, 1], gs[1, 2]] + [gs[r, c] for r in range(2, 5) for c in range(3)]
+    axes = [fig.add_subplot(cell) for cell in cells]
+    curves = [_curves(s, pose) for s in series]
+    _draw_series(ax_traj, axes, series, curves)
     ax_traj.set_title(f"(a) trajectory ({which} pose) over the reference")
     ax_traj.set_xlabel("x [m]")
     ax_traj.set_ylabel("y [m]")
     ax_traj.set_aspect("equal", adjustable="datalim")
     ax_traj.grid(True, alpha=0.3)
-    has_truth = any(c.odom_truth_m is not None for c in curves)
-    for ax, (name, ylabel, scale, by_pose) in zip(axes, panels, strict=True):
-        ax.set_title(f"{name} ({which})" if by_pose else name)
-        # Linear to 1 s, logarithmic after: the transients (first seconds) and the 140 s line both show.
-        ax.set_xscale("symlog", linthresh=1.0)
-        ax.set_xlabel("time since trajectory start [s] (symlog)")
-        ax.set_ylabel(ylabel)
-        ax.grid(True, alpha=0.3)
-        if scale == "err":
-            ax.set_yscale("symlog", linthresh=1e-3)
-        elif scale == "wheel":
-            ax.set_yscale("symlog", linthresh=1.0)
-        elif scale == "yaw":
-            ax.set_yscale("symlog", linthresh=0.1)
-        elif scale == "dist":
-            ax.set_yscale("symlog", linthresh=1e-4)
-            ax.set_ylim(bottom=0.0)
-    for ax in (axes[0], axes[2]):  # positions grow linearly over the whole run: linear time reads best
-        ax.set_xscale("linear")
-        ax.set_xlabel("time since trajectory start [s]")
-    if not has_truth:
+    _style_axes(axes, which, log_time)
+    if not any(c.odom_truth_m is not None for c in curves):
         axes[-1].set_axis_off()
         axes[-1].text(0.5, 0.5, "(n) no ground truth in this log", ha="center", va="center",
                       transform=axes[-1].transAxes)
@@ -260,6 +279,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("csv", nargs="+", help="run log(s) from `wmr-drive simulate --log` or `wmr-drive record`")
     parser.add_argument("--out", help="PNG file (default: the first CSV with .png)")
     parser.add_argument("--title", help="figure title (default: the CSV names)")
+    parser.add_argument("--log-time", action="store_true",
+                        help="time axes linear to 1 s, logarithmic after (the paper's figure layout); default linear")
     parser.add_argument("--truth", action="store_true",
                         help="show the simulator's ground-truth pose instead of the odometry (simulate logs)")
     parser.add_argument("--wheel-radius-m", type=float, default=PAPER_GEOMETRY.wheel_radius_m,
@@ -281,7 +302,7 @@ def run(args: argparse.Namespace) -> int:
                 raise ValueError(f"{p}: no rows")
         out = Path(args.out) if args.out else Path(args.csv[0]).with_suffix(".png")
         title = args.title or ", ".join(Path(p).name for p in args.csv)
-        layout_figure(series, out, title=title, pose="truth" if args.truth else "odometry")
+        layout_figure(series, out, title=title, pose="truth" if args.truth else "odometry", log_time=args.log_time)
     except (OSError, ValueError, RuntimeError) as exc:
         print(f"wmr-drive plot: {exc}", file=sys.stderr)
         return 2

@@ -10,7 +10,9 @@ Definitions used by the report (the spec, controllers.md, defines no convergence
 - settling time of an error: the time from the trajectory start after which the error stays
   within a tolerance of its steady value until the end of the motion window;
 - convergence time (below a threshold): the time after which |error| stays below the threshold
-  until the end of the motion window. None means "never" (still outside at the end).
+  until the end of the motion window. None means "never" (still outside at the end);
+- x and y errors (the paper's "x axis" / "y axis", Tables II and Fig. 8): x_ref - x, y_ref - y
+  in the world frame; their convergence uses the same 1 cm threshold as e_c.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from wmr_drive.core.kinematics import DiffDriveGeometry
 __all__ = [
     "CONVERGENCE_DISTANCE_M",
     "FLOAT_COLUMNS",
+    "REFERENCE_VELOCITY_COLUMNS",
     "SETTLE_DISTANCE_M",
     "SETTLE_HEADING_RAD",
     "STEADY_FRACTION",
@@ -62,13 +65,14 @@ FLOAT_COLUMNS = (
     "right_cmd_rad_s", "left_cmd_rad_s", "right_rad_s", "left_rad_s",
 )
 TRUTH_COLUMNS = ("true_x_m", "true_y_m", "true_theta_rad")
+REFERENCE_VELOCITY_COLUMNS = ("v_ref_m_s", "omega_ref_rad_s")  # simulate logs since issue 16; optional
 
 
 @dataclass(frozen=True)
 class RunLog:
     """One run, column by column (one entry per control cycle or telemetry sample)."""
 
-    columns: Mapping[str, Array]  # every FLOAT_COLUMNS entry, plus TRUTH_COLUMNS when present
+    columns: Mapping[str, Array]  # every FLOAT_COLUMNS entry, plus TRUTH_COLUMNS etc. when present
     state: tuple[str, ...]
 
     def __getitem__(self, name: str) -> Array:
@@ -99,7 +103,7 @@ def load_run_csv(path: str | Path) -> RunLog:
         if missing:
             raise ValueError(f"{path}: not a run log: missing column(s) {', '.join(missing)}")
         rows = [row for row in reader if row]
-    names = [c for c in (*FLOAT_COLUMNS, *TRUTH_COLUMNS) if c in header]
+    names = [c for c in (*FLOAT_COLUMNS, *TRUTH_COLUMNS, *REFERENCE_VELOCITY_COLUMNS) if c in header]
     where = [header.index(c) for c in names]
     try:  # fast path (simulate logs): every cell a number, parsed in C
         table = np.loadtxt(path, delimiter=",", skiprows=1, usecols=where, ndmin=2, dtype=np.float64, encoding="utf-8")
@@ -231,6 +235,14 @@ class RunMetrics:
     settle_distance_s: float | None  # e_c within SETTLE_DISTANCE_M of its steady value
     settle_heading_s: float | None  # e_theta within SETTLE_HEADING_RAD of its steady value
     converge_distance_s: float | None  # e_c below CONVERGENCE_DISTANCE_M
+    converge_x_s: float | None  # |x_ref - x| below CONVERGENCE_DISTANCE_M
+    converge_y_s: float | None  # |y_ref - y| below CONVERGENCE_DISTANCE_M
+    x_err_peak_m: float  # largest |x_ref - x| and |y_ref - y| over the motion window
+    y_err_peak_m: float
+    y_err_peak_t_s: float  # when |y_ref - y| peaks (since the trajectory start)
+    steady_x_err_m: float
+    steady_y_err_m: float
+    steady_omega_rms_rad_s: float  # RMS body yaw rate over the steady window: "vibration" if large
     theta_min_rad: float
     theta_max_rad: float
     heading_err_min_rad: float
@@ -261,12 +273,21 @@ def run_metrics(log: RunLog, geometry: DiffDriveGeometry) -> RunMetrics:
     v_lo, v_hi = limits(v)
     om_lo, om_hi = limits(omega)
     right_avg, left_avg = average_wheel_speeds(log["right_rad_s"][w], log["left_rad_s"][w])
+    ex, ey = log["x_ref_m"][w] - log["x_m"][w], log["y_ref_m"][w] - log["y_m"][w]
+    y_peak = int(np.nanargmax(np.abs(ey))) if len(ey) else 0
+    tail = omega[len(omega) - max(1, round(len(omega) * STEADY_FRACTION)):]
     return RunMetrics(
         start_t_s=float(log["t_s"][a]),
         motion_end_t_s=float(log["t_s"][b - 1]),
         settle_distance_s=settling_time_s(t, dist, SETTLE_DISTANCE_M),
         settle_heading_s=settling_time_s(t, head, SETTLE_HEADING_RAD),
         converge_distance_s=convergence_time_s(t, dist, CONVERGENCE_DISTANCE_M),
+        converge_x_s=convergence_time_s(t, ex, CONVERGENCE_DISTANCE_M),
+        converge_y_s=convergence_time_s(t, ey, CONVERGENCE_DISTANCE_M),
+        x_err_peak_m=float(np.nanmax(np.abs(ex))), y_err_peak_m=float(np.abs(ey[y_peak])),
+        y_err_peak_t_s=float(t[y_peak] - t[0]),
+        steady_x_err_m=steady_value(ex), steady_y_err_m=steady_value(ey),
+        steady_omega_rms_rad_s=float(np.sqrt(np.nanmean(tail * tail))),
         theta_min_rad=th_lo, theta_max_rad=th_hi,
         heading_err_min_rad=he_lo, heading_err_max_rad=he_hi,
         v_min_m_s=v_lo, v_max_m_s=v_hi, omega_min_rad_s=om_lo, omega_max_rad_s=om_hi,
