@@ -22,6 +22,20 @@ def test_empty_mapping_gives_the_documented_defaults() -> None:
     assert cfg.safety.cmd_vel_timeout_s == 0.5
     assert cfg.telemetry.zenoh["scouting/multicast/enabled"] is False
     assert cfg.telemetry.prefix(cfg.robot.id) == "wmr/wmr1"
+    # Issue 16: the proposed controller by default, its feed-forward left to the controller, and
+    # the reference acceleration of speed profiles and cmd/stop.
+    assert (cfg.control.controller, cfg.control.feedforward) == ("proposed", None)
+    assert cfg.limits.linear_accel_m_s2 == 0.5
+
+
+def test_every_shipped_config_runs_the_proposed_controller_with_its_default_feedforward() -> None:
+    for path in sorted((REPO / "config").glob("*.yaml")):
+        cfg = load(path)
+        assert (cfg.control.controller, cfg.control.feedforward) == ("proposed", None), path.name
+    cfg = load(REPO / "config" / "sim.yaml", ["control.gains={Kn: 0}", "limits.linear_accel_m_s2=1000"])
+    assert cfg.control.gains.Kn == 0.0 and cfg.limits.linear_accel_m_s2 == 1000.0
+    with pytest.raises(ConfigError, match=r"limits\.linear_accel_m_s2"):
+        load(REPO / "config" / "sim.yaml", ["limits.linear_accel_m_s2=0"])
 
 
 @pytest.mark.parametrize("path", sorted((REPO / "config").glob("*.yaml")), ids=lambda p: p.name)
