@@ -18,7 +18,7 @@ from typing import Any, ClassVar, Protocol
 
 from drivers.base import DriveStatus, WheelFeedback
 from wmr_drive.core.samples import CycleSample
-from wmr_drive.core.trajectories import Trajectory
+from wmr_drive.core.trajectories import MotionLimits, Trajectory
 
 __all__ = [
     "ARMED_STATES",
@@ -74,7 +74,7 @@ class CoreParams:
     rate_hz: float
     controller: str
     gains: Mapping[str, float]
-    feedforward: bool
+    feedforward: bool | None  # None: the controller's default
     compensator: str
     wheel_speed_limit_rad_s: float
     wheel_accel_limit_rad_s2: float
@@ -86,13 +86,17 @@ class CoreParams:
     arm_timeout_s: float
     loop_stall_timeout_s: float = 0.2  # a gap between cycles longer than this faults (supervisor was blind)
     start_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    linear_accel_limit_m_s2: float = 0.5  # reference acceleration along the path (profiles, stop)
 
 
 # ---------------------------------------------------------------------------- commands
 class TrajectorySource(Protocol):
-    """Something that builds a trajectory from the current pose (a parsed spec, or a prebuilt one)."""
+    """Something that builds a trajectory from the current pose and speed (a parsed spec, or a
+    prebuilt one): start_pose (x_m, y_m, theta_rad), the motion limits of its speed profile, and the
+    robot's speed now (start_v_m_s, start_omega_rad_s), so that the reference starts without a step."""
 
-    def build(self, start_pose: tuple[float, float, float]) -> Trajectory: ...
+    def build(self, start_pose: tuple[float, float, float], limits: MotionLimits,
+              start_v_m_s: float, start_omega_rad_s: float) -> Trajectory: ...
 
 
 @dataclass(frozen=True, slots=True)
@@ -101,7 +105,8 @@ class PrebuiltTrajectory:
 
     trajectory: Trajectory
 
-    def build(self, start_pose: tuple[float, float, float]) -> Trajectory:
+    def build(self, start_pose: tuple[float, float, float], limits: MotionLimits,
+              start_v_m_s: float, start_omega_rad_s: float) -> Trajectory:
         return self.trajectory
 
 
@@ -115,7 +120,8 @@ class StartTrajectory:
 
 @dataclass(frozen=True, slots=True)
 class Stop:
-    """Zero target (the limiter decelerates); also drops a trajectory queued during start-up."""
+    """Decelerate to rest at the motion limits along the path being followed (TRACKING) or along
+    the current arc (TELEOP), then IDLE; also drops a trajectory queued during start-up."""
 
     name: ClassVar[str] = "stop"
 
