@@ -41,15 +41,15 @@ from wmr_drive.core.state_machine_types import (
     DriveAction,
     DriveCall,
     Pending,
-    PrebuiltTrajectory,
     QueuedCommand,
     Rejected,
     Reply,
     State,
     TrajectorySource,
 )
-from wmr_drive.core.trajectories import Trajectory, TrajectoryError, WaypointsSpec, hold_at, parse_trajectory
+from wmr_drive.core.trajectories import Trajectory, TrajectoryError, hold_at
 from wmr_drive.runtime.loop_stats import LoopStats
+from wmr_drive.runtime.trajectory_specs import PrebuiltWaypoints, WaypointsSpec, parse_trajectory
 
 __all__ = ["ControlCore", "CoreParams"]
 
@@ -229,11 +229,13 @@ class ControlCore:
         """Parse (and where possible build) a trajectory on the caller's thread, not the loop's."""
         try:
             parsed = parse_trajectory(spec, max_speed_m_s=self.params.linear_speed_limit_m_s,
-                                      max_angular_speed_rad_s=self.params.angular_speed_limit_rad_s)
+                                      max_angular_speed_rad_s=self.params.angular_speed_limit_rad_s,
+                                      max_accel_m_s2=self.params.linear_accel_limit_m_s2)
             if isinstance(parsed, WaypointsSpec):
-                # Up to 10,000 points: build here. Absolute points need only the heading, to pick
-                # the branch of each segment's heading nearest the robot's (stable over one cycle).
-                return PrebuiltTrajectory(parsed.build((0.0, 0.0, self.machine.odometry.theta_rad)))
+                # Up to 10,000 points: build here (the start speed is applied in O(1) at start).
+                # Absolute points need only the heading, to pick the branch of each segment's
+                # heading nearest the robot's (stable over one cycle).
+                return PrebuiltWaypoints(parsed, self.machine.odometry.theta_rad, self.machine.motion)
             return parsed
         except TrajectoryError as exc:
             raise CommandError(f"trajectory: {exc}") from None
