@@ -49,6 +49,8 @@ class PtyRoboclawServer:
         self._thread: threading.Thread | None = None
         self.started_s = 0.0
         self.stopped_s: float | None = None
+        # Where simulated time 0 falls on the monotonic clock, once serving (sim time = monotonic - this).
+        self.monotonic_at_sim_zero_s: float | None = None
 
     def __enter__(self) -> PtyRoboclawServer:
         return self.start()
@@ -109,6 +111,7 @@ class PtyRoboclawServer:
         robot = self.robot
         wall0 = time.monotonic()
         sim0 = robot.t_s
+        self.monotonic_at_sim_zero_s = wall0 - sim0
         try:
             while not self._stop.is_set():
                 now = time.monotonic()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -12,13 +13,13 @@ from wmr_drive.cli.main import main
 from wmr_drive.config import ConfigError, load
 from wmr_drive.tools.calibrate_runs import FileMeasurer, SimRunner, prompt_measurement, simulated_truth
 from wmr_drive.tools.calibrate_umbmark import RunEnd, UmbmarkOptions, run_umbmark
-from wmr_drive.tools.umbmark import Odometry
+from wmr_drive.tools.umbmark import Odometry, return_error, square_points, umbmark_correction
 
 REPO = Path(__file__).resolve().parents[2]
 CONFIG = str(REPO / "config" / "sim.yaml")
 # Few, short runs: the CLI path end to end (the acceptance figures are the benchmark's, 20 seeds).
-QUICK = ["--runs", "1", "--straight-runs", "1", "--passes", "3", "--side", "1.0", "--distance", "1.0",
-         "--speed", "0.3", "--no-baseline"]
+QUICK = ["--runs", "1", "--straight-runs", "1", "--passes", "3", "--min-passes", "2", "--side", "1.0",
+         "--distance", "1.0", "--speed", "0.3", "--no-baseline"]
 
 
 def _calibrate(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, dict[str, Any]]:
@@ -69,7 +70,7 @@ def test_the_prompt_asks_again_until_it_gets_two_numbers(capsys: pytest.CaptureF
 def test_with_slip_noise_the_passes_are_averaged_and_stop_at_the_noise() -> None:
     cfg = load(CONFIG, ["sim.right_wheel_radius_m=0.09", "sim.slip_noise_m=2.5e-5"])
     opts = UmbmarkOptions(side_m=1.0, distance_m=1.0, speed_m_s=0.3, runs=3, straight_runs=2, max_passes=3,
-                          baseline=False)
+                          min_passes=2, baseline=False)
 
     class Truth:
         def measure(self, label: str, end: RunEnd) -> tuple[float, float]:
@@ -92,3 +93,20 @@ def test_a_config_without_a_simulator_is_refused(tmp_path: Path, capsys: pytest.
     cfg.write_text("robot: {id: r1}\n", encoding="utf-8")
     assert main(["calibrate", "--config", str(cfg), "umbmark", "--from-truth"]) == 2
     assert "has none" in capsys.readouterr().err
+
+
+def test_the_simulated_truth_stays_put_while_the_runs_change_the_belief() -> None:
+    # sim.track_half_width_m unset means "the believed one": the runner pins it first, or a run
+    # with a new believed l_a would move the simulated track with it and UMBmark could never fail.
+    cfg = load(CONFIG, [])
+    runner = SimRunner(cfg)
+    believed = Odometry(1.0, 1.0, 0.32 * 0.99)
+    ends = {}
+    for direction in ("cw", "ccw"):
+        spec = {"kind": "waypoints", "points": [list(p) for p in square_points(1.0, direction)], "speed": 0.3}
+        ends[direction] = runner.drive(spec, believed, direction)
+    result = umbmark_correction([return_error(ends["cw"].truth, ends["cw"].odometry)],
+                                [return_error(ends["ccw"].truth, ends["ccw"].odometry)], 1.0, believed)
+    # Believed track 1 % short: every turn is 1 % short of pi/2 (alpha > 0), and UMBmark says so.
+    assert math.degrees(result.alpha_rad) == pytest.approx(90.0 * (1.0 - 0.99), abs=0.02)
+    assert result.corrected.track_half_width_m == pytest.approx(0.32, rel=2e-4)

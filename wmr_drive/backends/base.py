@@ -7,7 +7,7 @@ import time
 from collections.abc import Callable
 from contextlib import AbstractContextManager
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Protocol, TypeVar, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, TypeVar, runtime_checkable
 
 from wmr_drive.config_base import ConfigError, DriveSection, WheelName
 
@@ -69,11 +69,14 @@ class EmbeddedSim:
     link: what build_hardware needs to reach it (None: the configured bus already does);
     step: if set, the control thread calls step(now_s) right before each read, so the simulated
     drives have sent everything due up to now [s, monotonic] even when the whole process was
-    descheduled.
+    descheduled; take_fixes: the simulated pose reference's fixes, for a publisher.
     """
 
     link: SimLink | None = None
     step: Callable[[float], None] | None = None
+    # sim.pose_fixes: () -> the simulated fixes (sim_bus.pose_fixes.SimFix) arrived by now, their
+    # stamps on the monotonic clock; thread-safe. None: the simulator has no fix source.
+    take_fixes: Callable[[], list[Any]] | None = None
 
 
 @runtime_checkable

@@ -25,6 +25,7 @@ from drivers.base import WheelDrive
 from drivers.can_port import CanPort
 from wmr_drive.backends.base import WHEELS, Backend, EmbeddedSim, Hardware, LockstepSim, SimLink, sim_of
 from wmr_drive.backends.sim_params import (
+    fixes_on_monotonic,
     sim_fault_params,
     sim_ground_params,
     sim_pose_fix_params,
@@ -160,7 +161,9 @@ class CanBackend(Backend):
             def step(now_s: float) -> None:
                 robot.advance_to(max(0.0, now_s - t0_s))
 
-            yield EmbeddedSim(link=None, step=step)  # the daemon opens its own bus on the same channel
+            # The daemon opens its own bus on the same channel.
+            yield EmbeddedSim(link=None, step=step, take_fixes=fixes_on_monotonic(robot.take_fixes, lambda: t0_s)
+                              if robot.params.pose_fixes is not None else None)
         finally:
             bus.shutdown()
 

@@ -36,6 +36,7 @@ from wmr_drive.backends.base import (
 )
 from wmr_drive.backends.roboclaw_schema import RoboclawDriveConfig
 from wmr_drive.backends.sim_params import (
+    fixes_on_monotonic,
     sim_fault_params,
     sim_ground_params,
     sim_pose_fix_params,
@@ -187,7 +188,9 @@ class RoboclawBackend(Backend):
             link = self._cfg.sim.pty_link or os.path.join(tmp, "roboclaw")
             server = self._serve(link)
             try:
-                yield EmbeddedSim(link=PtyLink(link))
+                fixes = None if server.robot.params.pose_fixes is None else fixes_on_monotonic(
+                    server.robot.take_fixes, lambda: server.monotonic_at_sim_zero_s)
+                yield EmbeddedSim(link=PtyLink(link), take_fixes=fixes)
             finally:
                 server.stop()
                 _log_served(server)

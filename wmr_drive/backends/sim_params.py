@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from collections.abc import Callable
+from dataclasses import replace
+from typing import TYPE_CHECKING, Any
 
 from wmr_drive.config_base import ConfigError, WheelName
 
@@ -85,3 +87,17 @@ def _pose_fix_params(f: PoseFixesConfig, seed: int) -> PoseFixParams:
         lever_arm_m=f.lever_arm_m, frame_scale=f.frame_scale, phase_s=f.phase_s, std_xy_m=f.std_xy_m,
         std_theta_rad=f.std_theta_rad, source=f.source, seed=seed,
     )
+
+
+def fixes_on_monotonic(take: Callable[[], list[Any]], offset_s: Callable[[], float | None]) -> Callable[[], list[Any]]:
+    """take() (a simulated robot's take_fixes) with the stamps moved from simulated time to the
+    monotonic clock: + offset_s() [s], the monotonic time of simulated t = 0 (None: not started)."""
+
+    def take_fixes() -> list[Any]:
+        offset = offset_s()
+        if offset is None:
+            return []
+        return [replace(f, t_capture_s=f.t_capture_s + offset, t_release_s=f.t_release_s + offset,
+                        true_capture_s=f.true_capture_s + offset) for f in take()]
+
+    return take_fixes

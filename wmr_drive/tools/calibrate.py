@@ -44,12 +44,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     source.add_argument("--measurements", metavar="FILE",
                         help="the measured ends in run order (YAML/JSON list of [x_m, y_m]); then the prompt")
     p.add_argument("--record", metavar="FILE", help="with --from-truth: write the measurements taken (replayable)")
-    p.add_argument("--side", type=float, default=2.0, help="square side L [m] (default 2)")
-    p.add_argument("--distance", type=float, default=2.0, help="straight run length D [m] (default 2)")
-    p.add_argument("--speed", type=float, default=0.2, help="speed along the legs [m/s] (default 0.2)")
+    p.add_argument("--side", type=float, default=1.5, help="square side L [m] (default 1.5)")
+    p.add_argument("--distance", type=float, default=4.0, help="straight run length D [m] (default 4)")
+    p.add_argument("--speed", type=float, default=0.3, help="speed along the legs [m/s] (default 0.3)")
     p.add_argument("--runs", type=int, default=5, help="squares per direction per pass (default 5)")
     p.add_argument("--straight-runs", type=int, default=3, help="straight runs per pass (default 3)")
     p.add_argument("--passes", type=int, default=3, help="at most this many straight + UMBmark passes (default 3)")
+    p.add_argument("--min-passes", type=int, default=3,
+                   help="at least this many, even when alpha and beta are small earlier (default 3: they are averaged)")
     p.add_argument("--threshold-deg", type=float, default=0.1, help="done when |alpha|, |beta| are below (0.1)")
     p.add_argument("--no-baseline", action="store_true", help="skip the E_max-before pass with the starting values")
     p.add_argument("--seed", type=int, default=None, help="simulation: seed of the first run (default sim.seed)")
@@ -61,11 +63,12 @@ def _options(args: argparse.Namespace) -> UmbmarkOptions:
         value = getattr(args, name)
         if not (math.isfinite(value) and value > 0.0):
             raise ConfigError(f"--{name.replace('_', '-')}: expected a number > 0, got {value}")
-    for name in ("runs", "straight_runs", "passes"):
+    for name in ("runs", "straight_runs", "passes", "min_passes"):
         if getattr(args, name) < 1:
             raise ConfigError(f"--{name.replace('_', '-')}: expected at least 1")
     return UmbmarkOptions(side_m=args.side, distance_m=args.distance, speed_m_s=args.speed, runs=args.runs,
                           straight_runs=args.straight_runs, max_passes=args.passes,
+                          min_passes=min(args.min_passes, args.passes),
                           threshold_rad=math.radians(args.threshold_deg), baseline=not args.no_baseline)
 
 

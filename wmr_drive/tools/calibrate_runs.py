@@ -54,7 +54,11 @@ class SimRunner:
     def __init__(self, cfg: Config, *, seed: int = 0, settle_s: float = 1.0) -> None:
         if cfg.sim is None:
             raise ConfigError("sim: running calibration in simulation needs a `sim` section")
-        self._cfg = msgspec.structs.replace(cfg, sim=msgspec.structs.replace(cfg.sim, start_pose=(0.0, 0.0, 0.0)))
+        # The truth is pinned before the runs change the belief: an unset sim.track_half_width_m
+        # means "the believed one", which would otherwise follow every new l_a the calibration tries.
+        truth_track = cfg.sim.track_half_width_m or cfg.robot.track_half_width_m
+        self._cfg = msgspec.structs.replace(cfg, sim=msgspec.structs.replace(
+            cfg.sim, start_pose=(0.0, 0.0, 0.0), track_half_width_m=truth_track))
         self._seed = seed
         self._settle_s = settle_s
         self.runs = 0
