@@ -21,6 +21,7 @@ import pytest
 
 from wmr_drive.cli.app import simulate
 from wmr_drive.config import Config, load
+from wmr_drive.core.state_machine import StartTrajectory, Stop
 
 REPO = Path(__file__).resolve().parents[2]
 SIM_YAML = REPO / "config" / "sim.yaml"
@@ -104,7 +105,7 @@ def test_cmd_stop_decelerates_along_the_path_at_accel_then_idles(tmp_path: Path)
 
     def on_cycle(t_s: float, core: Any, robot: Any) -> None:
         if round(t_s * 100) == 500:
-            replies.append(core.submit("stop"))
+            replies.append(core.submit(Stop()))
 
     log = _run(tmp_path, DIAGONAL, 8.0, *IDEAL, "sim.start_pose=[0, 0, 0.7853981633974483]", on_cycle=on_cycle)
     reply = replies[0].result(timeout=0)
@@ -131,10 +132,10 @@ def test_the_trajectory_reply_reports_the_duration_of_the_whole_profile(tmp_path
     def on_cycle(t_s: float, core: Any, robot: Any) -> None:
         if round(t_s * 100) == 100:  # at rest, holding
             line = {"kind": "line", "end": [1.0, 0.0], "speed": 0.2}
-            replies.append(core.submit("trajectory", core.validate_trajectory(line)))
+            replies.append(core.submit(StartTrajectory(core.validate_trajectory(line))))
         if round(t_s * 100) == 700:  # at rest again at (1, 0)
             corner = {"kind": "waypoints", "points": [[1, 0], [1, 1], [0, 1]], "speed": 0.1, "accel": 0.25}
-            replies.append(core.submit("trajectory", core.validate_trajectory(corner)))
+            replies.append(core.submit(StartTrajectory(core.validate_trajectory(corner))))
 
     _run(tmp_path, {"kind": "hold"}, 7.5, *IDEAL, on_cycle=on_cycle)
     first, second = (f.result(timeout=0) for f in replies)
@@ -153,7 +154,7 @@ def test_cmd_stop_in_teleop_decelerates_the_current_arc(tmp_path: Path) -> None:
         if 100 <= n < 300 and n % 10 == 0:
             core.set_cmd_vel(0.3, 0.3)
         if n == 300:
-            replies.append(core.submit("stop"))
+            replies.append(core.submit(Stop()))
 
     log = _run(tmp_path, {"kind": "hold"}, 5.0, *IDEAL, on_cycle=on_cycle)
     assert replies[0].result(timeout=0)["stop_s"] == pytest.approx(0.6, abs=0.05)  # 0.3 m/s at 0.5 m/s^2

@@ -102,7 +102,7 @@ def test_record_writes_the_documented_columns_until_sigint(port: int, tmp_path: 
     assert tuple(rows[0]) == COLUMNS
     assert rows[0] == ["t_s", "x_m", "y_m", "theta_rad", "x_ref_m", "y_ref_m", "theta_ref_rad", "along_track_m",
                        "cross_track_m", "distance_m", "heading_err_rad", "right_cmd_rad_s", "left_cmd_rad_s",
-                       "right_rad_s", "left_rad_s", "state"]
+                       "right_rad_s", "left_rad_s", "state", "v_ref_m_s", "omega_ref_rad_s"]
     data = [dict(zip(rows[0], r, strict=True)) for r in rows[1:]]
     # ~1.5 s of 50 Hz after the subscription is up: well over 10 rows even on a slow machine.
     assert len(data) > 10

@@ -117,7 +117,7 @@ def test_pose_errors_and_wheels_arrive_at_the_telemetry_rate_with_strictly_incre
     expected_keys = {
         "pose": {"t", "seq", "x_m", "y_m", "theta_rad", "v_m_s", "omega_rad_s"},
         "errors": {"t", "seq", "along_track_m", "cross_track_m", "distance_m", "heading_rad",
-                   "x_ref_m", "y_ref_m", "theta_ref_rad"},
+                   "x_ref_m", "y_ref_m", "theta_ref_rad", "v_ref_m_s", "omega_ref_rad_s"},
         "wheels": {"t", "seq", "right", "left"},
     }
     for topic, keys in expected_keys.items():

@@ -12,7 +12,8 @@ from wmr_drive.telemetry import schema
 def _sample() -> CycleSample:
     return CycleSample(
         seq=42, t_s=0.42, wall_time_s=1_700_000_000.5, x_m=1.0, y_m=2.0, theta_rad=0.5, v_m_s=0.3,
-        omega_rad_s=-0.2, x_ref_m=1.1, y_ref_m=2.05, theta_ref_rad=0.52, along_track_m=0.1,
+        omega_rad_s=-0.2, x_ref_m=1.1, y_ref_m=2.05, theta_ref_rad=0.52, v_ref_m_s=0.25, omega_ref_rad_s=-0.1,
+        along_track_m=0.1,
         cross_track_m=0.05, distance_m=0.112, heading_rad=0.02, right_cmd_rad_s=3.0, right_rad_s=2.9,
         right_angle_rad=10.0, left_cmd_rad_s=2.5, left_rad_s=2.4, left_angle_rad=9.0, state="TRACKING",
     )
@@ -26,6 +27,7 @@ def test_pose_errors_and_wheels_carry_the_cycle_values_under_unit_named_keys() -
     assert msgspec.to_builtins(schema.errors_of(s)) == {
         "t": 1_700_000_000.5, "seq": 42, "along_track_m": 0.1, "cross_track_m": 0.05, "distance_m": 0.112,
         "heading_rad": 0.02, "x_ref_m": 1.1, "y_ref_m": 2.05, "theta_ref_rad": 0.52,
+        "v_ref_m_s": 0.25, "omega_ref_rad_s": -0.1,
     }
     assert msgspec.to_builtins(schema.wheels_of(s)) == {
         "t": 1_700_000_000.5, "seq": 42,

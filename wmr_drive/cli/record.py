@@ -38,6 +38,7 @@ COLUMNS = (
     "t_s", "x_m", "y_m", "theta_rad", "x_ref_m", "y_ref_m", "theta_ref_rad",
     "along_track_m", "cross_track_m", "distance_m", "heading_err_rad",
     "right_cmd_rad_s", "left_cmd_rad_s", "right_rad_s", "left_rad_s", "state",
+    "v_ref_m_s", "omega_ref_rad_s",  # appended (issue 16): the reference's own velocity
 )
 EXIT_OK = 0
 EXIT_BAD_OUTPUT = 2
@@ -54,7 +55,7 @@ def row_of(pose: dict[str, Any], errors: dict[str, Any], wheels: dict[str, Any],
         errors.get("along_track_m"), errors.get("cross_track_m"), errors.get("distance_m"),
         errors.get("heading_rad"),
         right.get("cmd_rad_s"), left.get("cmd_rad_s"), right.get("rad_s"), left.get("rad_s"),
-        state,
+        state, errors.get("v_ref_m_s"), errors.get("omega_ref_rad_s"),
     ]
 
 

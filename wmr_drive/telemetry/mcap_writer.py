@@ -128,6 +128,7 @@ def sample_from_parts(pose: Mapping[str, Any], errors: Mapping[str, Any], wheels
         theta_ref_rad=_float(errors.get("theta_ref_rad")), along_track_m=_float(errors.get("along_track_m")),
         cross_track_m=_float(errors.get("cross_track_m")), distance_m=_float(errors.get("distance_m")),
         heading_rad=_float(errors.get("heading_rad")),
+        v_ref_m_s=_float(errors.get("v_ref_m_s", 0.0)), omega_ref_rad_s=_float(errors.get("omega_ref_rad_s", 0.0)),
         right_cmd_rad_s=_float(right.get("cmd_rad_s")), right_rad_s=_float(right.get("rad_s")),
         right_angle_rad=_float(right.get("angle_rad")), left_cmd_rad_s=_float(left.get("cmd_rad_s")),
         left_rad_s=_float(left.get("rad_s")), left_angle_rad=_float(left.get("angle_rad")), state=state,

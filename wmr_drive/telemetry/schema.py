@@ -75,6 +75,8 @@ class Errors(_Payload, frozen=True):
     x_ref_m: float = 0.0
     y_ref_m: float = 0.0
     theta_ref_rad: float = 0.0
+    v_ref_m_s: float = 0.0  # the reference's speed along its path (0 when nothing is tracked)
+    omega_ref_rad_s: float = 0.0  # the reference's yaw rate
 
 
 class Wheel(_Payload, frozen=True):
@@ -114,6 +116,7 @@ def errors_of(s: CycleSample) -> Errors:
         t=s.wall_time_s, seq=s.seq, along_track_m=s.along_track_m, cross_track_m=s.cross_track_m,
         distance_m=s.distance_m, heading_rad=s.heading_rad,
         x_ref_m=s.x_ref_m, y_ref_m=s.y_ref_m, theta_ref_rad=s.theta_ref_rad,
+        v_ref_m_s=s.v_ref_m_s, omega_ref_rad_s=s.omega_ref_rad_s,
     )
 
 

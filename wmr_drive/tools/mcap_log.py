@@ -16,7 +16,7 @@ from typing import Any
 import msgspec
 import numpy as np
 
-from wmr_drive.tools.run_metrics import FLOAT_COLUMNS, TRUTH_COLUMNS, RunLog
+from wmr_drive.tools.run_metrics import FLOAT_COLUMNS, REFERENCE_VELOCITY_COLUMNS, TRUTH_COLUMNS, RunLog
 
 TOPICS = ("/odometry", "/errors", "/wheels", "/status", "/truth")
 
@@ -73,7 +73,10 @@ def _assemble(parts: dict[str, dict[int, tuple[int, dict[str, Any]]]], statuses:
     seqs = sorted(set(odometry) & set(errors) & set(wheels))
     statuses.sort(key=lambda item: item[0])
     status_times = [t for t, _ in statuses]
-    rows, states, truth_rows = [], [], []
+    rows: list[list[float]] = []
+    states: list[str] = []
+    truth_rows: list[list[float]] = []
+    ref_rows: list[list[float]] = []
     for seq in seqs:
         log_time, pose = odometry[seq]
         rows.append(_row(pose, errors[seq][1], wheels[seq][1]))
@@ -81,8 +84,11 @@ def _assemble(parts: dict[str, dict[int, tuple[int, dict[str, Any]]]], statuses:
         states.append(statuses[k - 1][1] if k else "")
         true = truth.get(seq, (0, {}))[1]
         truth_rows.append([_f(true.get(c)) for c in TRUTH_COLUMNS])
+        ref_rows.append([_f(errors[seq][1].get(c)) for c in REFERENCE_VELOCITY_COLUMNS])
     table = np.array(rows, dtype=np.float64).reshape(len(rows), len(FLOAT_COLUMNS))
     columns = {c: table[:, k].copy() for k, c in enumerate(FLOAT_COLUMNS)}
+    ref_table = np.array(ref_rows, dtype=np.float64).reshape(len(rows), len(REFERENCE_VELOCITY_COLUMNS))
+    columns.update({c: ref_table[:, k].copy() for k, c in enumerate(REFERENCE_VELOCITY_COLUMNS)})
     if truth:
         truth_table = np.array(truth_rows, dtype=np.float64).reshape(len(rows), len(TRUTH_COLUMNS))
         columns.update({c: truth_table[:, k].copy() for k, c in enumerate(TRUTH_COLUMNS)})
