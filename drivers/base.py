@@ -38,6 +38,7 @@ class DriveStatus:
     error_code: int  # protocol error bits, 0 when none
     error_text: str  # human-readable error names, "" when none
     alive_stamp_s: float | None  # last heartbeat (or other proof of life) received, None if never
+    info: str = ""  # what the drive says it is, e.g. "ODrive S1 (hardware 5.2.0), firmware 0.6.10"; "" if unknown
 
 
 @runtime_checkable

@@ -63,6 +63,7 @@ class CanPort:
         self._log_clock = log_clock
         self._handlers: dict[int, FrameHandler] = {}
         self._cycle_hooks: list[Callable[[float], None]] = []
+        self._unclaimed_observers: list[FrameHandler] = []
         self._closed = False
         # Plain int attributes (not a dict) keep the per-frame path cheap.
         self.rx_frames = 0
@@ -121,6 +122,8 @@ class CanPort:
             handler = handlers.get(msg.arbitration_id)
             if handler is None:
                 self.ignored_frames += 1
+                if self._unclaimed_observers:
+                    self._observe_unclaimed(msg, now_s)
                 continue
             try:
                 handler(msg, now_s)
@@ -132,6 +135,22 @@ class CanPort:
                 self.handler_errors += 1
                 _LOG.exception("handler of 0x%03X failed", msg.arbitration_id)
         self.poll_limit_hits += 1
+
+    def observe_unclaimed(self, observer: FrameHandler) -> None:
+        """Also show observer(msg, now_s) every standard data frame no handler claims (still counted ignored).
+
+        E.g. to notice another protocol's traffic on the bus. Exceptions are counted in
+        handler_errors, never raised into the loop.
+        """
+        self._unclaimed_observers.append(observer)
+
+    def _observe_unclaimed(self, msg: can.Message, now_s: float) -> None:
+        for observer in self._unclaimed_observers:
+            try:
+                observer(msg, now_s)
+            except Exception:
+                self.handler_errors += 1
+                _LOG.exception("observer of unclaimed frame 0x%03X failed", msg.arbitration_id)
 
     def add_cycle_hook(self, hook: Callable[[float], None]) -> None:
         """Run hook(now_s) at every end_cycle (e.g. a CANopen SYNC producer tied to the loop)."""

@@ -1,14 +1,26 @@
-"""ODrive CANSimple (firmware 0.5.x): `frames` (pure encode/decode) and `axis` (`OdriveAxis`)."""
+"""ODrive CANSimple, firmware 0.5.x and 0.6.x (Pro, S1, Micro).
+
+`frames` (what both firmwares share: framing, enums, the messages that mean the same),
+`codec05` / `codec06` (each firmware's messages, error bits and heartbeat, checked against its
+own DBC), `messages` (the DBC-style message tables), `detect` (which firmware a node runs),
+`endpoints` (0.6 flat_endpoints.json and the watchdog set-up over RxSdo), `bus_watch`
+(CANopen traffic on the bus), `bring_up` (the arming rules) and `axis` (`OdriveAxis`).
+"""
 
 from drivers.odrive.axis import OdriveAxis
+from drivers.odrive.bring_up import ERROR_FIRMWARE_UNKNOWN, ERROR_WATCHDOG_SETUP
+from drivers.odrive.codec05 import AXIS_ERROR_NAMES, CODEC_05, AxisError, describe_axis_error, encode_clear_errors
+from drivers.odrive.codec06 import CODEC_06, ODRIVE_ERROR_NAMES, ODriveError, VersionInfo, describe_odrive_error
+from drivers.odrive.codecs import codec_for
+from drivers.odrive.endpoints import FlatEndpoints
 from drivers.odrive.frames import (
-    AXIS_ERROR_NAMES,
     AXIS_STATE_NAMES,
     CMD_CLEAR_ERRORS,
     CMD_ESTOP,
     CMD_GET_ENCODER_ERROR,
     CMD_GET_ENCODER_ESTIMATES,
     CMD_GET_MOTOR_ERROR,
+    CMD_GET_VERSION,
     CMD_HEARTBEAT,
     CMD_REBOOT,
     CMD_SET_AXIS_STATE,
@@ -16,17 +28,17 @@ from drivers.odrive.frames import (
     CMD_SET_INPUT_VEL,
     CMD_SET_LIMITS,
     MAX_NODE_ID,
-    AxisError,
+    SAME_MEANING_CMDS,
     AxisState,
     BadFrame,
+    Codec,
     ControlMode,
+    Heartbeat,
     InputMode,
     arbitration_id,
     axis_state_name,
     decode_encoder_estimates,
     decode_heartbeat,
-    describe_axis_error,
-    encode_clear_errors,
     encode_estop,
     encode_set_axis_state,
     encode_set_controller_mode,
@@ -43,24 +55,38 @@ __all__ = [
     "CMD_GET_ENCODER_ERROR",
     "CMD_GET_ENCODER_ESTIMATES",
     "CMD_GET_MOTOR_ERROR",
+    "CMD_GET_VERSION",
     "CMD_HEARTBEAT",
     "CMD_REBOOT",
     "CMD_SET_AXIS_STATE",
     "CMD_SET_CONTROLLER_MODE",
     "CMD_SET_INPUT_VEL",
     "CMD_SET_LIMITS",
+    "CODEC_05",
+    "CODEC_06",
+    "ERROR_FIRMWARE_UNKNOWN",
+    "ERROR_WATCHDOG_SETUP",
     "MAX_NODE_ID",
+    "ODRIVE_ERROR_NAMES",
+    "SAME_MEANING_CMDS",
     "AxisError",
     "AxisState",
     "BadFrame",
+    "Codec",
     "ControlMode",
+    "FlatEndpoints",
+    "Heartbeat",
     "InputMode",
+    "ODriveError",
     "OdriveAxis",
+    "VersionInfo",
     "arbitration_id",
     "axis_state_name",
+    "codec_for",
     "decode_encoder_estimates",
     "decode_heartbeat",
     "describe_axis_error",
+    "describe_odrive_error",
     "encode_clear_errors",
     "encode_estop",
     "encode_set_axis_state",

@@ -1,46 +1,63 @@
-"""One ODrive axis driving one wheel over CANSimple, as a `drivers.base.WheelDrive`.
+"""One ODrive axis driving one wheel over CANSimple (firmware 0.5.x or 0.6.x), as a `drivers.base.WheelDrive`.
 
 Units: the drive speaks motor turns (rev, rev/s); `OdriveAxis` converts to wheel rad and rad/s
 through the gear ratio (motor turns per wheel turn) and the mounting direction (+1 or -1).
+
+Firmware: "0.5" or "0.6" set by hand, or "auto": `detect.FirmwareDetector` decides from the
+heartbeat layout and a Get_Version probe while the axis arms. Until the firmware is known, only
+messages that mean the same on both are sent (`frames.SAME_MEANING_CMDS`; Clear_Errors in its
+one-byte form, which 0.5 reads as a plain Clear_Errors); heartbeats are read for liveness and
+state only, and the axis does not arm. `bring_up.BringUp` holds that state and the 0.6 watchdog
+set-up; this module holds the `WheelDrive` surface and the frame handlers.
 """
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable
+from pathlib import Path
 
 import can
 
 from drivers.base import DriveStatus, WheelFeedback
 from drivers.can_port import BadFrame, CanPort
 from drivers.common import STATUS_BEFORE_CONTACT, EnableLatch, WheelScaling
+from drivers.odrive.bring_up import BringUp, FirmwareSetting, VersionRequest
+from drivers.odrive.codec06 import CMD_GET_ERROR, CMD_TX_SDO, decode_get_error, decode_tx_sdo, decode_version
+from drivers.odrive.endpoints import FlatEndpoints
 from drivers.odrive.frames import (
     CMD_GET_ENCODER_ESTIMATES,
+    CMD_GET_VERSION,
     CMD_HEARTBEAT,
     MAX_NODE_ID,
+    SAME_MEANING_CMDS,
     AxisState,
     ControlMode,
     InputMode,
     arbitration_id,
-    axis_state_name,
     decode_encoder_estimates,
     decode_heartbeat,
-    describe_axis_error,
-    encode_clear_errors,
     encode_estop,
     encode_set_axis_state,
     encode_set_controller_mode,
     encode_set_input_vel,
     encode_set_limits,
+    split_arbitration_id,
 )
 
 __all__ = ["OdriveAxis"]
+
+_LOG = logging.getLogger(__name__)
+_COUNTERS = ("bad_frames", "heartbeats", "encoder_frames", "send_failures", "version_replies", "error_replies",
+             "tx_sdo_frames", "ignored_frames", "refused_before_detection")
 
 
 class OdriveAxis:
     """One ODrive axis driving one wheel over CANSimple; implements `drivers.base.WheelDrive`.
 
     Every method returns at once: commands are sent immediately through the port (no queue),
-    and feedback is taken in by the port's `poll`, which calls this axis' frame handlers.
+    feedback is taken in by the port's `poll`, which calls this axis' frame handlers, and the
+    bring-up (detection, watchdog set-up) advances in those handlers and at each end of cycle.
 
     Wheel angle precision: the drive sends pos_estimate as float32. The first position received
     is kept as the origin and the angle is the float64 difference of the decoded float32 values,
@@ -58,15 +75,31 @@ class OdriveAxis:
         gear_ratio: float = 1.0,
         direction: int = 1,
         clock: Callable[[], float] | None = None,
+        *,
+        firmware: FirmwareSetting = "0.5",
+        version_request: VersionRequest = "rtr",
+        wheel_speed_limit_rad_s: float | None = None,
+        current_limit_a: float = 10.0,
+        watchdog_timeout_s: float | None = None,
+        flat_endpoints: FlatEndpoints | str | Path | None = None,
+        heartbeat_period_s: float = 0.1,
     ) -> None:
-        """Register this axis' Heartbeat and Get_Encoder_Estimates ids on `port`.
+        """Register this axis' ids on `port`.
 
-        name: the wheel, "right" or "left".
-        node_id: the axis' CANSimple node id (0..63).
+        name: the wheel, "right" or "left". node_id: the axis' CANSimple node id (0..63).
         gear_ratio: motor turns per wheel turn (> 0).
         direction: +1 if a positive motor turn drives the wheel forward, -1 if mirrored.
         clock: if given, stamps outgoing frames [s] for the port's frame log; otherwise the
             port stamps them with its log clock.
+        firmware: "0.5", "0.6" or "auto" (detect while arming).
+        version_request: how Get_Version and Get_Error are requested, "rtr" or "empty" (a data
+            frame without payload, for adapters that cannot send RTR).
+        wheel_speed_limit_rad_s: if given, Set_Limits tells the drive this wheel speed limit
+            (as motor rev/s) with current_limit_a [A] at every arming.
+        watchdog_timeout_s, flat_endpoints: 0.6 only: enable the drive's CAN watchdog with this
+            timeout [s] at arming, through the endpoint ids of this flat_endpoints.json.
+        heartbeat_period_s: the drive's heartbeat period [s] (heartbeat_msg_rate_ms / 1000).
+        Raises ValueError for a bad argument or an unusable flat_endpoints.json.
         """
         if not 0 <= node_id <= MAX_NODE_ID:
             raise ValueError(f"{name}: ODrive node id must be 0..{MAX_NODE_ID}, got {node_id}")
@@ -78,40 +111,80 @@ class OdriveAxis:
         self.direction = direction
         self._port = port
         self._clock = clock
+        self._limits: tuple[float, float] | None = None
+        if wheel_speed_limit_rad_s is not None:
+            self._limits = (abs(self._scaling.to_motor(wheel_speed_limit_rad_s)), current_limit_a)
+            encode_set_limits(node_id, *self._limits)  # ValueError now, not at arming
+        self._bring_up = BringUp(name, node_id, port, firmware=firmware, version_request=version_request,
+                                 watchdog_timeout_s=watchdog_timeout_s, flat_endpoints=flat_endpoints,
+                                 heartbeat_period_s=heartbeat_period_s)
 
         self._origin_rev: float | None = None
         self._feedback: WheelFeedback | None = None
         self._status = STATUS_BEFORE_CONTACT
         self._axis_state: int | None = None
         self._axis_error = 0
-        self._error_text = ""
+        self._last_heartbeat: tuple[bytes, float] | None = None
         self._enable = EnableLatch()
-
-        self.bad_frames = 0
-        self.heartbeats = 0
-        self.encoder_frames = 0
-        self.send_failures = 0
+        self._counters = dict.fromkeys(_COUNTERS, 0)
 
         self.heartbeat_id = arbitration_id(node_id, CMD_HEARTBEAT)
         self.encoder_id = arbitration_id(node_id, CMD_GET_ENCODER_ESTIMATES)
         port.register(self.heartbeat_id, self._on_heartbeat)
         port.register(self.encoder_id, self._on_encoder_estimates)
+        if firmware != "0.5":
+            port.register(arbitration_id(node_id, CMD_GET_VERSION), self._on_version)
+            port.register(arbitration_id(node_id, CMD_GET_ERROR), self._on_get_error)
+            port.register(arbitration_id(node_id, CMD_TX_SDO), self._on_tx_sdo)
+            port.add_cycle_hook(self._on_end_cycle)
+
+    # --- counters (attribute access kept for callers of the 0.5-only axis) ----------------
+    @property
+    def bad_frames(self) -> int:
+        return self._counters["bad_frames"]
+
+    @property
+    def heartbeats(self) -> int:
+        return self._counters["heartbeats"]
+
+    @property
+    def encoder_frames(self) -> int:
+        return self._counters["encoder_frames"]
+
+    @property
+    def send_failures(self) -> int:
+        return self._counters["send_failures"]
+
+    @property
+    def firmware(self) -> str | None:
+        """"0.5" or "0.6" once known, None while detecting (or after a failed detection)."""
+        codec = self._bring_up.codec
+        return None if codec is None else codec.firmware
 
     # --- WheelDrive ------------------------------------------------------------------------
     def request_enable(self, now_s: float) -> None:
-        """Send velocity mode + passthrough, Clear_Errors, zero speed, CLOSED_LOOP_CONTROL.
+        """Send velocity mode + passthrough, Clear_Errors, zero speed, Set_Limits, CLOSED_LOOP_CONTROL.
 
         The zero speed before closed loop keeps a speed commanded before a fault from coming
-        back when the axis re-arms. `status().armed` becomes true only once a heartbeat taken
-        in after this call reports CLOSED_LOOP_CONTROL and no error.
+        back when the axis re-arms. Set_Limits (when a wheel speed limit was given) makes the
+        drive refuse more than the daemon's limit. With firmware "auto" the detection starts
+        here (every frame above means the same on 0.5 and 0.6). `status().armed` becomes true
+        only once the firmware is known, any 0.6 watchdog set-up is verified, and a heartbeat
+        taken in after this call (0.6: more than one heartbeat period after it, as a 0.6
+        heartbeat carries no sequence number) reports CLOSED_LOOP_CONTROL and no error.
         """
         self._enable.request()
-        self._refresh_status()
+        self._last_heartbeat = None  # only heartbeats taken in from now on may arm
         node = self.node_id
         self._send(encode_set_controller_mode(node, ControlMode.VELOCITY_CONTROL, InputMode.PASSTHROUGH))
-        self._send(encode_clear_errors(node))
+        self._send(self._bring_up.clear_errors_frame())
         self._send(encode_set_input_vel(node, 0.0))
+        if self._limits is not None:
+            self._send(encode_set_limits(node, *self._limits))
         self._send(encode_set_axis_state(node, AxisState.CLOSED_LOOP_CONTROL))
+        self._bring_up.start(now_s)
+        self._advance(now_s)
+        self._refresh_status()
 
     def set_wheel_speed(self, wheel_speed_rad_s: float, now_s: float) -> None:
         """Command the wheel speed [rad/s] as Set_Input_Vel [motor rev/s] = w * gear * dir / 2π.
@@ -125,7 +198,7 @@ class OdriveAxis:
         return self._feedback
 
     def status(self) -> DriveStatus:
-        """Latest heartbeat: armed, state name, axis error bits and names, heartbeat time [s]."""
+        """Latest heartbeat: armed, state name, error bits and names, heartbeat time [s], firmware info."""
         return self._status
 
     def disable(self, now_s: float) -> None:
@@ -148,45 +221,40 @@ class OdriveAxis:
         self._send(encode_estop(self.node_id))
 
     def clear_errors(self, now_s: float) -> None:
-        """Send Clear_Errors."""
-        self._send(encode_clear_errors(self.node_id))
+        """Send Clear_Errors (the detected firmware's form; the one-byte form while detecting)."""
+        self._send(self._bring_up.clear_errors_frame())
 
     def set_limits(self, vel_limit_rev_s: float, current_limit_a: float, now_s: float) -> None:
         """Send Set_Limits: motor velocity limit [motor rev/s] and current limit [A]."""
         self._send(encode_set_limits(self.node_id, vel_limit_rev_s, current_limit_a))
 
     def counters(self) -> dict[str, int]:
-        """Frames of this axis taken in or refused, since construction."""
-        return {
-            "bad_frames": self.bad_frames,
-            "heartbeats": self.heartbeats,
-            "encoder_frames": self.encoder_frames,
-            "send_failures": self.send_failures,
-        }
+        """Frames of this axis taken in, refused or not sent, since construction."""
+        return dict(self._counters)
 
     # --- frame handlers (called by the port's poll) -------------------------------------------
     def _on_heartbeat(self, msg: can.Message, now_s: float) -> None:
+        data = bytes(msg.data)
         try:
-            axis_error, axis_state = decode_heartbeat(msg.data)
+            axis_error, axis_state = decode_heartbeat(data)
         except BadFrame:
-            self.bad_frames += 1
+            self._counters["bad_frames"] += 1
             raise
-        self.heartbeats += 1
-        if axis_error != self._axis_error:
-            self._error_text = describe_axis_error(axis_error)
-        self._axis_error = axis_error
-        self._axis_state = axis_state
-        # Falling out of closed loop (watchdog, fault, e-stop) drops the enable: re-arm deliberately only.
-        self._enable.update(axis_state == AxisState.CLOSED_LOOP_CONTROL and axis_error == 0)
-        self._refresh_status(now_s)
+        self._counters["heartbeats"] += 1
+        self._axis_error, self._axis_state = axis_error, axis_state
+        self._last_heartbeat = (data, now_s)
+        self._bring_up.on_heartbeat(data, now_s)
+        # Detection first (a probe may have timed out by now), so this heartbeat is read with the codec.
+        self._advance(now_s, reread=False)
+        self._apply_heartbeat()
 
     def _on_encoder_estimates(self, msg: can.Message, now_s: float) -> None:
         try:
             pos_rev, vel_rev_s = decode_encoder_estimates(msg.data)
         except BadFrame:
-            self.bad_frames += 1
+            self._counters["bad_frames"] += 1
             raise
-        self.encoder_frames += 1
+        self._counters["encoder_frames"] += 1
         origin_rev = self._origin_rev
         if origin_rev is None:
             origin_rev = self._origin_rev = pos_rev
@@ -197,12 +265,90 @@ class OdriveAxis:
             stamp_s=now_s,
         )
 
+    def _on_version(self, msg: can.Message, now_s: float) -> None:
+        if len(msg.data) != 8:
+            # Another host's request (0 bytes), or on node 0's id 0x000 a CANopen NMT command.
+            self._counters["ignored_frames"] += 1
+            if self._bring_up.watch is not None:
+                self._bring_up.watch.on_frame(msg, now_s)
+            return
+        if self.firmware == "0.5":
+            self._counters["ignored_frames"] += 1
+            return
+        version = decode_version(msg.data)
+        self._counters["version_replies"] += 1
+        self._bring_up.on_version(version, now_s)
+        self._advance(now_s)
+
+    def _on_get_error(self, msg: can.Message, now_s: float) -> None:
+        if self.firmware != "0.6":
+            self._counters["ignored_frames"] += 1  # 0.5: Get_Motor_Error, not decoded here
+            return
+        try:
+            active, disarm_reason = decode_get_error(msg.data)
+        except BadFrame:
+            self._counters["bad_frames"] += 1
+            raise
+        self._counters["error_replies"] += 1
+        self._bring_up.on_get_error(active, disarm_reason)
+        self._refresh_status()
+
+    def _on_tx_sdo(self, msg: can.Message, now_s: float) -> None:
+        if self.firmware != "0.6":
+            self._counters["ignored_frames"] += 1  # 0.5: Get_Sensorless_Error
+            return
+        try:
+            endpoint_id, value = decode_tx_sdo(msg.data)
+        except BadFrame:
+            self._counters["bad_frames"] += 1
+            raise
+        self._counters["tx_sdo_frames"] += 1
+        self._bring_up.on_tx_sdo(endpoint_id, value, now_s)
+        self._advance(now_s)
+
+    def _on_end_cycle(self, now_s: float) -> None:
+        """One bring-up step per control cycle: probe and SDO timeouts, reads due."""
+        if not self._bring_up.settled:
+            self._advance(now_s)
+
     # --- internals ---------------------------------------------------------------------------
+    def _advance(self, now_s: float, *, reread: bool = True) -> None:
+        """Step the bring-up; send what it asks for; re-read the latest heartbeat when it changed."""
+        changed, frames = self._bring_up.step(now_s)
+        for frame in frames:
+            self._send(frame)
+        if not changed:
+            return
+        if self._bring_up.failure is not None:
+            # Nothing version-dependent was sent; leave the axis released, not half-armed.
+            self._drop_enable()
+            self._send(encode_set_input_vel(self.node_id, 0.0))
+            self._send(encode_set_axis_state(self.node_id, AxisState.IDLE))
+        if reread:
+            self._apply_heartbeat()
+
+    def _apply_heartbeat(self) -> None:
+        """(Re)read the latest heartbeat taken in since the arming request, with the codec if known."""
+        last = self._last_heartbeat
+        if last is not None:
+            data, recv_s = last
+            ok, may_arm = self._bring_up.judge_heartbeat(data, recv_s)
+            # Falling out of closed loop (watchdog, fault, e-stop) drops the enable: re-arm deliberately only.
+            self._enable.update(ok, may_arm=may_arm)
+            self._refresh_status(recv_s)
+        else:
+            self._refresh_status()
+
     def _send(self, msg: can.Message) -> None:
+        if self._bring_up.codec is None and split_arbitration_id(msg.arbitration_id)[1] not in SAME_MEANING_CMDS:
+            # Defence in depth: nothing whose meaning differs between 0.5 and 0.6 goes out before detection.
+            self._counters["refused_before_detection"] += 1
+            _LOG.error("%s: refused to send 0x%03X before the firmware is known", self.name, msg.arbitration_id)
+            return
         if self._clock is not None:
             msg.timestamp = self._clock()
         if not self._port.send(msg):
-            self.send_failures += 1
+            self._counters["send_failures"] += 1
 
     def _drop_enable(self) -> None:
         self._enable.drop()
@@ -213,10 +359,12 @@ class OdriveAxis:
         if self._axis_state is None:
             return  # no heartbeat yet: stays UNKNOWN
         stamp = alive_stamp_s if alive_stamp_s is not None else self._status.alive_stamp_s
+        code, text = self._bring_up.error(self._axis_error)
         self._status = DriveStatus(
             armed=self._enable.armed,
-            state=axis_state_name(self._axis_state),
-            error_code=self._axis_error,
-            error_text=self._error_text,
+            state=self._bring_up.state_name(self._axis_state),
+            error_code=code,
+            error_text=text,
             alive_stamp_s=stamp,
+            info=self._bring_up.describe(),
         )
