@@ -90,6 +90,7 @@ class BringUp:
         self._error_requested_for = 0
         self._outbox: list[can.Message] = []
         self._logged: set[str] = set()
+        self._reported: tuple[object, ...] = (self.codec, None, None if self.watchdog is None else "idle")
 
     # --- input ----------------------------------------------------------------------------
     def start(self, now_s: float) -> None:
@@ -135,7 +136,6 @@ class BringUp:
     def step(self, now_s: float) -> tuple[bool, list[can.Message]]:
         """Advance to now_s: (whether the firmware, a failure or the watchdog state changed, frames to send)."""
         frames, self._outbox = self._outbox, []
-        before = (self.codec, self.failure, None if self.watchdog is None else self.watchdog.state)
         det = self.detector
         if det is not None and det.started and not det.done:
             if det.step(now_s, self.watch.seen if self.watch is not None else None):
@@ -148,8 +148,10 @@ class BringUp:
             if det.done and det.failure is None:
                 self._log_once("firmware", logging.INFO, det.describe())
         frames += self._step_watchdog(now_s)
-        after = (self.codec, self.failure, None if self.watchdog is None else self.watchdog.state)
-        return before != after, frames
+        # Compared with what the last step reported: a TxSdo handed in since then may have finished the set-up.
+        now_known = (self.codec, self.failure, None if self.watchdog is None else self.watchdog.state)
+        changed, self._reported = now_known != self._reported, now_known
+        return changed, frames
 
     def _step_watchdog(self, now_s: float) -> list[can.Message]:
         wd, codec, det = self.watchdog, self.codec, self.detector
