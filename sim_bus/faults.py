@@ -7,6 +7,8 @@ module never imports the config: it takes plain values (`FaultParams`) and is sw
 - drop_fraction: share of frames lost, in both directions (frames to and from the devices).
 - delay_s: extra latency [s, simulated time] of every frame the devices send.
 - silence: wheels ("right"/"left") whose axes send nothing (they still receive and obey).
+- deaf: wheels whose axes receive nothing (they still send): a broken receive line, or a host
+  that went quiet for that axis; an enabled drive watchdog then expires.
 - error: wheels whose axes fall into an error state (motor failure bit, state IDLE); the error
   stays latched after the fault is removed until the host sends Clear_Errors.
 - bus_stopped: nothing in or out of the devices (and the hub relays nothing between clients).
@@ -35,6 +37,7 @@ FAULT_NAMES: tuple[str, ...] = (
     "drop_fraction",
     "delay_s",
     "silence",
+    "deaf",
     "error",
     "bus_stopped",
     "corrupt_fraction",
@@ -49,6 +52,7 @@ class FaultParams:
     drop_fraction: float = 0.0
     delay_s: float = 0.0
     silence: frozenset[str] = field(default_factory=frozenset)
+    deaf: frozenset[str] = field(default_factory=frozenset)
     error: frozenset[str] = field(default_factory=frozenset)
     bus_stopped: bool = False
     corrupt_fraction: float = 0.0
@@ -98,6 +102,7 @@ class FaultInjector:
         self._drop_fraction = 0.0
         self._delay_s = 0.0
         self._silence: frozenset[str] = frozenset()
+        self._deaf: frozenset[str] = frozenset()
         self._error: frozenset[str] = frozenset()
         self._corrupt_fraction = 0.0
         self._corrupt_mode: CorruptMode = "nan"
@@ -105,6 +110,7 @@ class FaultInjector:
         self.drop_fraction = p.drop_fraction
         self.delay_s = p.delay_s
         self.silence = p.silence
+        self.deaf = p.deaf
         self.error = p.error
         self.corrupt_fraction = p.corrupt_fraction
         self.corrupt_mode = p.corrupt_mode
@@ -137,6 +143,14 @@ class FaultInjector:
     @silence.setter
     def silence(self, value: Iterable[str] | str) -> None:
         self._silence = _wheels("silence", value)
+
+    @property
+    def deaf(self) -> frozenset[str]:
+        return self._deaf
+
+    @deaf.setter
+    def deaf(self, value: Iterable[str] | str) -> None:
+        self._deaf = _wheels("deaf", value)
 
     @property
     def error(self) -> frozenset[str]:
@@ -176,7 +190,7 @@ class FaultInjector:
         if name not in FAULT_NAMES:
             raise ValueError(f"unknown fault {name!r}, expected one of {list(FAULT_NAMES)}")
         if isinstance(value, str):
-            if name in ("silence", "error"):
+            if name in ("silence", "deaf", "error"):
                 value = _parse_wheels_text(value)
             elif name == "bus_stopped":
                 value = _parse_bool(name, value)
@@ -196,6 +210,7 @@ class FaultInjector:
         self.drop_fraction = 0.0
         self.delay_s = 0.0
         self.silence = frozenset()
+        self.deaf = frozenset()
         self.error = frozenset()
         self.bus_stopped = False
         self.corrupt_fraction = 0.0
@@ -206,6 +221,7 @@ class FaultInjector:
             "drop_fraction": self._drop_fraction,
             "delay_s": self._delay_s,
             "silence": sorted(self._silence),
+            "deaf": sorted(self._deaf),
             "error": sorted(self._error),
             "bus_stopped": self.bus_stopped,
             "corrupt_fraction": self._corrupt_fraction,
@@ -246,6 +262,9 @@ class FaultInjector:
 
     def is_silenced(self, wheel: str) -> bool:
         return wheel in self._silence
+
+    def is_deaf(self, wheel: str) -> bool:
+        return wheel in self._deaf
 
     def is_errored(self, wheel: str) -> bool:
         return wheel in self._error

@@ -44,6 +44,7 @@ from sim_bus.cia402 import Cia402DriveSim, Cia402Mount
 from sim_bus.delay_queue import DelayQueue
 from sim_bus.faults import WHEELS, FaultInjector, FaultParams
 from sim_bus.odrive import ODRIVE_0_5_ERRORS, AxisErrorBits, AxisMount, AxisSettings, OdriveAxisSim
+from sim_bus.odrive.axis06 import Odrive06Mount, OdriveAxis06Sim
 from sim_bus.plant import Plant, WheelParams
 from sim_bus.sampling import SampleFn, motor_sampler
 
@@ -115,14 +116,16 @@ class SimRobot:
         self._wheels = {name: self.plant.wheel(name) for name in WHEELS}
         # What each drive reads of its wheel: (motor position [rev], gear applied; wheel speed [rad/s]).
         self._samplers: dict[str, SampleFn] = {name: motor_sampler(self.plant, name) for name in WHEELS}
-        self.axes: dict[str, OdriveAxisSim | Cia402DriveSim] = {}
+        self.axes: dict[str, OdriveAxisSim | OdriveAxis06Sim | Cia402DriveSim] = {}
         for name in WHEELS:
             mount = params.axis(name)
             if isinstance(mount, Cia402Mount):
                 self.axes[name] = Cia402DriveSim(name, mount, self._samplers[name])
+            elif isinstance(mount, Odrive06Mount):
+                self.axes[name] = OdriveAxis06Sim(name, mount, settings)
             else:
                 self.axes[name] = OdriveAxisSim(name, mount, settings)
-        self._odrive_axes = {n: a for n, a in self.axes.items() if isinstance(a, OdriveAxisSim)}
+        self._odrive_axes = {n: a for n, a in self.axes.items() if isinstance(a, OdriveAxisSim | OdriveAxis06Sim)}
         self._cia402_axes = {n: a for n, a in self.axes.items() if isinstance(a, Cia402DriveSim)}
         self._by_node = {axis.mount.node_id: axis for axis in self._odrive_axes.values()}
         self._t_s = 0.0
@@ -136,6 +139,7 @@ class SimRobot:
             "rx_other": 0,  # frames for nobody here (other nodes, other clients)
             "rx_dropped": 0,
             "rx_stopped": 0,
+            "rx_deaf": 0,
             "tx_frames": 0,
             "tx_dropped": 0,
             "tx_silenced": 0,
@@ -247,6 +251,9 @@ class SimRobot:
             if axis is None and not cia_targets:
                 self._counters["rx_other"] += 1
                 continue
+            if axis is not None and faults.is_deaf(axis.name):
+                self._counters["rx_deaf"] += 1  # its receiver hears nothing: an enabled watchdog expires
+                continue
             if faults.bus_stopped:
                 self._counters["rx_stopped"] += 1
                 continue
@@ -278,6 +285,9 @@ class SimRobot:
                 self._enc_k[name] += 1
                 pos, vel = axis.encoder_estimates(*self._samplers[name]())
                 self._emit(name, axis.encoder_id, axis.encoder_payload(pos, vel), is_encoder=True)
+            if isinstance(axis, OdriveAxis06Sim):
+                for can_id, data in axis.take_replies():  # Get_Version, Get_Error, TxSdo answers
+                    self._emit(name, can_id, data, is_encoder=False)
         for name, cia_axis in self._cia402_axes.items():
             for can_id, data, is_feedback in cia_axis.take_frames(limit):
                 self._emit(name, can_id, data, is_encoder=is_feedback, nan_payload=None)

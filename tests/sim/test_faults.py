@@ -160,6 +160,7 @@ def test_injector_parses_text_values_as_the_hub_sends_them() -> None:
         "drop_fraction": 0.2,
         "delay_s": 0.05,
         "silence": ["left", "right"],
+        "deaf": [],
         "error": ["left"],
         "bus_stopped": True,
         "corrupt_fraction": 0.0,
