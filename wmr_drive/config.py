@@ -39,6 +39,8 @@ PositiveSeconds = Annotated[float, msgspec.Meta(gt=0.0, le=3600.0, description="
 Fraction = Annotated[float, msgspec.Meta(ge=0.0, le=1.0)]
 Coordinate = Annotated[float, msgspec.Meta(ge=-1.0e6, le=1.0e6)]
 Port = Annotated[int, msgspec.Meta(ge=1, le=65535)]
+Byte = Annotated[int, msgspec.Meta(ge=0, le=255)]
+SimFirmware = Literal["0.5", "0.6"]
 
 ControllerName = Literal["conventional", "position_orientation", "proposed", "kanayama"]
 
@@ -128,6 +130,7 @@ class FaultsConfig(_Section, frozen=True):
     drop_fraction: Fraction = 0.0  # share of frames (both directions) silently lost
     delay_s: Seconds = 0.0  # extra latency of every frame the devices send
     silence: list[WheelName] = msgspec.field(default_factory=list)  # these axes send no feedback and no heartbeat
+    deaf: list[WheelName] = msgspec.field(default_factory=list)  # these axes receive nothing (their watchdog trips)
     error: list[WheelName] = msgspec.field(default_factory=list)  # these axes fall into an error state (and IDLE)
     bus_stopped: bool = False  # the whole bus goes quiet
     corrupt_fraction: Fraction = 0.0  # share of device frames sent corrupted
@@ -145,6 +148,10 @@ class SimConfig(_Section, frozen=True):
     left_speed_loss_rad_s: Annotated[float, msgspec.Meta(ge=0.0, le=1000.0)] = 0.0
     start_pose: tuple[Coordinate, Coordinate, Coordinate] = (0.0, 0.0, 0.0)  # x_m, y_m, theta_rad
     watchdog_timeout_s: Seconds = 0.5  # emulated ODrive watchdog; 0 disables
+    # emulated ODrive firmware, for both wheels or per wheel ({right: "0.5", left: "0.6"}; unnamed: "0.5")
+    odrive_firmware: SimFirmware | dict[WheelName, SimFirmware] = "0.5"
+    odrive_product: Literal["pro", "s1", "micro"] = "s1"  # 0.6: the product line Get_Version reports
+    odrive_fw_version: tuple[Byte, Byte, Byte] = (0, 6, 10)  # 0.6: the firmware version Get_Version reports
     heartbeat_period_s: PositiveSeconds = 0.1
     encoder_period_s: PositiveSeconds = 0.01
     hub: HubConfig = HubConfig()

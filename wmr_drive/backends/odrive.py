@@ -7,11 +7,11 @@ from typing import TYPE_CHECKING
 from drivers.base import WheelDrive
 from drivers.can_port import CanPort
 from drivers.odrive import OdriveAxis
-from wmr_drive.backends.base import own_drives
+from wmr_drive.backends.base import own_drives, sim_of
 from wmr_drive.backends.can_family import CanBackend
 from wmr_drive.backends.odrive_schema import OdriveDriveConfig
 from wmr_drive.config import Config
-from wmr_drive.config_base import WheelName
+from wmr_drive.config_base import ConfigError, WheelName
 
 if TYPE_CHECKING:
     from sim_bus.odrive import AxisMount
@@ -26,10 +26,25 @@ class OdriveBackend(CanBackend):
 
     def _open_drive(self, wheel: WheelName, port: CanPort) -> WheelDrive:
         d = self._drives[wheel]
-        return OdriveAxis(wheel, port, d.node_id, gear_ratio=d.gear_ratio, direction=d.direction)
+        try:
+            return OdriveAxis(wheel, port, d.node_id, gear_ratio=d.gear_ratio, direction=d.direction,
+                              firmware=d.firmware, version_request=d.version_request,
+                              wheel_speed_limit_rad_s=self._cfg.limits.wheel_speed_rad_s,
+                              current_limit_a=d.current_limit_a, watchdog_timeout_s=d.watchdog_timeout_s,
+                              flat_endpoints=d.flat_endpoints)
+        except ValueError as exc:  # e.g. an unreadable flat_endpoints.json
+            raise ConfigError(f"drives.{wheel}: {exc}") from None
 
     def _sim_mount(self, wheel: WheelName) -> AxisMount:
+        """The emulated axis of `wheel`: firmware 0.5, or 0.6 with the product and version of `sim`."""
         from sim_bus.odrive import AxisMount
+        from sim_bus.odrive.axis06 import Odrive06Mount
 
         d = self._drives[wheel]
+        sim = sim_of(self._cfg)
+        chosen = sim.odrive_firmware
+        firmware = chosen if isinstance(chosen, str) else chosen.get(wheel, "0.5")
+        if firmware == "0.6":
+            return Odrive06Mount(node_id=d.node_id, gear_ratio=d.gear_ratio, direction=d.direction,
+                                 product=sim.odrive_product, fw_version=sim.odrive_fw_version)
         return AxisMount(node_id=d.node_id, gear_ratio=d.gear_ratio, direction=d.direction)

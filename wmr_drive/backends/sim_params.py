@@ -39,6 +39,7 @@ def sim_fault_params(sim: SimConfig) -> FaultParams:
         drop_fraction=f.drop_fraction,
         delay_s=f.delay_s,
         silence=frozenset(f.silence),
+        deaf=frozenset(f.deaf),
         error=frozenset(f.error),
         bus_stopped=f.bus_stopped,
         corrupt_fraction=f.corrupt_fraction,

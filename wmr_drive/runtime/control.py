@@ -282,7 +282,7 @@ class ControlCore:
         for name, drive in (("right", self.right), ("left", self.left)):
             st = drive.status()
             drives[name] = {"state": st.state, "error": st.error_code, "error_text": st.error_text,
-                            "armed": st.armed}
+                            "armed": st.armed, "info": st.info}
         counters = dict(self.counters)
         counters["overruns"] = self.stats.overruns
         for port in self.ports:
