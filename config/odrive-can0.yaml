@@ -42,11 +42,15 @@ drives:
     node_id: 0                  # the axis' <odrv>.axis0.config.can.node_id
     gear_ratio: 1.0             # motor turns per wheel turn (hub motors: 1)
     direction: 1                # +1: positive motor turns drive this wheel forward
+    firmware: "0.5"             # quoted; "auto" (the default) detects 0.5 or 0.6 while arming
+    current_limit_a: 10.0       # sent with Set_Limits at every arming (motor.config.current_lim) [A]
   left:
     type: odrive
     node_id: 1
     gear_ratio: 1.0
     direction: -1               # the left motor is mounted mirrored
+    firmware: "0.5"
+    current_limit_a: 10.0
 
 telemetry:
   enabled: true

@@ -95,11 +95,11 @@ class FirmwareDetector:
 
     def start(self, now_s: float) -> None:
         """Begin (again, after a failure): a new probe may be sent; the heartbeats seen so far count."""
-        if self.failure is not None and self.expected is None:
-            self.firmware = None
-            self.failure = None
         if self.started and self.failure is None:
-            return
+            return  # under way or done: the firmware does not change between arming attempts
+        if self.expected is None:
+            self.firmware = None
+        self.failure = None
         self._started_s = now_s
         self._probe_sent_s = None
 

@@ -19,7 +19,8 @@ Behaviour (simplifications of the closed-source firmware, chosen and documented 
   (Set_Input_Vel/Pos/Torque) and Set_Axis_State, not by requests, Clear_Errors, Set_Limits or
   SDO (unconfirmed on the real firmware: a host must stream setpoints); it runs while armed.
 - Requests (remote frame, or data frame without payload) on 0x000 and 0x003 are answered with
-  Get_Version (the configured product line and firmware) and Get_Error; RxSdo reads answer
+  Get_Version (the configured product line and firmware; not before 0.6.9, as a third-party
+  note reports for 0.6.6: unconfirmed) and Get_Error; RxSdo reads answer
   with TxSdo, writes to writable endpoints take effect and, on 0.6.11+, are confirmed by a
   TxSdo without value (there is no sequence number). Unknown endpoints are counted, unanswered.
 - Velocity control, VEL_RAMP, Set_Limits clamping: as the 0.5 axis. Clear_Errors with
@@ -216,6 +217,8 @@ class OdriveAxis06Sim:
 
     def _answer(self, cmd: int) -> None:
         node = self.mount.node_id
+        if cmd == p6.CMD_GET_VERSION and self.mount.fw_version < p6.FIRST_VERSION_REPLY:
+            return  # an older 0.6 keeps quiet (as reported for 0.6.6; unconfirmed)
         if cmd == p6.CMD_GET_VERSION:
             payload = p6.encode_version(p6.PRODUCT_LINES[self.mount.product], self.mount.fw_version)
         else:

@@ -55,7 +55,7 @@ class SimEndpoint:
 
 def endpoints_for(fw_version: tuple[int, int, int]) -> dict[int, SimEndpoint]:
     """The emulated build's endpoints by id (ids depend on the firmware version)."""
-    base = 200 + 16 * fw_version[1] + 5 * fw_version[2]
+    base = 100 + 256 * fw_version[1] + 8 * fw_version[2]  # 8 >= the table: no id shared between revisions
     return {base + i: SimEndpoint(path, base + i, kind, writable) for i, (path, kind, writable) in enumerate(_TABLE)}
 
 

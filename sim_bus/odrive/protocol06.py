@@ -47,6 +47,7 @@ PAYLOAD_LENGTHS: Final[dict[int, tuple[int, ...]]] = {
 }
 
 PROTOCOL_VERSION: Final = 2  # "Always reported as 2"
+FIRST_VERSION_REPLY: Final = (0, 6, 9)  # the emulator answers Get_Version from this firmware on
 SDO_READ: Final = 0
 SDO_WRITE: Final = 1
 

@@ -100,10 +100,11 @@ def wait_exit(proc: subprocess.Popen[str], timeout_s: float) -> tuple[int, str]:
 
 
 @contextmanager
-def sim_hub_process(config: Path | str) -> Iterator[int]:
-    """`wmr-drive sim --config CONFIG` on a free port; yields the port; asserts a clean exit 0."""
+def sim_hub_process(config: Path | str, *overrides: str) -> Iterator[int]:
+    """`wmr-drive sim --config CONFIG [--set OVERRIDE ...]` on a free port; yields the port; asserts a clean exit 0."""
     port = free_port()
-    proc = start(["sim", "--config", str(config), "--set", f"sim.hub.port={port}"])
+    sets = [arg for o in overrides for arg in ("--set", o)]
+    proc = start(["sim", "--config", str(config), "--set", f"sim.hub.port={port}", *sets])
     try:
         assert proc.stdout is not None
         line = proc.stdout.readline()
