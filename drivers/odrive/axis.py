@@ -272,10 +272,7 @@ class OdriveAxis:
             if self._bring_up.watch is not None:
                 self._bring_up.watch.on_frame(msg, now_s)
             return
-        if self.firmware == "0.5":
-            self._counters["ignored_frames"] += 1
-            return
-        version = decode_version(msg.data)
+        version = decode_version(msg.data)  # also after a 0.5 decision: a late answer is a disagreement
         self._counters["version_replies"] += 1
         self._bring_up.on_version(version, now_s)
         self._advance(now_s)

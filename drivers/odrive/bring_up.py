@@ -137,6 +137,10 @@ class BringUp:
         """Advance to now_s: (whether the firmware, a failure or the watchdog state changed, frames to send)."""
         frames, self._outbox = self._outbox, []
         det = self.detector
+        if det is not None and det.failure is not None and self.failure is None and det.firmware is None:
+            self.codec = None  # a late Get_Version reply contradicted a 0.5 decision
+            self._fail(ERROR_FIRMWARE_UNKNOWN, f"firmware detection failed: {det.failure}; set "
+                       f"drives.{self.name}.firmware to \"0.5\" or \"0.6\" by hand")
         if det is not None and det.started and not det.done:
             if det.step(now_s, self.watch.seen if self.watch is not None else None):
                 frames.append(request_frame(self.node_id, CMD_GET_VERSION, remote=self.remote_requests))

@@ -8,6 +8,10 @@ The procedure of /work/shared/docs/odrive-0.6.md §3 (a synthesis; ODrive docume
   alone proves nothing: it needs the Get_Version reply.
 - Get_Version (id node << 5 | 0x000, RTR or empty): 0.6 answers with 8 bytes, 0.5 ignores it.
 - Both must agree; a disagreement, or a 0.6 layout without a reply, fails (fail closed).
+  A 0.5 layout without a reply within `probe_timeout_s` (one heartbeat period) is 0.5: that
+  keeps the arming time 0.5 axes always had, and a reply delayed beyond it (a congested bus)
+  still fails, when it comes. A 0.6 layout is probed again every REPROBE_S for up to
+  `reply_timeout_s` before it fails.
 - Node 0's Get_Version id is 0x000, CANopen's NMT id: node 0 is never probed on a bus where
   CANopen traffic was seen, and only after listening `canopen_listen_s` for such traffic. A
   0.5 layout on node 0 is taken on its own (0.6 never sets byte 7).
@@ -23,11 +27,14 @@ from typing import Final, Literal
 from drivers.odrive.codec06 import MAX_PROCEDURE_RESULT, VersionInfo
 from drivers.odrive.frames import Firmware
 
-__all__ = ["DEFAULT_CANOPEN_LISTEN_S", "DEFAULT_PROBE_TIMEOUT_S", "FirmwareDetector", "Layout", "heartbeat_layout"]
+__all__ = ["DEFAULT_CANOPEN_LISTEN_S", "DEFAULT_PROBE_TIMEOUT_S", "DEFAULT_REPLY_TIMEOUT_S", "FirmwareDetector",
+           "Layout", "heartbeat_layout"]
 
 Layout = Literal["0.5", "0.6", "neither"]
 
-DEFAULT_PROBE_TIMEOUT_S: Final = 0.1  # a 0.6 answers within a millisecond; one heartbeat period of slack
+DEFAULT_PROBE_TIMEOUT_S: Final = 0.1  # 0.5 layout: no answer this long is 0.5 (a 0.6 answers within 1 ms)
+DEFAULT_REPLY_TIMEOUT_S: Final = 1.0  # 0.6 layout: keep asking this long before failing (bus or TCP delays)
+REPROBE_S: Final = 0.25  # 0.6 layout: ask again this often while waiting
 DEFAULT_CANOPEN_LISTEN_S: Final = 0.5  # listen this long for CANopen heartbeats before probing node 0
 
 
@@ -57,10 +64,12 @@ class FirmwareDetector:
 
     def __init__(self, node_id: int, *, expected: Firmware | None = None,
                  probe_timeout_s: float = DEFAULT_PROBE_TIMEOUT_S,
+                 reply_timeout_s: float = DEFAULT_REPLY_TIMEOUT_S,
                  canopen_listen_s: float = DEFAULT_CANOPEN_LISTEN_S) -> None:
         self.node_id = node_id
         self.expected = expected
         self.probe_timeout_s = probe_timeout_s
+        self.reply_timeout_s = reply_timeout_s
         self.canopen_listen_s = canopen_listen_s
         self.firmware: Firmware | None = expected
         self.version: VersionInfo | None = None
@@ -69,7 +78,9 @@ class FirmwareDetector:
         self._layout: Layout | None = None
         self._last_heartbeat = b""
         self._started_s: float | None = None
-        self._probe_sent_s: float | None = None
+        self._probe_sent_s: float | None = None  # the first probe of this attempt
+        self._last_probe_s = 0.0
+        self.probes = 0
         self._version_done = expected != "0.6"  # no version to wait for
 
     # --- what the axis hears -------------------------------------------------------------
@@ -79,9 +90,13 @@ class FirmwareDetector:
         self._layout = heartbeat_layout(data)
 
     def on_version(self, version: VersionInfo, now_s: float) -> None:
-        """Take a Get_Version reply (8 bytes)."""
+        """Take a Get_Version reply (8 bytes); after a 0.5 decision it is a (late) disagreement."""
         self.version = version
         self._version_done = True
+        if self.expected is None and self.firmware == "0.5" and self.failure is None:
+            self.firmware = None
+            self._fail(f"the node answered Get_Version with {version.describe()} after it was taken for 0.5 "
+                       f"(0.5 heartbeat layout, no answer within {self.probe_timeout_s:.2f} s)")
 
     # --- progress ------------------------------------------------------------------------
     @property
@@ -102,6 +117,7 @@ class FirmwareDetector:
         self.failure = None
         self._started_s = now_s
         self._probe_sent_s = None
+        self.probes = 0
 
     def step(self, now_s: float, canopen_seen: str | None = None) -> bool:
         """Advance to now_s; True when the caller must send the Get_Version request now.
@@ -123,13 +139,19 @@ class FirmwareDetector:
                                 "is CANopen NMT")
         if self._probe_sent_s is None:
             return self._probe_if_allowed(now_s, canopen_seen, layout)
-        if now_s - self._probe_sent_s < self.probe_timeout_s - 1e-9 or layout is None:
-            return False
-        wait = f"no Get_Version reply within {self.probe_timeout_s:.2f} s"
-        if layout == "0.5":
-            return self._decide("0.5", f"0.5 heartbeat layout, {wait}")
-        return self._fail(f"the heartbeat looks like firmware 0.6 (bytes 5-7 = {_tail(self._last_heartbeat)}) but "
-                          f"{wait} (0.6 firmware older than 0.6.9 may not answer; 0.5.2 also sends this layout)")
+        waited_s = now_s - self._probe_sent_s
+        if layout == "0.5" and waited_s >= self.probe_timeout_s - 1e-9:
+            return self._decide("0.5", f"0.5 heartbeat layout, no Get_Version reply within "
+                                f"{self.probe_timeout_s:.2f} s")
+        if layout != "0.6":
+            return False  # no heartbeat yet
+        if waited_s >= self.reply_timeout_s - 1e-9:
+            return self._fail(f"the heartbeat looks like firmware 0.6 (bytes 5-7 = {_tail(self._last_heartbeat)}) "
+                              f"but no Get_Version reply came within {self.reply_timeout_s:.2f} s ({self.probes} "
+                              "requests; 0.6 firmware older than 0.6.9 may not answer; 0.5.2 also sends this layout)")
+        if now_s - self._last_probe_s >= REPROBE_S - 1e-9:
+            return self._probe_if_allowed(now_s, canopen_seen, layout)
+        return False
 
     def _on_reply(self, layout: Layout | None) -> bool:
         version = self.version
@@ -146,8 +168,7 @@ class FirmwareDetector:
 
     def _probe_if_allowed(self, now_s: float, canopen_seen: str | None, layout: Layout | None) -> bool:
         if self.node_id != 0:
-            self._probe_sent_s = now_s
-            return True
+            return self._probe(now_s)
         if canopen_seen is not None:
             what = "its heartbeat looks like firmware 0.6" if layout == "0.6" else "its firmware is unknown"
             return self._fail(f"node 0 cannot be probed: {what}, and Get_Version for node 0 goes out on id 0x000, "
@@ -155,7 +176,13 @@ class FirmwareDetector:
         assert self._started_s is not None
         if now_s - self._started_s < self.canopen_listen_s - 1e-9 or layout is None:
             return False
-        self._probe_sent_s = now_s
+        return self._probe(now_s)
+
+    def _probe(self, now_s: float) -> bool:
+        if self._probe_sent_s is None:
+            self._probe_sent_s = now_s
+        self._last_probe_s = now_s
+        self.probes += 1
         return True
 
     def _step_version_only(self, now_s: float, canopen_seen: str | None) -> bool:
@@ -168,11 +195,12 @@ class FirmwareDetector:
             assert self._started_s is not None
             if self.node_id == 0 and now_s - self._started_s < self.canopen_listen_s - 1e-9:
                 return False
-            self._probe_sent_s = now_s
-            return True
-        if now_s - self._probe_sent_s >= self.probe_timeout_s - 1e-9:
+            return self._probe(now_s)
+        if now_s - self._probe_sent_s >= self.reply_timeout_s - 1e-9:
             self._version_done = True
-            self.evidence = f"configured; no Get_Version reply within {self.probe_timeout_s:.2f} s"
+            self.evidence = f"configured; no Get_Version reply within {self.reply_timeout_s:.2f} s"
+        elif now_s - self._last_probe_s >= REPROBE_S - 1e-9 and not (self.node_id == 0 and canopen_seen):
+            return self._probe(now_s)
         return False
 
     def _decide(self, firmware: Firmware, evidence: str) -> bool:

@@ -261,11 +261,11 @@ def test_node_0_is_never_probed_on_a_bus_with_canopen_traffic(recorder: tuple[st
 
 
 def test_a_0_6_drive_that_does_not_answer_get_version_fails_start_up_saying_how_to_set_firmware() -> None:
-    old = [V06, "sim.odrive_fw_version=[0,6,8]", "safety.arm_timeout_s=1.0", *IDEAL]
-    summary = simulate(config(*old), DIAGONAL, 1.5)
+    old = [V06, "sim.odrive_fw_version=[0,6,8]", "safety.arm_timeout_s=1.6", *IDEAL]
+    summary = simulate(config(*old), DIAGONAL, 2.0)
     failure = summary["startup_failure"]
     assert failure is not None
-    assert "heartbeat looks like firmware 0.6" in failure and "no Get_Version reply within 0.10 s" in failure
+    assert "heartbeat looks like firmware 0.6" in failure and "no Get_Version reply came within 1.00 s" in failure
     assert "set drives." in failure and '.firmware to "0.5" or "0.6" by hand' in failure
     summary = simulate(config(*old, "drives.right.firmware='0.6'", "drives.left.firmware='0.6'"), DIAGONAL, 1.5)
     assert summary["state"] == "TRACKING"

@@ -182,11 +182,29 @@ def test_a_detection_failure_idles_the_axis_and_names_what_was_seen(rig: Rig) ->
     rig.sent()
     rig.heartbeat06(1, 0, CLOSED_LOOP)  # looks like 0.6, but nobody answers Get_Version
     rig.poll(0.05)
-    rig.poll(0.1)
+    for t_s in (0.25, 0.5, 0.75):
+        rig.poll(t_s)
+        assert rig.sent() == [(0x020, b"", True)]  # asked again
+    rig.poll(1.0)
     st = axis.status()
     assert (st.armed, st.error_code) == (False, ERROR_FIRMWARE_UNKNOWN)
     assert "heartbeat looks like firmware 0.6 (bytes 5-7 = 00 01 00)" in st.error_text
-    assert "no Get_Version reply within 0.10 s" in st.error_text
+    assert "no Get_Version reply came within 1.00 s" in st.error_text
+    assert rig.sent() == [(0x02D, struct.pack("<ff", 0.0, 0.0), False), (0x027, struct.pack("<I4x", IDLE), False)]
+
+
+def test_a_late_version_reply_disarms_an_axis_taken_for_0_5(rig: Rig) -> None:
+    axis = OdriveAxis("left", rig.port, 1, firmware="auto")
+    axis.request_enable(0.0)
+    rig.heartbeat05(1, 0, CLOSED_LOOP)
+    rig.poll(0.1)
+    assert axis.firmware == "0.5" and axis.status().armed
+    rig.sent()
+    rig.version(1)  # a 0.6 answer held up beyond the probe timeout: the heartbeat layout was wrong
+    rig.poll(0.3)
+    st = axis.status()
+    assert (st.armed, st.error_code) == (False, ERROR_FIRMWARE_UNKNOWN)
+    assert "after it was taken for 0.5" in st.error_text
     assert rig.sent() == [(0x02D, struct.pack("<ff", 0.0, 0.0), False), (0x027, struct.pack("<I4x", IDLE), False)]
 
 

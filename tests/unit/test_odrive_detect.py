@@ -61,15 +61,28 @@ def test_a_0_5_heartbeat_and_no_reply_make_0_5_after_the_probe_timeout() -> None
     assert "no Get_Version reply within 0.10 s" in d.describe()
 
 
-def test_a_0_6_heartbeat_without_a_reply_fails_and_says_what_was_seen() -> None:
+def test_a_0_6_heartbeat_without_a_reply_is_asked_again_then_fails_saying_what_was_seen() -> None:
     d = detector()
     d.on_heartbeat(IDLE_06, 0.0)
-    d.step(0.0)
-    d.step(0.2)
+    probes = [k / 100 for k in range(0, 100) if d.step(k / 100)]
+    assert probes == [0.0, 0.25, 0.5, 0.75]  # every 0.25 s: a reply may be held up on the way
+    assert d.failure is None
+    d.step(1.0)
     assert d.firmware is None
     assert d.failure is not None
     assert "looks like firmware 0.6 (bytes 5-7 = 00 01 00)" in d.failure
-    assert "no Get_Version reply within 0.10 s" in d.failure
+    assert "no Get_Version reply came within 1.00 s (4 requests" in d.failure
+
+
+def test_a_late_reply_after_a_0_5_decision_is_a_disagreement() -> None:
+    d = detector()
+    d.on_heartbeat(IDLE_05, 0.0)
+    d.step(0.0)
+    d.step(0.1)
+    assert d.firmware == "0.5"
+    d.on_version(S1_0610, 0.3)  # held up on a congested link: it still counts
+    assert d.firmware is None
+    assert d.failure is not None and "after it was taken for 0.5" in d.failure
 
 
 def test_a_0_5_heartbeat_with_a_version_reply_is_a_disagreement() -> None:
@@ -144,7 +157,9 @@ def test_firmware_0_6_set_by_hand_only_reads_the_version() -> None:
 def test_firmware_0_6_set_by_hand_gives_up_on_the_version_after_the_timeout() -> None:
     d = detector(expected="0.6")
     d.step(0.0)
-    d.step(0.2)
+    d.step(0.9)
+    assert not d.done
+    d.step(1.0)
     assert d.done and d.firmware == "0.6" and d.version is None
     assert "no Get_Version reply" in d.describe()
 
@@ -159,12 +174,12 @@ def test_a_failed_detection_starts_afresh_on_the_next_start() -> None:
     d = detector()
     d.on_heartbeat(IDLE_06, 0.0)
     d.step(0.0)
-    d.step(0.2)
+    d.step(1.0)
     assert d.failure is not None
-    d.start(1.0)
-    assert d.failure is None and d.step(1.0) is True  # probes again
-    d.on_version(S1_0610, 1.01)
-    d.step(1.01)
+    d.start(2.0)
+    assert d.failure is None and d.step(2.0) is True  # probes again
+    d.on_version(S1_0610, 2.01)
+    d.step(2.01)
     assert d.firmware == "0.6"
 
 
