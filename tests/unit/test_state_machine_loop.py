@@ -18,11 +18,12 @@ import pytest
 from drivers.base import Port, WheelDrive, WheelFeedback
 from tests.fakes import Call, FakeDrive, FakePort, calls_of, fake_pair
 from tests.unit.test_state_machine import GEOMETRY, LINE, params
-from wmr_drive.core.state_machine import CmdVel, EStop, PrebuiltTrajectory, Reset, SetPose, State, Stop
+from wmr_drive.core.state_machine import CmdVel, EStop, Reset, SetPose, State, Stop
 from wmr_drive.runtime.api import CommandError
 from wmr_drive.runtime.commands import CoreCommands
 from wmr_drive.runtime.control import ControlCore
 from wmr_drive.runtime.runners import run_lockstep
+from wmr_drive.runtime.trajectory_specs import PrebuiltWaypoints
 
 REPO = Path(__file__).resolve().parents[2]
 STOP_SEQUENCE = [
@@ -321,7 +322,7 @@ def test_trajectories_are_validated_and_waypoints_built_on_the_callers_thread() 
     with pytest.raises(CommandError, match=r"^trajectory: speed"):
         loop.core.validate_trajectory({**LINE, "speed": 99.0})
     source = loop.core.validate_trajectory({"kind": "waypoints", "points": [[0, 0], [1, 0], [1, 1]], "speed": 0.2})
-    assert isinstance(source, PrebuiltTrajectory) and source.trajectory.kind == "waypoints"
+    assert isinstance(source, PrebuiltWaypoints) and source.trajectory.kind == "waypoints"
     commands = CoreCommands(loop.core)
     loop.arm()
     assert loop.core.hold_still().final_pose == (0.0, 0.0, 0.0)

@@ -33,6 +33,8 @@ class CycleSample:
     x_ref_m: float = 0.0
     y_ref_m: float = 0.0
     theta_ref_rad: float = 0.0
+    v_ref_m_s: float = 0.0  # reference velocity (0 when nothing is tracked)
+    omega_ref_rad_s: float = 0.0
     # Tracking errors (spec §5).
     along_track_m: float = 0.0
     cross_track_m: float = 0.0

@@ -53,7 +53,7 @@ from wmr_drive.core.state_machine_types import (
     Stop,
 )
 from wmr_drive.core.tracking import TrackingErrors, tracking_errors
-from wmr_drive.core.trajectories import Reference, Trajectory
+from wmr_drive.core.trajectories import MotionLimits, Reference, Trajectory
 
 # The typed values are defined in state_machine_types; importing them from here is the usual way.
 __all__ = [
@@ -110,6 +110,11 @@ class StateMachine:
             params.linear_speed_limit_m_s,
             params.angular_speed_limit_rad_s,
         )
+        # How hard references move; turning on the spot at accel / l_a moves each rim at accel too.
+        accel_m_s2 = params.linear_accel_limit_m_s2
+        self.motion = MotionLimits(accel_m_s2, params.angular_speed_limit_rad_s,
+                                   accel_m_s2 / geometry.track_half_width_m)
+        self.stopping = False  # TRACKING a deceleration to rest (cmd/stop): IDLE once at rest
         self.state = State.STARTING
         self.fault: str | None = None
         self.startup_failure: str | None = None  # set when arming at start-up failed (not by an e-stop)
@@ -214,7 +219,14 @@ class StateMachine:
             else:
                 want_r, want_l = self.geometry.inverse(cmd.v_m_s, cmd.omega_rad_s)
         elif self.state == State.TRACKING and self.trajectory is not None:
-            ref = self.trajectory.sample(now_s - self.trajectory_t0_s)
+            t_s = now_s - self.trajectory_t0_s
+            if self.stopping and t_s >= self.trajectory.duration_s:
+                self.stopping = False  # at rest: the stop is done
+                self.trajectory = None
+                self.set_state(State.IDLE)
+                return self._update_armed(inputs, dt_s)
+            # period_s: the feed-forward gets the mean acceleration over the next period.
+            ref = self.trajectory.sample(t_s, period_s=self.period_s)
             err = tracking_errors(x, y, th, ref)
             self._errors = err  # published this step: computed once
             want_r, want_l = self.controller.update(
@@ -321,6 +333,7 @@ class StateMachine:
     # ------------------------------------------------------------------ helpers for the commands
     def begin_trajectory(self, traj: Trajectory, now_s: float, fb_r: WheelFeedback, fb_l: WheelFeedback) -> None:
         self.controller.start(traj, self.pose, fb_r.angle_rad, fb_l.angle_rad)
+        self.stopping = False
         self.trajectory = traj
         self.trajectory_t0_s = now_s
         self.cmd_vel = None
@@ -380,6 +393,7 @@ class StateMachine:
         if ref is not None:
             err = self._errors if self._errors is not None else tracking_errors(odo.x_m, odo.y_m, odo.theta_rad, ref)
             s.x_ref_m, s.y_ref_m, s.theta_ref_rad = ref.x_m, ref.y_m, ref.theta_rad
+            s.v_ref_m_s, s.omega_ref_rad_s = ref.v_m_s, ref.omega_rad_s
             s.along_track_m, s.cross_track_m = err.along_track_m, err.cross_track_m
             s.distance_m, s.heading_rad = err.distance_m, err.heading_rad
         else:

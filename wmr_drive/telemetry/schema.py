@@ -10,7 +10,7 @@ P/errors           put        `Errors` at telemetry.rate_hz
 P/wheels           put        `Wheels` at telemetry.rate_hz
 P/status           put        `Status` at telemetry.status_rate_hz and on every state change
 P/alive            token      liveliness token while the daemon runs
-P/cmd/trajectory   queryable  a trajectory mapping (checked by the daemon's trajectories module)
+P/cmd/trajectory   queryable  a trajectory mapping (checked by runtime.trajectory_specs)
 P/cmd/stop         queryable  empty or ``{}``
 P/cmd/estop        queryable  empty or ``{}``
 P/cmd/reset        queryable  empty or ``{}``
@@ -32,10 +32,10 @@ from typing import Annotated, Any, TypeVar, cast
 import msgspec
 
 from wmr_drive.runtime.api import CycleSample, StatusSnapshot
+from wmr_drive.runtime.trajectory_specs import KINDS as TRAJECTORY_KINDS
 
 MAX_COMMAND_BYTES = 1 << 20  # 1 MiB: larger payloads are rejected before parsing
 MAX_NESTING = 32  # a trajectory mapping is shallow; deeper JSON is rejected as malformed
-TRAJECTORY_KINDS = ("line", "circle", "waypoints", "hold")
 
 T = TypeVar("T")
 
@@ -75,6 +75,8 @@ class Errors(_Payload, frozen=True):
     x_ref_m: float = 0.0
     y_ref_m: float = 0.0
     theta_ref_rad: float = 0.0
+    v_ref_m_s: float = 0.0  # the reference's speed along its path (0 when nothing is tracked)
+    omega_ref_rad_s: float = 0.0  # the reference's yaw rate
 
 
 class Wheel(_Payload, frozen=True):
@@ -114,6 +116,7 @@ def errors_of(s: CycleSample) -> Errors:
         t=s.wall_time_s, seq=s.seq, along_track_m=s.along_track_m, cross_track_m=s.cross_track_m,
         distance_m=s.distance_m, heading_rad=s.heading_rad,
         x_ref_m=s.x_ref_m, y_ref_m=s.y_ref_m, theta_ref_rad=s.theta_ref_rad,
+        v_ref_m_s=s.v_ref_m_s, omega_ref_rad_s=s.omega_ref_rad_s,
     )
 
 
@@ -205,7 +208,7 @@ def _reason(exc: msgspec.DecodeError) -> str:
 def decode_trajectory(payload: bytes | None) -> dict[str, Any]:
     """A trajectory mapping: a JSON object with a known `kind` and only finite numbers.
 
-    Field names, counts and speed limits are checked by the daemon (trajectories.from_mapping),
+    Field names, counts and speed limits are checked by the daemon (trajectory_specs.parse_trajectory),
     which answers with CommandError.
     """
     data = _raw(payload)
