@@ -202,8 +202,8 @@ def test_a_mixed_pair_is_handled_each_axis_with_its_own_firmware() -> None:
     def on_cycle(t_s: float, core: Any, robot: Any) -> None:
         infos.update({k: v["info"] for k, v in core.status().drives.items()})
 
-    summary = simulate(config("sim.odrive_firmware={right: '0.5', left: '0.6'}", *IDEAL), DIAGONAL, 5.0,
-                       on_cycle=on_cycle)
+    mixed = config("sim.odrive_firmware={right: '0.5', left: '0.6'}", "control.controller=kanayama", *IDEAL)
+    summary = simulate(mixed, DIAGONAL, 5.0, on_cycle=on_cycle)
     assert summary["state"] == "TRACKING" and summary["fault"] is None
     assert infos["right"].startswith("ODrive firmware 0.5.x (detected")
     assert infos["left"].startswith("ODrive S1 (hardware 5.2.0), firmware 0.6.10 (detected")
