@@ -18,11 +18,13 @@ robot:
 
 control:
   rate_hz: 100                  # control loop rate [Hz]; the drives must send feedback at least this often
-  controller: kanayama          # conventional (eq. 9) | position_orientation (eqs. 10-13) |
-                                # proposed (eqs. 15-23) | kanayama (tracking with feed-forward)
-  feedforward: false            # add the reference velocity to the feedback law (not used by kanayama)
+  controller: proposed          # proposed (eqs. 15-23, with cross-track term) | kanayama (baseline) |
+                                # conventional (eq. 9) | position_orientation (eqs. 10-13)
+  # feedforward: unset = the controller's default (on for proposed, off for conventional and
+  # position_orientation; kanayama has it built in). false + compensator literal + gains {Kn: 0}
+  # is the paper's proposed law exactly.
   compensator: reference        # proposed controller only: reference (recommended) | literal (paper)
-  gains: {}                     # e.g. {Kx: 5, Ky: 100, Ktheta: 20}; empty: the controller's defaults
+  gains: {}                     # e.g. {Kp: 4, Ko: 3, Kn: 0.4}; empty: the controller's defaults
   realtime: false               # true: SCHED_FIFO for the control thread and locked memory
   realtime_priority: 50         # SCHED_FIFO priority 1..99 when realtime is true
 
@@ -30,7 +32,8 @@ limits:
   wheel_speed_rad_s: 20.0       # per-wheel speed limit [rad/s] (curvature kept when a wheel saturates)
   wheel_accel_rad_s2: 100.0     # per-wheel acceleration limit [rad/s^2]
   linear_speed_m_s: 1.0         # body forward speed limit [m/s]; also bounds commands and trajectories
-  angular_speed_rad_s: 3.0      # body yaw-rate limit [rad/s]
+  angular_speed_rad_s: 3.0      # body yaw-rate limit [rad/s]; also bounds turning on the spot at waypoints
+  linear_accel_m_s2: 0.5        # reference acceleration along the path [m/s^2]: speed profiles, cmd/stop
 
 safety:
   feedback_timeout_s: 0.05      # encoder feedback older than this from either wheel: FAULT
