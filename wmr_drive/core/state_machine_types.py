@@ -17,6 +17,7 @@ from enum import StrEnum
 from typing import Any, ClassVar, Protocol
 
 from drivers.base import DriveStatus, WheelFeedback
+from wmr_drive.core.localization.fix import PoseFix
 from wmr_drive.core.samples import CycleSample
 from wmr_drive.core.trajectories import Trajectory
 
@@ -217,6 +218,7 @@ class CycleInputs:
     right_status: DriveStatus
     left_status: DriveStatus
     shutdown: bool = False
+    fixes: tuple[PoseFix, ...] = ()  # pose fixes taken from the queue this cycle (localization)
 
 
 @dataclass(slots=True)

@@ -27,6 +27,7 @@ from typing import Any
 
 from drivers.base import Port, WheelDrive
 from wmr_drive.core.kinematics import DiffDriveGeometry
+from wmr_drive.core.localization import PoseFix
 from wmr_drive.core.odometry import Odometry
 from wmr_drive.core.samples import CycleSample, StatusSnapshot
 from wmr_drive.core.state_machine import StateMachine
@@ -54,6 +55,9 @@ from wmr_drive.runtime.loop_stats import LoopStats
 __all__ = ["ControlCore", "CoreParams"]
 
 CommandFuture = Future[dict[str, Any]]
+# A cycle applies at most this many pose fixes (each may replay up to history_s of ticks); more
+# wait for the next cycle, so a burst never makes one cycle late.
+MAX_FIXES_PER_CYCLE = 4
 
 
 class ControlCore:
@@ -86,6 +90,7 @@ class ControlCore:
         self.sample_ready = Event()  # set after every cycle's sample: publishers wake on it
         self.stopped = Event()  # set once shutdown has sent zero and IDLE
         self._commands: queue.SimpleQueue[tuple[Command, CommandFuture]] = queue.SimpleQueue()
+        self._fixes: queue.SimpleQueue[PoseFix] = queue.SimpleQueue()
         self._next_ticket = 0
         self._waiting: dict[int, CommandFuture] = {}  # pending replies (a reset: until arming ends)
         self._shutdown = Event()
@@ -126,7 +131,8 @@ class ControlCore:
         self._last_now_s = now_s
         shutdown = self._shutdown.is_set()
         commands, futures = self._take_commands(count=not shutdown)
-        inputs = CycleInputs(now_s, gap_s, fb_r, fb_l, self.right.status(), self.left.status(), shutdown)
+        inputs = CycleInputs(now_s, gap_s, fb_r, fb_l, self.right.status(), self.left.status(), shutdown,
+                             self._take_fixes())
         out = self.machine.step(inputs, commands)
         late_replies = self._carry_out(out, now_s)
         for port in self.ports:
@@ -155,6 +161,17 @@ class ControlCore:
             self._next_ticket += 1
             commands.append(QueuedCommand(self._next_ticket, command))
             futures[self._next_ticket] = fut
+
+    def _take_fixes(self) -> tuple[PoseFix, ...]:
+        """Up to MAX_FIXES_PER_CYCLE queued fixes, oldest first (the rest wait for the next cycle)."""
+        fixes: list[PoseFix] = []
+        get = self._fixes.get_nowait
+        while len(fixes) < MAX_FIXES_PER_CYCLE:
+            try:
+                fixes.append(get())
+            except queue.Empty:
+                break
+        return tuple(fixes)
 
     def _carry_out(self, out: CycleOutputs, now_s: float) -> list[tuple[int, Reply]]:
         """The step's drive calls in order, then its wheel speeds; returns replies of resets that failed here."""
@@ -224,6 +241,14 @@ class ControlCore:
         fut: CommandFuture = Future()
         self._commands.put((command, fut))
         return fut
+
+    def submit_fix(self, fix: PoseFix) -> None:
+        """Queue a pose fix for the control thread (any thread; never blocks, never applied here).
+
+        `fix.t_capture_s` is on this core's clock (the runner's now_s). Without localization
+        (`localization.enabled: false`) the state machine ignores fixes.
+        """
+        self._fixes.put(fix)
 
     def validate_trajectory(self, spec: Mapping[str, Any]) -> TrajectorySource:
         """Parse (and where possible build) a trajectory on the caller's thread, not the loop's."""
