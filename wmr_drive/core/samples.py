@@ -13,6 +13,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+from wmr_drive.core.localization.localizer import LocalizationStatus
+
 __all__ = ["CycleSample", "StatusSnapshot"]
 
 
@@ -46,6 +48,13 @@ class CycleSample:
     left_rad_s: float = 0.0
     left_angle_rad: float = 0.0
     state: str = "STARTING"
+    # Localization (set only when it is on): x_m, y_m, theta_rad above are then the pose the
+    # controller uses (pose_source "fused" or "odometry"), odom_* the raw dead reckoning.
+    pose_source: str | None = None
+    odom_x_m: float = 0.0
+    odom_y_m: float = 0.0
+    odom_theta_rad: float = 0.0
+    localization: LocalizationStatus | None = None
 
 
 @dataclass(slots=True)
@@ -59,3 +68,4 @@ class StatusSnapshot:
     loop: dict[str, float]  # rate_hz, lateness_p99_us, cycle_p99_us, overruns
     drives: dict[str, dict[str, Any]]  # {"right": {"state": "CLOSED_LOOP_CONTROL", "error": 0, ...}}
     counters: dict[str, int] = field(default_factory=dict)  # bad_frames, ... (telemetry adds its own)
+    localization: dict[str, Any] | None = None  # mode, configured and estimated geometry, fix counts (when on)

@@ -21,9 +21,11 @@ import math
 from collections.abc import Sequence
 
 from drivers.base import WheelFeedback
+from wmr_drive.core import state_machine_localization as sm_loc
 from wmr_drive.core.controllers import make_controller
 from wmr_drive.core.kinematics import DiffDriveGeometry
 from wmr_drive.core.limits import Limiter
+from wmr_drive.core.localization import Localizer
 from wmr_drive.core.odometry import Odometry
 from wmr_drive.core.safety import SafetyLimits, drive_fault, feedback_fault, wheel_fault
 from wmr_drive.core.samples import CycleSample
@@ -127,6 +129,10 @@ class StateMachine:
         self._left_cmd_rad_s = 0.0
         self._out = CycleOutputs()  # the step being built
         self._enable_requested = False  # in this step: its statuses predate the request
+        # Localization (CoreParams.localization set): the fused pose and the estimated geometry.
+        self.localizer = None if params.localization is None else Localizer(
+            params.localization, geometry, params.start_pose)
+        self.lost_since_s: float | None = None  # TRACKING held since then: the filter is lost
 
     # ------------------------------------------------------------------ the step
     def step(self, inputs: CycleInputs, commands: Sequence[QueuedCommand] = ()) -> CycleOutputs:
@@ -144,6 +150,8 @@ class StateMachine:
             return out
 
         self._update_odometry(inputs.right_feedback, inputs.left_feedback)
+        if self.localizer is not None:
+            sm_loc.localize(self, self.localizer, inputs, dt_s)
         for queued in commands:
             out.replies.append((queued.ticket, apply_command(self, queued, inputs)))
         if self.state == State.STARTING or self.arming_since_s is not None:
@@ -186,6 +194,8 @@ class StateMachine:
             return
         self._odo_stamps = (fb_r.stamp_s, fb_l.stamp_s)
         self.odometry.update(fb_r.angle_rad, fb_l.angle_rad)
+        if self.localizer is not None and self.now_s is not None:
+            self.localizer.on_wheels(self.now_s, fb_r.angle_rad, fb_l.angle_rad)
 
     def _armed_fault(self, inputs: CycleInputs) -> str | None:
         gap_s = inputs.gap_s
@@ -202,7 +212,7 @@ class StateMachine:
         fb_r, fb_l = inputs.right_feedback, inputs.left_feedback
         assert fb_r is not None and fb_l is not None  # checked by the armed fault check
         now_s = inputs.now_s
-        x, y, th = self.odometry.x_m, self.odometry.y_m, self.odometry.theta_rad
+        x, y, th = self.pose
         ref = None
         if self.state == State.TELEOP:
             cmd = self.cmd_vel
@@ -214,13 +224,18 @@ class StateMachine:
             else:
                 want_r, want_l = self.geometry.inverse(cmd.v_m_s, cmd.omega_rad_s)
         elif self.state == State.TRACKING and self.trajectory is not None:
-            ref = self.trajectory.sample(now_s - self.trajectory_t0_s)
+            held = self.localizer is not None and sm_loc.hold_while_lost(self, self.localizer, now_s)
+            t_ref_s = self.lost_since_s if held and self.lost_since_s is not None else now_s
+            ref = self.trajectory.sample(t_ref_s - self.trajectory_t0_s)
             err = tracking_errors(x, y, th, ref)
             self._errors = err  # published this step: computed once
-            want_r, want_l = self.controller.update(
-                dt_s, (x, y, th), ref, err,
-                fb_r.angle_rad, fb_l.angle_rad, fb_r.speed_rad_s, fb_l.speed_rad_s,
-            )
+            if held:
+                want_r, want_l = 0.0, 0.0  # the limiter decelerates; the trajectory waits
+            else:
+                want_r, want_l = self.controller.update(
+                    dt_s, (x, y, th), ref, err,
+                    fb_r.angle_rad, fb_l.angle_rad, fb_r.speed_rad_s, fb_l.speed_rad_s,
+                )
         else:
             want_r, want_l = 0.0, 0.0
         out = self.limiter.apply(want_r, want_l, dt_s)
@@ -239,6 +254,8 @@ class StateMachine:
         self.arming_since_s = now_s
         if self.state != State.STARTING:
             self.odometry.reseed()  # a drive that rebooted restarted its position: no jump
+            if self.localizer is not None:
+                self.localizer.reseed()
         self._enable_requested = True
         self._out.calls.append(DriveCall(DriveAction.REQUEST_ENABLE, ticket))
 
@@ -323,6 +340,7 @@ class StateMachine:
         self.controller.start(traj, self.pose, fb_r.angle_rad, fb_l.angle_rad)
         self.trajectory = traj
         self.trajectory_t0_s = now_s
+        self.lost_since_s = None
         self.cmd_vel = None
         self.set_state(State.TRACKING)
 
@@ -333,8 +351,9 @@ class StateMachine:
 
     @property
     def pose(self) -> tuple[float, float, float]:
-        """The odometry pose (x_m, y_m, theta_rad)."""
-        return (self.odometry.x_m, self.odometry.y_m, self.odometry.theta_rad)
+        """The pose the controller uses (x_m, y_m, theta_rad): odometry, or the fused one (localization)."""
+        odo = (self.odometry.x_m, self.odometry.y_m, self.odometry.theta_rad)
+        return odo if self.localizer is None else self.localizer.pose(odo)
 
     def not_armed_reason(self) -> str:
         if self.state in (State.FAULT, State.ESTOP):
@@ -367,9 +386,9 @@ class StateMachine:
     # ------------------------------------------------------------------ the published values
     def _fill_sample(self, s: CycleSample, inputs: CycleInputs, ref: Reference | None) -> None:
         """The step's sample (a fresh one per step: published samples are never written again)."""
-        odo = self.odometry
+        x, y, th = self.pose
         s.t_s, s.state = inputs.now_s, self.state.value
-        s.x_m, s.y_m, s.theta_rad = odo.x_m, odo.y_m, odo.theta_rad
+        s.x_m, s.y_m, s.theta_rad = x, y, th
         fb_r, fb_l = inputs.right_feedback, inputs.left_feedback
         if fb_r is not None and fb_l is not None:
             s.right_rad_s, s.right_angle_rad = fb_r.speed_rad_s, fb_r.angle_rad
@@ -378,12 +397,14 @@ class StateMachine:
         s.right_cmd_rad_s = self._right_cmd_rad_s
         s.left_cmd_rad_s = self._left_cmd_rad_s
         if ref is not None:
-            err = self._errors if self._errors is not None else tracking_errors(odo.x_m, odo.y_m, odo.theta_rad, ref)
+            err = self._errors if self._errors is not None else tracking_errors(x, y, th, ref)
             s.x_ref_m, s.y_ref_m, s.theta_ref_rad = ref.x_m, ref.y_m, ref.theta_rad
             s.along_track_m, s.cross_track_m = err.along_track_m, err.cross_track_m
             s.distance_m, s.heading_rad = err.distance_m, err.heading_rad
         else:
-            s.x_ref_m, s.y_ref_m, s.theta_ref_rad = odo.x_m, odo.y_m, odo.theta_rad
+            s.x_ref_m, s.y_ref_m, s.theta_ref_rad = x, y, th
+        if self.localizer is not None:
+            sm_loc.fill_localization(self, self.localizer, s)
 
 
 def finite_feedback(fb: WheelFeedback) -> bool:

@@ -72,6 +72,8 @@ def _dispatch(machine: StateMachine, queued: QueuedCommand, inputs: CycleInputs)
             # The reference lives in the odometry frame: moving the frame under it would lurch.
             raise CommandError(f"pose: not while {machine.state}; send stop first")
         machine.odometry.reset(command.x_m, command.y_m, command.theta_rad)
+        if machine.localizer is not None:  # the controller is back on odometry until the next fix
+            machine.localizer.set_pose(command.x_m, command.y_m, command.theta_rad)
         return Accepted({"ok": True, "x_m": command.x_m, "y_m": command.y_m, "theta_rad": command.theta_rad})
     if isinstance(command, CmdVel):
         if machine.state not in ARMED_STATES:

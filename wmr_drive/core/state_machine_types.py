@@ -18,6 +18,7 @@ from typing import Any, ClassVar, Protocol
 
 from drivers.base import DriveStatus, WheelFeedback
 from wmr_drive.core.localization.fix import PoseFix
+from wmr_drive.core.localization.params import LocalizationParams
 from wmr_drive.core.samples import CycleSample
 from wmr_drive.core.trajectories import Trajectory
 
@@ -87,6 +88,7 @@ class CoreParams:
     arm_timeout_s: float
     loop_stall_timeout_s: float = 0.2  # a gap between cycles longer than this faults (supervisor was blind)
     start_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    localization: LocalizationParams | None = None  # None: no fixes, the controller tracks odometry
 
 
 # ---------------------------------------------------------------------------- commands

@@ -1,0 +1,189 @@
+"""What the state machine holds when localization is on: the estimator, and what reaches the controller. Pure.
+
+# spec: calibration.md §1.1, §1.8 (large corrections), §1.9 (publish/apply).
+* The estimator is predicted from the wheel angles of every odometry step and fed the fixes.
+* The controller's pose: the raw odometry until the first fix initialises the filter, then the
+  fused pose. A jump of the fused pose (a fix after an outage, a re-acquisition, the switch from
+  odometry to the fix frame) reaches the controller at most max_correction_m_per_s /
+  max_correction_rad_per_s: the jump is held as an offset that decays at those rates.
+* The kinematics' geometry: the configured one until sigma(C_r), sigma(C_l) are below
+  apply_max_sigma_multiplier (l_a: sigma below apply_max_sigma_track_fraction x l_a); the target
+  is re-read at most every apply_period_s and the applied values move toward it at most
+  apply_max_step_per_s (l_a: x l_a) per second, so the commands never step. Once applied, a
+  value is held (not reverted) while its sigma is above the threshold again.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from wmr_drive.core.angles import wrap_to_pi
+from wmr_drive.core.kinematics import DiffDriveGeometry
+from wmr_drive.core.localization.ekf import CL, CR, LA
+from wmr_drive.core.localization.estimator import Estimator
+from wmr_drive.core.localization.fix import PoseFix
+from wmr_drive.core.localization.params import LocalizationParams
+
+__all__ = ["LocalizationStatus", "Localizer"]
+
+Pose = tuple[float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class LocalizationStatus:
+    """One cycle's localization figures (immutable: published by reference with the cycle's sample)."""
+
+    mode: str  # fused | dead_reckoning | lost
+    source: str  # the controller's pose: fused | odometry
+    right_radius_multiplier: float  # estimated C_r
+    right_radius_multiplier_sigma: float
+    left_radius_multiplier: float  # estimated C_l
+    left_radius_multiplier_sigma: float
+    track_half_width_m: float  # estimated l_a
+    track_half_width_sigma_m: float
+    applied_right_radius_multiplier: float  # what the kinematics use now
+    applied_left_radius_multiplier: float
+    applied_track_half_width_m: float
+    nis_per_dof: float  # the last accepted fix's normalised innovation squared / dof (NaN: none yet)
+    nis_per_dof_recent: float  # its exponential average over about 20 fixes
+    accepted: int
+    rejected: int
+    too_old: int
+    out_of_range: int
+    clamped: int
+    reacquired: int
+    guard_holds: int
+    last_fix_age_s: float | None  # since the newest accepted fix's capture [s]; None: never
+    distance_m: float  # wheel travel since start [m]
+    distance_since_fix_m: float  # wheel travel since the newest accepted fix [m]
+
+
+class Localizer:
+    """The estimator plus the rate limits between it and the controller."""
+
+    def __init__(self, params: LocalizationParams, configured: DiffDriveGeometry, start_pose: Pose) -> None:
+        self.params = params
+        self.configured = configured
+        self.estimator = Estimator(params, start_pose)
+        self.geometry = configured  # applied to the kinematics
+        self._target = (configured.right_radius_multiplier, configured.left_radius_multiplier,
+                        configured.track_half_width_m)
+        self._next_target_s = -math.inf
+        self._angles: tuple[float, float] | None = None
+        self._offset = (0.0, 0.0, 0.0)  # controller pose minus fused pose [m, m, rad]
+        self.controls = False  # the fused pose drives the controller (since the first fix)
+        self.status = self._status(0.0, start_pose)
+
+    # ------------------------------------------------------------------ inputs
+    def on_wheels(self, now_s: float, right_angle_rad: float, left_angle_rad: float) -> None:
+        """The wheel angles [rad] of an odometry step at now_s: one prediction (the first one seeds)."""
+        previous = self._angles
+        self._angles = (right_angle_rad, left_angle_rad)
+        radius = self.params.wheel_radius_m
+        if previous is None:
+            self.estimator.predict(now_s, 0.0, 0.0)  # anchors the history in time
+            return
+        self.estimator.predict(now_s, radius * (right_angle_rad - previous[0]), radius * (left_angle_rad - previous[1]))
+
+    def reseed(self) -> None:
+        """The drives restarted their positions: the next angles only seed (as Odometry.reseed)."""
+        self._angles = None
+
+    def step(self, now_s: float, dt_s: float, fixes: Sequence[PoseFix], odometry_pose: Pose) -> bool:
+        """Apply this cycle's fixes and advance the rate limits; True when `geometry` changed."""
+        est = self.estimator
+        before = (est.x[0], est.x[1], est.x[2])
+        for fix in fixes:
+            est.apply_fix(fix)
+        fused = (est.x[0], est.x[1], est.x[2])
+        if est.initialized and not self.controls:
+            self.controls = True  # from the odometry frame to the fix frame, without a jump
+            self._offset = (odometry_pose[0] - fused[0], odometry_pose[1] - fused[1],
+                            wrap_to_pi(odometry_pose[2] - fused[2]))
+        elif self.controls and fixes:
+            ox, oy, oth = self._offset
+            self._offset = (ox - (fused[0] - before[0]), oy - (fused[1] - before[1]), oth - (fused[2] - before[2]))
+        self._decay_offset(dt_s)
+        changed = self._ramp_geometry(now_s, dt_s) if est.initialized else False
+        self.status = self._status(now_s, odometry_pose)
+        return changed
+
+    def set_pose(self, x_m: float, y_m: float, theta_rad: float) -> None:
+        """The operator set the pose: the controller is back on odometry until the next fix."""
+        self.estimator.set_pose(x_m, y_m, theta_rad)
+        self.controls = False
+        self._offset = (0.0, 0.0, 0.0)
+
+    # ------------------------------------------------------------------ outputs
+    def pose(self, odometry_pose: Pose) -> Pose:
+        """The pose the controller uses [m, m, rad]."""
+        if not self.controls:
+            return odometry_pose
+        x = self.estimator.x
+        ox, oy, oth = self._offset
+        return (x[0] + ox, x[1] + oy, x[2] + oth)
+
+    @property
+    def mode(self) -> str:
+        return self.status.mode
+
+    # ------------------------------------------------------------------ rate limits
+    def _decay_offset(self, dt_s: float) -> None:
+        ox, oy, oth = self._offset
+        if ox == 0.0 and oy == 0.0 and oth == 0.0:
+            return
+        step_m = self.params.max_correction_m_per_s * dt_s
+        norm = math.hypot(ox, oy)
+        scale = 0.0 if norm <= step_m else 1.0 - step_m / norm
+        step_rad = self.params.max_correction_rad_per_s * dt_s
+        oth = 0.0 if abs(oth) <= step_rad else oth - math.copysign(step_rad, oth)
+        self._offset = (ox * scale, oy * scale, oth)
+
+    def _ramp_geometry(self, now_s: float, dt_s: float) -> bool:
+        prm = self.params
+        est = self.estimator
+        if now_s >= self._next_target_s:
+            self._next_target_s = now_s + prm.apply_period_s
+            t_r, t_l, t_a = self._target
+            if max(est.sigma(CR), est.sigma(CL)) < prm.apply_max_sigma_multiplier:
+                t_r, t_l = est.x[CR], est.x[CL]
+            if est.sigma(LA) < prm.apply_max_sigma_track_fraction * prm.track_half_width_m:
+                t_a = est.x[LA]
+            self._target = (t_r, t_l, t_a)
+        geo = self.geometry
+        step = prm.apply_max_step_per_s * dt_s
+        new_r = _toward(geo.right_radius_multiplier, self._target[0], step)
+        new_l = _toward(geo.left_radius_multiplier, self._target[1], step)
+        new_a = _toward(geo.track_half_width_m, self._target[2], step * prm.track_half_width_m)
+        if (new_r, new_l, new_a) == (geo.right_radius_multiplier, geo.left_radius_multiplier, geo.track_half_width_m):
+            return False
+        self.geometry = DiffDriveGeometry(geo.wheel_radius_m, new_a, new_r, new_l)
+        return True
+
+    def _status(self, now_s: float, odometry_pose: Pose) -> LocalizationStatus:
+        est = self.estimator
+        geo = self.geometry
+        c = est.counters
+        last = est.last_fix_t_s
+        return LocalizationStatus(
+            mode=est.mode(now_s), source="fused" if self.controls else "odometry",
+            right_radius_multiplier=est.x[CR], right_radius_multiplier_sigma=est.sigma(CR),
+            left_radius_multiplier=est.x[CL], left_radius_multiplier_sigma=est.sigma(CL),
+            track_half_width_m=est.x[LA], track_half_width_sigma_m=est.sigma(LA),
+            applied_right_radius_multiplier=geo.right_radius_multiplier,
+            applied_left_radius_multiplier=geo.left_radius_multiplier,
+            applied_track_half_width_m=geo.track_half_width_m,
+            nis_per_dof=est.nis_per_dof, nis_per_dof_recent=est.nis_per_dof_recent,
+            accepted=c["accepted"], rejected=c["rejected"], too_old=c["too_old"], out_of_range=c["out_of_range"],
+            clamped=c["clamped"], reacquired=c["reacquired"], guard_holds=c["guard_holds"],
+            last_fix_age_s=None if last is None else now_s - last,
+            distance_m=est.dist_m, distance_since_fix_m=est.distance_since_fix_m,
+        )
+
+
+def _toward(value: float, target: float, step: float) -> float:
+    if abs(target - value) <= step:
+        return target
+    return value + math.copysign(step, target - value)

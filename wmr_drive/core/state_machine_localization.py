@@ -1,0 +1,58 @@
+"""The state machine's localization hooks (only with `localization.enabled`). Pure.
+
+Kept apart from state_machine.py so the machine itself changes by a few calls: without a
+Localizer (CoreParams.localization is None) none of this runs and the machine behaves as
+before, byte for byte.
+* `localize`: after odometry, the cycle's fixes; a new applied geometry reaches the controller,
+  the limiter and the teleop/body-speed kinematics (the raw Odometry keeps the configured one:
+  it is the uncalibrated reference published as odom_raw).
+* `hold_while_lost`: in TRACKING, mode `lost` holds the robot (zero target) and stops the
+  trajectory's clock; when the filter re-acquires, the trajectory resumes where it stopped.
+* `fill_localization`: the raw odometry and the localization status in the cycle's sample.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from wmr_drive.core.kinematics import DiffDriveGeometry
+from wmr_drive.core.samples import CycleSample
+from wmr_drive.core.state_machine_types import CycleInputs
+
+if TYPE_CHECKING:
+    from wmr_drive.core.localization import Localizer
+    from wmr_drive.core.state_machine import StateMachine
+
+__all__ = ["fill_localization", "hold_while_lost", "localize"]
+
+
+def localize(machine: StateMachine, loc: Localizer, inputs: CycleInputs, dt_s: float) -> None:
+    """This cycle's fixes and rate limits; apply a changed geometry to the kinematics."""
+    if loc.step(inputs.now_s, dt_s, inputs.fixes, machine.odometry.pose):
+        apply_geometry(machine, loc.geometry)
+
+
+def apply_geometry(machine: StateMachine, geometry: DiffDriveGeometry) -> None:
+    machine.geometry = geometry
+    machine.controller.geometry = geometry
+    machine.limiter.geometry = geometry
+
+
+def hold_while_lost(machine: StateMachine, loc: Localizer, now_s: float) -> bool:
+    """True while the filter is lost: the trajectory's clock stands still (it resumes after)."""
+    lost = loc.mode == "lost"
+    since = machine.lost_since_s
+    if lost and since is None:
+        machine.lost_since_s = now_s
+    elif not lost and since is not None:
+        machine.trajectory_t0_s += now_s - since  # resume where the reference stopped
+        machine.lost_since_s = None
+    return lost
+
+
+def fill_localization(machine: StateMachine, loc: Localizer, sample: CycleSample) -> None:
+    odo = machine.odometry
+    sample.odom_x_m, sample.odom_y_m, sample.odom_theta_rad = odo.x_m, odo.y_m, odo.theta_rad
+    status = loc.status
+    sample.pose_source = status.source
+    sample.localization = status
