@@ -9,13 +9,13 @@ in wmr_drive.core.samples (units in the field names).
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any, Protocol
+from typing import Any, Protocol, runtime_checkable
 
 # The value types are pure and live in the core; they are re-exported here for the outside.
 from wmr_drive.core.samples import CycleSample, StatusSnapshot
 from wmr_drive.core.state_machine_types import STATES, CommandError
 
-__all__ = ["STATES", "CommandError", "CycleSample", "DaemonCommands", "StatusSnapshot"]
+__all__ = ["STATES", "CommandError", "CycleSample", "DaemonCommands", "LocalizationCommands", "StatusSnapshot"]
 
 
 class DaemonCommands(Protocol):
@@ -63,4 +63,23 @@ class DaemonCommands(Protocol):
 
     def state_changed_event(self) -> Any:
         """A threading.Event set on every state change (the status publisher clears it)."""
+        ...
+
+
+@runtime_checkable
+class LocalizationCommands(Protocol):
+    """What a daemon with localization also accepts (runtime.commands.CoreCommands does)."""
+
+    @property
+    def accepts_fixes(self) -> bool:
+        """True when localization is on: the telemetry layer subscribes to `<prefix>/fix`."""
+        ...
+
+    def fix(self, x_m: float, y_m: float, theta_rad: float | None = None, t_capture_s: float | None = None,
+            std_xy_m: float | None = None, std_theta_rad: float | None = None, source: str = "") -> None:
+        """Queue a pose fix (t_capture_s: UNIX time or None); CommandError when it is invalid."""
+        ...
+
+    def calibration(self) -> dict[str, Any]:
+        """Configured and estimated geometry with sigmas; CommandError when localization is off."""
         ...

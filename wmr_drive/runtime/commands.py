@@ -16,6 +16,7 @@ from typing import Any
 from wmr_drive.core.state_machine_types import EStop, Reset, SetPose, StartTrajectory, Stop
 from wmr_drive.runtime.api import CommandError, CycleSample, StatusSnapshot
 from wmr_drive.runtime.control import ControlCore
+from wmr_drive.runtime.fixes import fix_from_message
 
 POSE_LIMIT_M = 1.0e6
 
@@ -70,6 +71,25 @@ class CoreCommands:
         if not fut.cancelled() and fut.exception() is not None:
             counters = self.core.counters
             counters["cmd_vel_rejected_late"] = counters.get("cmd_vel_rejected_late", 0) + 1
+
+    @property
+    def accepts_fixes(self) -> bool:
+        """True when localization is on (the telemetry layer then subscribes to `<prefix>/fix`)."""
+        return self.core.params.localization is not None
+
+    def fix(self, x_m: float, y_m: float, theta_rad: float | None = None, t_capture_s: float | None = None,
+            std_xy_m: float | None = None, std_theta_rad: float | None = None, source: str = "") -> None:
+        """A pose fix (t_capture_s: UNIX time, or None: arrival minus localization.latency_s); queued,
+        applied by the control thread. CommandError when it is invalid or localization is off."""
+        params = self.core.params.localization
+        if params is None:
+            raise CommandError("fix: localization is not enabled (localization.enabled: false)")
+        self.core.submit_fix(fix_from_message(
+            params, self.core.clock, self.core.wall_clock, x_m=x_m, y_m=y_m, theta_rad=theta_rad,
+            t_capture_unix_s=t_capture_s, std_xy_m=std_xy_m, std_theta_rad=std_theta_rad, source=source))
+
+    def calibration(self) -> dict[str, Any]:
+        return self.core.calibration()
 
     def latest_sample(self) -> CycleSample | None:
         return self.core.latest_sample()

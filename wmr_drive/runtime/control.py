@@ -27,7 +27,7 @@ from typing import Any
 
 from drivers.base import Port, WheelDrive
 from wmr_drive.core.kinematics import DiffDriveGeometry
-from wmr_drive.core.localization import PoseFix
+from wmr_drive.core.localization import LocalizationStatus, PoseFix
 from wmr_drive.core.odometry import Odometry
 from wmr_drive.core.samples import CycleSample, StatusSnapshot
 from wmr_drive.core.state_machine import StateMachine
@@ -50,6 +50,7 @@ from wmr_drive.core.state_machine_types import (
     TrajectorySource,
 )
 from wmr_drive.core.trajectories import Trajectory, TrajectoryError, WaypointsSpec, hold_at, parse_trajectory
+from wmr_drive.runtime.localization_view import calibration_reply, status_dict
 from wmr_drive.runtime.loop_stats import LoopStats
 
 __all__ = ["ControlCore", "CoreParams"]
@@ -119,6 +120,16 @@ class ControlCore:
     @property
     def odometry(self) -> Odometry:
         return self.machine.odometry
+
+    @property
+    def clock(self) -> Callable[[], float]:
+        """The loop's clock (the runner's now_s): command and fix stamps are on it."""
+        return self._clock
+
+    @property
+    def wall_clock(self) -> Callable[[], float]:
+        """UNIX time, as stamped on the samples."""
+        return self._wall_clock
 
     # ------------------------------------------------------------------ the cycle
     def cycle(self, now_s: float) -> None:
@@ -246,9 +257,22 @@ class ControlCore:
         """Queue a pose fix for the control thread (any thread; never blocks, never applied here).
 
         `fix.t_capture_s` is on this core's clock (the runner's now_s). Without localization
-        (`localization.enabled: false`) the state machine ignores fixes.
+        (`localization.enabled: false`) fixes are dropped here.
         """
-        self._fixes.put(fix)
+        if self.params.localization is not None:
+            self._fixes.put(fix)
+
+    def localization_status(self) -> LocalizationStatus | None:
+        """The latest cycle's localization figures (None without localization or before a cycle)."""
+        sample = self._latest
+        return None if sample is None else sample.localization
+
+    def calibration(self) -> dict[str, Any]:
+        """Configured and estimated geometry with sigmas (`cmd/calibration`); CommandError without localization."""
+        params = self.params.localization
+        if params is None:
+            raise CommandError("calibration: localization is not enabled (localization.enabled: false)")
+        return calibration_reply(self.localization_status(), self.geometry, params)
 
     def validate_trajectory(self, spec: Mapping[str, Any]) -> TrajectorySource:
         """Parse (and where possible build) a trajectory on the caller's thread, not the loop's."""
@@ -313,7 +337,10 @@ class ControlCore:
         for port in self.ports:
             for key, value in port.counters().items():
                 counters[key] = counters.get(key, 0) + value
+        loc = self.localization_status()
+        loc_params = self.params.localization
         return StatusSnapshot(
+            localization=None if loc is None or loc_params is None else status_dict(loc, self.geometry, loc_params),
             state=self.state.value,
             fault=self.fault,
             controller=self.params.controller,

@@ -16,8 +16,15 @@ P/cmd/estop        queryable  empty or ``{}``
 P/cmd/reset        queryable  empty or ``{}``
 P/cmd/pose         queryable  `PoseCommand`
 P/cmd/config       queryable  empty or ``{}``; the reply carries the running config
+P/cmd/calibration  queryable  empty or ``{}``; configured and estimated geometry (localization)
 P/cmd_vel          subscriber `CmdVel` (no reply)
+P/fix              subscriber `FixMessage`, an external pose fix (no reply; localization only)
+P/odom_raw         put        `OdomRaw`, the raw dead reckoning (localization only)
 =================  =========  ===============================================================
+
+With localization on, `P/pose` is the pose the controller uses and says which (`source`:
+``fused`` or ``odometry``), and `P/status` carries `localization` (mode, geometry configured /
+estimated / applied with sigmas, NIS, fix counts, last fix age).
 
 Replies are ``{"ok": true, ...}``; a rejected command gets an error reply (``Query.reply_err``)
 ``{"ok": false, "error": "<reason>"}`` and changes nothing. `t` is UNIX time in seconds (the
@@ -52,7 +59,7 @@ class _Payload(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=
 # --- telemetry (published) ---------------------------------------------------------------
 
 
-class Pose(_Payload, frozen=True):
+class Pose(_Payload, frozen=True, omit_defaults=True):
     t: float  # s, UNIX time of the control cycle
     seq: int  # control cycle number
     x_m: float
@@ -60,6 +67,17 @@ class Pose(_Payload, frozen=True):
     theta_rad: float
     v_m_s: float  # body linear speed
     omega_rad_s: float  # body angular speed
+    source: str | None = None  # localization on: "fused" or "odometry" (absent when off)
+
+
+class OdomRaw(_Payload, frozen=True):
+    """The raw dead reckoning (spec eq. 14, configured geometry), published beside the fused pose."""
+
+    t: float  # s, UNIX time
+    seq: int
+    x_m: float
+    y_m: float
+    theta_rad: float
 
 
 class Errors(_Payload, frozen=True):
@@ -90,7 +108,7 @@ class Wheels(_Payload, frozen=True):
     left: Wheel
 
 
-class Status(_Payload, frozen=True):
+class Status(_Payload, frozen=True, omit_defaults=True):
     t: float  # s, UNIX time of publication
     seq: int  # status message number (own counter, strictly increasing)
     state: str
@@ -100,13 +118,18 @@ class Status(_Payload, frozen=True):
     loop: dict[str, float]  # rate_hz, lateness_p99_us, cycle_p99_us, overruns
     drives: dict[str, dict[str, Any]]
     counters: dict[str, int]  # the daemon's plus rejected_commands, telemetry_dropped, commands_handled
+    localization: dict[str, Any] | None = None  # localization on: see the module docstring
 
 
 def pose_of(s: CycleSample) -> Pose:
     return Pose(
         t=s.wall_time_s, seq=s.seq, x_m=s.x_m, y_m=s.y_m, theta_rad=s.theta_rad,
-        v_m_s=s.v_m_s, omega_rad_s=s.omega_rad_s,
+        v_m_s=s.v_m_s, omega_rad_s=s.omega_rad_s, source=s.pose_source,
     )
+
+
+def odom_raw_of(s: CycleSample) -> OdomRaw:
+    return OdomRaw(t=s.wall_time_s, seq=s.seq, x_m=s.odom_x_m, y_m=s.odom_y_m, theta_rad=s.odom_theta_rad)
 
 
 def errors_of(s: CycleSample) -> Errors:
@@ -131,6 +154,7 @@ def status_of(snap: StatusSnapshot, t: float, seq: int, extra_counters: dict[str
     return Status(
         t=t, seq=seq, state=snap.state, fault=snap.fault, controller=snap.controller,
         trajectory=snap.trajectory, loop=dict(snap.loop), drives=snap.drives, counters=counters,
+        localization=snap.localization,
     )
 
 
@@ -150,6 +174,19 @@ class PoseCommand(_Payload, frozen=True):
 class CmdVel(_Payload, frozen=True):
     v_m_s: FiniteSpeed  # body linear speed setpoint (limits are applied by the daemon)
     omega_rad_s: FiniteSpeed  # body angular speed setpoint
+
+
+class FixMessage(_Payload, frozen=True):
+    """An external pose fix on `P/fix`: the measured pose of the fix point (localization.lever_arm_m)."""
+
+    x_m: FiniteCoordinate
+    y_m: FiniteCoordinate
+    theta_rad: FiniteAngle | None = None  # used only with std_theta_rad or localization.fix_std_theta_rad
+    # UNIX time of the capture; absent: arrival minus localization.latency_s. Must not be in the future.
+    t_capture_s: Annotated[float, msgspec.Meta(gt=0.0, le=1.0e11, description="s")] | None = None
+    std_xy_m: Annotated[float, msgspec.Meta(gt=0.0, le=100.0, description="m")] | None = None
+    std_theta_rad: Annotated[float, msgspec.Meta(gt=0.0, le=10.0, description="rad")] | None = None
+    source: Annotated[str, msgspec.Meta(max_length=64)] = ""
 
 
 class Reply(msgspec.Struct, frozen=True, kw_only=True):

@@ -22,6 +22,7 @@ import zenoh
 
 from wmr_drive.runtime.api import CommandError, CycleSample, DaemonCommands
 from wmr_drive.telemetry import schema
+from wmr_drive.telemetry.localization import calibration_handler, fix_callback, localization_of
 from wmr_drive.telemetry.workers import Workers
 
 log = logging.getLogger(__name__)
@@ -114,6 +115,9 @@ class TelemetryServer:
             self._pool.start()
             for name in ("pose", "errors", "wheels", "status"):
                 self._publishers[name] = self._declare_publisher(f"{p}/{name}", JSON)
+            localization = localization_of(self._commands)  # None unless localization is on
+            if localization is not None:
+                self._publishers["odom_raw"] = self._declare_publisher(f"{p}/odom_raw", JSON)
             if self._ros2_odom:
                 from wmr_drive.telemetry.ros2 import odom_key
 
@@ -125,12 +129,16 @@ class TelemetryServer:
                 "reset": self._cmd_reset,
                 "pose": self._cmd_pose,
                 "config": self._cmd_config,
+                "calibration": calibration_handler(self._commands),
             }
             for name, handler in handlers.items():
                 self._declared.append(
                     self._session.declare_queryable(f"{p}/cmd/{name}", self._query_callback(name, handler))
                 )
             self._declared.append(self._session.declare_subscriber(f"{p}/cmd_vel", self._on_cmd_vel))
+            if localization is not None:
+                on_fix = fix_callback(localization, self._counters.add, self._log_limited)
+                self._declared.append(self._session.declare_subscriber(f"{p}/fix", on_fix))
             for thread_target, name in ((self._publish_loop, "telemetry-pub"), (self._status_loop, "telemetry-status")):
                 thread = threading.Thread(target=thread_target, name=name, daemon=True)
                 thread.start()
@@ -208,6 +216,8 @@ class TelemetryServer:
         ok = self._put("pose", enc(schema.pose_of(sample)))
         ok = self._put("errors", enc(schema.errors_of(sample))) and ok
         ok = self._put("wheels", enc(schema.wheels_of(sample))) and ok
+        if sample.pose_source is not None and "odom_raw" in self._publishers:  # localization on
+            ok = self._put("odom_raw", enc(schema.odom_raw_of(sample))) and ok
         if self._ros2_odom:
             from wmr_drive.telemetry.ros2 import encode_odometry
 
@@ -300,6 +310,7 @@ class TelemetryServer:
             snap = self._commands.status()
             own = self._counters.snapshot()
             extra = {k: own[k] for k in ("rejected_commands", "telemetry_dropped", "commands_handled")}
+            extra.update((k, own[k]) for k in ("fixes_received", "rejected_fixes") if k in own)
             self._status_seq += 1
             payload = schema.status_of(snap, time.time(), self._status_seq, extra)
             self._put("status", self._encoder.encode(payload))
