@@ -29,6 +29,7 @@ from wmr_drive.config_base import ConfigError as ConfigError
 from wmr_drive.config_base import DriveSection
 from wmr_drive.config_base import Section as _Section
 from wmr_drive.config_base import WheelName as WheelName
+from wmr_drive.config_localization import LocalizationConfig
 
 # Bounded types: an upper bound also rejects inf; every comparison rejects NaN.
 PositiveLength = Annotated[float, msgspec.Meta(gt=0.0, le=100.0, description="m")]
@@ -189,6 +190,7 @@ class Config(_Section, frozen=True):
     drives: DrivesConfig = DrivesConfig()
     sim: SimConfig | None = None  # present: a simulated robot can run (embedded or `wmr-drive sim`)
     telemetry: TelemetryConfig = TelemetryConfig()
+    localization: LocalizationConfig = LocalizationConfig()  # external pose fixes, online calibration (off)
 
 
 _PATH_RE = re.compile(r" - at `\$(.*)`$")

@@ -15,11 +15,14 @@ import threading
 import time
 from collections.abc import Callable, Mapping
 from contextlib import ExitStack
+from pathlib import Path
 from typing import Any
 
 from wmr_drive.backends import LockstepRobot, SimLink, backend_for
+from wmr_drive.cli import localization_setup as loc_setup
 from wmr_drive.config import Config, ConfigError, to_builtins
 from wmr_drive.core.kinematics import DiffDriveGeometry
+from wmr_drive.core.localization import Prior
 from wmr_drive.core.state_machine_types import StartTrajectory
 from wmr_drive.runtime.api import CommandError
 from wmr_drive.runtime.control import ControlCore, CoreParams
@@ -60,7 +63,8 @@ def controller_gains_from(cfg: Config) -> dict[str, float]:
     return {k: v for k, v in gains.items() if k in used}
 
 
-def core_params_from(cfg: Config) -> CoreParams:
+def core_params_from(cfg: Config, localization_prior: Prior | None = None) -> CoreParams:
+    """localization_prior: the saved calibration (default: the configured geometry) when localization is on."""
     c, lim, s = cfg.control, cfg.limits, cfg.safety
     start_pose = cfg.sim.start_pose if cfg.sim is not None else (0.0, 0.0, 0.0)
     return CoreParams(
@@ -79,6 +83,7 @@ def core_params_from(cfg: Config) -> CoreParams:
         arm_timeout_s=s.arm_timeout_s,
         loop_stall_timeout_s=s.loop_stall_timeout_s,
         start_pose=tuple(start_pose),  # type: ignore[arg-type]
+        localization=loc_setup.localization_params_from(cfg, localization_prior),
     )
 
 
@@ -99,14 +104,14 @@ class Daemon:
     """A built daemon: the drives and links of the configured backend, and the control core."""
 
     def __init__(self, cfg: Config, *, sim_link: SimLink | None = None, can_log: str | None = None,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic, localization_prior: Prior | None = None) -> None:
         """sim_link: reach a simulated robot (LockstepSim.link, EmbeddedSim.link) instead of the configured drives."""
         self.cfg = cfg
         self.hardware = backend_for(cfg).build_hardware(sim_link=sim_link, can_log=can_log, clock=clock)
         hw = self.hardware
         try:
             self.core = ControlCore(
-                core_params_from(cfg), geometry_from(cfg), hw.right, hw.left, hw.ports,
+                core_params_from(cfg, localization_prior), geometry_from(cfg), hw.right, hw.left, hw.ports,
                 clock=clock, running_config=redacted(to_builtins(cfg)),
             )
         except BaseException:
@@ -137,8 +142,12 @@ def simulate(
     can_log: str | None = None,
     on_cycle: Callable[[float, ControlCore, LockstepRobot], None] | None = None,
     channel: str | None = None,
+    state_file: str | None = None,
 ) -> dict[str, Any]:
     """Run the full daemon stack against the simulated robot in lock-step; return a summary.
+
+    state_file: with localization on, start from the calibration saved there and save it at the
+    end (without it simulate neither reads nor writes one, so runs stay reproducible).
 
     on_cycle(t_s, core, robot) runs after every cycle with the backend's simulated robot (tests
     inject faults and commands there);
@@ -150,9 +159,12 @@ def simulate(
     with ExitStack() as stack:
         sim = stack.enter_context(backend.lockstep_sim(channel=channel))
         robot = sim.robot
-        daemon = Daemon(cfg, sim_link=sim.link, can_log=can_log, clock=clock)
+        state_path = Path(state_file) if state_file and cfg.localization.enabled else None
+        prior = loc_setup.load_prior(cfg, state_path) if state_path is not None else None
+        daemon = Daemon(cfg, sim_link=sim.link, can_log=can_log, clock=clock, localization_prior=prior)
         stack.callback(daemon.close)
         core = daemon.core
+        loc_on = core.params.localization is not None
         try:
             core.submit(StartTrajectory(core.validate_trajectory(trajectory)))
         except CommandError as exc:
@@ -162,7 +174,7 @@ def simulate(
         if log_path:
             fh = stack.enter_context(open(log_path, "w", newline="", encoding="utf-8"))
             writer = csv.writer(fh)
-            writer.writerow(CSV_COLUMNS)
+            writer.writerow(CSV_COLUMNS + (loc_setup.LOCALIZATION_CSV_COLUMNS if loc_on else ()))
 
         def advance(t_s: float) -> None:
             clock.t_s = t_s
@@ -176,7 +188,7 @@ def simulate(
                     f"{t_s:.4f}", s.x_m, s.y_m, s.theta_rad, s.x_ref_m, s.y_ref_m, s.theta_ref_rad,
                     s.along_track_m, s.cross_track_m, s.distance_m, s.heading_rad,
                     s.right_cmd_rad_s, s.left_cmd_rad_s, s.right_rad_s, s.left_rad_s,
-                    tx, ty, tth, s.state,
+                    tx, ty, tth, s.state, *(loc_setup.csv_extra(s) if loc_on else ()),
                 ))
             if on_cycle is not None:
                 on_cycle(t_s, core, robot)
@@ -203,6 +215,11 @@ def simulate(
                 along_track_m=round(s.along_track_m, 6), cross_track_m=round(s.cross_track_m, 6),
             )
         summary["counters"] = core.status().counters
+        if loc_on:
+            summary["localization"] = loc_setup.localization_summary(core.localization_status())
+            saver = loc_setup.saver_for(cfg, core, state_path) if state_path is not None else None
+            if saver is not None:
+                saver.save_now()
         return summary
 
 
@@ -310,9 +327,16 @@ def _run_guarded(cfg: Config, guard: ProcessGuard, trajectory: Mapping[str, Any]
         embedded = stack.enter_context(backend.embedded_sim())
         if embedded is not None:
             log.info("simulated robot running in this process")
-        daemon = Daemon(cfg, sim_link=embedded.link if embedded is not None else None, can_log=can_log)
+        state_path = loc_setup.state_file_path(cfg) if cfg.localization.enabled else None
+        prior = loc_setup.load_prior(cfg, state_path) if state_path is not None else None
+        daemon = Daemon(cfg, sim_link=embedded.link if embedded is not None else None, can_log=can_log,
+                        localization_prior=prior)
         stack.callback(daemon.close)
         core = daemon.core
+        saver = loc_setup.saver_for(cfg, core, state_path)
+        if saver is not None:  # every save_period_s, and once more after the loop stopped
+            saver.start()
+            stack.callback(saver.stop)
         if trajectory is not None:
             try:
                 core.submit(StartTrajectory(core.validate_trajectory(trajectory)))

@@ -67,6 +67,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--log", help="CSV file, one row per control cycle")
     p.add_argument("--can-log", help="record every CAN frame (.asc, .blf, .log, .csv)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--state-file", help="localization: start from the calibration saved in this file and save it "
+                   "at the end (default: neither read nor written)")
 
     p = sub.add_parser("sim", help="run the simulated robot in real time behind a socketcand hub")
     _add_config_args(p)
@@ -125,7 +127,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     trajectory = _parse_trajectory_arg(args.trajectory)
     if not args.duration > 0:
         raise ConfigError("--duration: expected seconds > 0")
-    summary = app.simulate(cfg, trajectory, args.duration, log_path=args.log, can_log=args.can_log)
+    summary = app.simulate(cfg, trajectory, args.duration, log_path=args.log, can_log=args.can_log,
+                           state_file=args.state_file)
     if args.json:
         print(json.dumps(summary, indent=2))
     else:

@@ -165,7 +165,27 @@ def render(robots: list[dict[str, Any]], now_wall_s: float | None = None) -> str
             f"  lateness p99 {_num(loop.get('lateness_p99_us'), '.0f')} µs"
             f"  cycle p99 {_num(loop.get('cycle_p99_us'), '.0f')} µs  overruns {_num(loop.get('overruns'), '.0f')}"
         )
+        loc = status.get("localization")
+        if isinstance(loc, dict):
+            lines.append(calibration_line(loc))
     return "\n".join(lines) + "\n"
+
+
+def calibration_line(loc: dict[str, Any]) -> str:
+    """`status.localization` in one line: mode, each parameter estimated ± sigma (configured), NIS, fixes."""
+    geometry = loc.get("geometry") or {}
+    parts = [f"  calib   {loc.get('mode', '-')} ({loc.get('source', '-')})"]
+    for name, label, fmt in (("right_radius_multiplier", "C_r", ".4f"), ("left_radius_multiplier", "C_l", ".4f"),
+                             ("track_half_width_m", "l_a", ".4f")):
+        row = geometry.get(name) or {}
+        parts.append(f"{label} {_num(row.get('estimated'), fmt)}±{_num(row.get('sigma'), fmt)}"
+                     f" (cfg {_num(row.get('configured'), fmt)}){'' if row.get('converged') else '?'}")
+    fixes = loc.get("fixes") or {}
+    age = loc.get("last_fix_age_s")
+    parts.append(f"NIS {_num(loc.get('nis_per_dof_recent'), '.2f')}"
+                 f"  fixes {fixes.get('accepted', '-')}/{fixes.get('rejected', '-')}/{fixes.get('too_old', '-')}"
+                 f"  age {_num(age, '.2f')} s")
+    return "  ".join(parts)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -1,8 +1,9 @@
 """`wmr-drive send ROBOT COMMAND`: one command to a robot's queryable, the reply printed as JSON.
 
 Commands: ``trajectory JSON`` (JSON text, ``@file`` or ``-`` for stdin), ``stop``, ``estop``,
-``reset``, ``pose X Y THETA`` (m, m, rad), ``config``; and ``cmd_vel V OMEGA`` (m/s, rad/s), a
-put with no reply. Exit codes: 0 ok reply, 1 error reply, 2 bad local input, 3 no reply within
+``reset``, ``pose X Y THETA`` (m, m, rad), ``config``, ``calibration`` (the estimated geometry
+as a YAML snippet for the robot config; localization on); and ``cmd_vel V OMEGA`` (m/s,
+rad/s), a put with no reply. Exit codes: 0 ok reply, 1 error reply, 2 bad local input, 3 no reply within
 --timeout (robot absent, or the query denied by access control), 4 cannot connect.
 """
 
@@ -11,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -41,7 +43,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     traj = sub.add_parser("trajectory", help="start a trajectory")
     traj.add_argument("spec", metavar="JSON", help="trajectory JSON text, @FILE, or - for stdin")
     for name, text in (("stop", "decelerate to standstill and hold"), ("estop", "emergency stop"),
-                       ("reset", "clear FAULT/ESTOP"), ("config", "print the running config")):
+                       ("reset", "clear FAULT/ESTOP"), ("config", "print the running config"),
+                       ("calibration", "print the estimated wheel multipliers and track as a config snippet")):
         sub.add_parser(name, help=text)
     pose = sub.add_parser("pose", help="reset odometry to a pose")
     pose.add_argument("x_m", type=float, metavar="X")
@@ -99,21 +102,47 @@ def run(args: argparse.Namespace) -> int:
             session.put(f"{prefix}/cmd_vel", payload, encoding=JSON)
             print(json.dumps({"ok": True, "sent": f"{prefix}/cmd_vel"}))
             return EXIT_OK
-        return _query(session, f"{prefix}/cmd/{args.send_command}", payload, args.timeout)
+        render = calibration_yaml if args.send_command == "calibration" else None
+        return _query(session, f"{prefix}/cmd/{args.send_command}", payload, args.timeout, render)
     finally:
         close_session(session)
 
 
-def _query(session: zenoh.Session, key: str, payload: bytes, timeout_s: float) -> int:
+def _query(session: zenoh.Session, key: str, payload: bytes, timeout_s: float,
+           render: Callable[[dict[str, Any], str], str] | None = None) -> int:
     for reply in session.get(key, payload=payload, encoding=JSON, timeout=timeout_s):
         if reply.ok is not None:
-            print(reply.ok.payload.to_string())
+            text = reply.ok.payload.to_string()
+            print(render(json.loads(text), key) if render is not None else text)
             return EXIT_OK
         if reply.err is not None:
             print(reply.err.payload.to_string())
             return EXIT_ERROR_REPLY
     print(json.dumps({"ok": False, "error": f"no reply on {key} within {timeout_s:g} s"}))
     return EXIT_NO_REPLY
+
+
+def calibration_yaml(reply: dict[str, Any], key: str) -> str:
+    """The `cmd/calibration` reply as YAML to paste under `robot:`; unconverged estimates stay configured."""
+    geometry = reply.get("geometry")
+    if not isinstance(geometry, dict):
+        return f"# {key}: no estimate yet (no fix accepted)"
+    nis = reply.get("nis_per_dof")
+    lines = [f"# {key}: mode {reply.get('mode')}, {reply.get('accepted_fixes')} fixes accepted, NIS/dof "
+             f"{nis:.2f}" if isinstance(nis, float) else f"# {key}: mode {reply.get('mode')}",
+             "# Paste into the robot config; an estimate above its sigma threshold keeps the configured value.",
+             "robot:"]
+    for name in ("right_radius_multiplier", "left_radius_multiplier", "track_half_width_m"):
+        row = geometry.get(name) or {}
+        est, conf, sigma = row.get("estimated"), row.get("configured"), row.get("sigma")
+        if not isinstance(est, float) or not isinstance(sigma, float):
+            continue
+        rel = 100.0 * sigma / est if est else float("nan")
+        if row.get("converged"):
+            lines.append(f"  {name}: {est:.5f}  # sigma {rel:.2f} %, configured {conf}")
+        else:
+            lines.append(f"  {name}: {conf}  # estimate {est:.5f} not converged (sigma {rel:.2f} %)")
+    return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
