@@ -84,15 +84,22 @@ def predict(x: list[float], p: Matrix, u_r_m: float, u_l_m: float, noise: Proces
     floor2 = noise.wheel_floor_m * noise.wheel_floor_m
     q_r = noise.wheel_noise_m * abs(d_r) + floor2
     q_l = noise.wheel_noise_m * abs(d_l) + floor2
-    g_r = (0.5 * c - hs * sn * inv_2la, 0.5 * sn + hs * c * inv_2la, inv_2la)
-    g_l = (0.5 * c + hs * sn * inv_2la, 0.5 * sn - hs * c * inv_2la, -inv_2la)
-    for i in range(3):
-        row = p_new[i]
-        for j in range(i, 3):
-            v = g_r[i] * g_r[j] * q_r + g_l[i] * g_l[j] * q_l
-            row[j] += v
-            if j != i:
-                p_new[j][i] += v
+    gx_r, gx_l = 0.5 * c - hs * sn * inv_2la, 0.5 * c + hs * sn * inv_2la
+    gy_r, gy_l = 0.5 * sn + hs * c * inv_2la, 0.5 * sn - hs * c * inv_2la
+    gt_r, gt_l = inv_2la * q_r, -inv_2la * q_l  # (d theta / d n_i) q_i
+    row_x, row_y, row_t = p_new[0], p_new[1], p_new[2]
+    row_x[0] += gx_r * gx_r * q_r + gx_l * gx_l * q_l
+    row_y[1] += gy_r * gy_r * q_r + gy_l * gy_l * q_l
+    row_t[2] += inv_2la * (gt_r - gt_l)
+    v = gx_r * gy_r * q_r + gx_l * gy_l * q_l
+    row_x[1] += v
+    row_y[0] += v
+    v = gx_r * gt_r + gx_l * gt_l
+    row_x[2] += v
+    row_t[0] += v
+    v = gy_r * gt_r + gy_l * gt_l
+    row_y[2] += v
+    row_t[1] += v
     # Parameter random walk, scaled by the distance rolled (nothing drifts while parked).
     dist = 0.5 * (abs(d_r) + abs(d_l))
     q_c = noise.multiplier_walk_per_sqrt_m * noise.multiplier_walk_per_sqrt_m * dist
@@ -110,11 +117,10 @@ def _propagate(p: Matrix, f_x: tuple[float, float, float, float], f_y: tuple[flo
     x2, x3, x4, x5 = f_x
     y2, y3, y4, y5 = f_y
     t3, t4, t5 = f_th
-    z = zip(p0, p1, p2, p3, p4, p5, strict=True)
     # A = F P, rows x, y, theta (the parameter rows of F P are those of P).
-    a_rows = [(v0 + x2 * v2 + x3 * v3 + x4 * v4 + x5 * v5, v1 + y2 * v2 + y3 * v3 + y4 * v4 + y5 * v5,
-               v2 + t3 * v3 + t4 * v4 + t5 * v5) for v0, v1, v2, v3, v4, v5 in z]
-    a0, a1, a2 = (list(col) for col in zip(*a_rows, strict=True))
+    a0 = [v0 + x2 * v2 + x3 * v3 + x4 * v4 + x5 * v5 for v0, v2, v3, v4, v5 in zip(p0, p2, p3, p4, p5, strict=True)]
+    a1 = [v1 + y2 * v2 + y3 * v3 + y4 * v4 + y5 * v5 for v1, v2, v3, v4, v5 in zip(p1, p2, p3, p4, p5, strict=True)]
+    a2 = [v2 + t3 * v3 + t4 * v4 + t5 * v5 for v2, v3, v4, v5 in zip(p2, p3, p4, p5, strict=True)]
     # P' = A F^T: the pose block, then the pose/parameter columns (those of A).
     b00 = a0[0] + x2 * a0[2] + x3 * a0[3] + x4 * a0[4] + x5 * a0[5]
     b01 = a0[1] + y2 * a0[2] + y3 * a0[3] + y4 * a0[4] + y5 * a0[5]

@@ -9,7 +9,8 @@
   rejected, the pose covariance is boosted first, so the pose re-converges without dragging the
   parameters. The guard is off for guard_off_after_init_s after a (re)initialisation.
 * l_a turn rule: l_a is updated only if the heading changed by more than min_turn_rad over the
-  last turn_window_s; no parameter update at all if the wheels rolled less than
+  last turn_window_s, by the encoders (the predicted turn, not the fixes' corrections: only a
+  turn the wheels made carries information on l_a); no parameter update at all if the wheels rolled less than
   freeze_below_travel_m since the previous fix (parked).
 * Bounds: C in multiplier_bounds, l_a in track_bounds_fraction x l_a (the mean is clamped and
   counted: a clamp is a fault indicator).
@@ -37,7 +38,8 @@ _COUNTERS = ("accepted", "rejected", "too_old", "out_of_range", "clamped", "reac
 _NIS_RECENT_WEIGHT = 0.05  # exponential average over about the last 20 fixes
 _REACQUIRE_SPREAD_SIGMAS = 3.0
 # What a replay does at the new fix's instant: (x, p) -> the new (x, p), or None to abandon the replay.
-_OnNew = Callable[[list[float], Matrix, float, float], tuple[list[float], Matrix] | None]
+# The last two arguments: wheel travel and encoder turn so far at the fix's instant [m, rad].
+_OnNew = Callable[[list[float], Matrix, float, float, float], tuple[list[float], Matrix] | None]
 
 
 class Estimator:
@@ -62,6 +64,7 @@ class Estimator:
         self.nis_per_dof = math.nan  # the last accepted fix's d2 / dof
         self.nis_per_dof_recent = math.nan  # exponential average
         self.dist_m = 0.0  # mean wheel travel so far [m]
+        self.turn_rad = 0.0  # predicted heading change so far [rad]
         self._seq = 0
         self._last_fix_dist_m = -math.inf
         self._guard_until_s = -math.inf
@@ -78,9 +81,11 @@ class Estimator:
     # ------------------------------------------------------------------ per tick
     def predict(self, t_s: float, u_r_m: float, u_l_m: float) -> None:
         """One control tick ending at t_s [s] with nominal rim travels u_r_m, u_l_m [m]."""
+        theta_before = self.x[TH]
         self.x, self.p = ekf.predict(self.x, self.p, u_r_m, u_l_m, self._noise)
         self.dist_m += 0.5 * (abs(self.x[CR] * u_r_m) + abs(self.x[CL] * u_l_m))
-        self.history.append(Tick(t_s, u_r_m, u_l_m, self.x, self.p, self.dist_m))
+        self.turn_rad += self.x[TH] - theta_before
+        self.history.append(Tick(t_s, u_r_m, u_l_m, self.x, self.p, self.dist_m, self.turn_rad))
 
     def mode(self, now_s: float) -> str:
         if self.lost:
@@ -124,8 +129,9 @@ class Estimator:
     def _fuse(self, fix: PoseFix, t_s: float) -> str:
         outcome = ["rejected"]
 
-        def on_new(x: list[float], p: Matrix, t: float, dist_m: float) -> tuple[list[float], Matrix] | None:
-            result = self._decide(fix, t, x, p, dist_m)
+        def on_new(x: list[float], p: Matrix, t: float, dist_m: float,
+                   turn_rad: float) -> tuple[list[float], Matrix] | None:
+            result = self._decide(fix, t, x, p, dist_m, turn_rad)
             if result is None:
                 return None
             outcome[0] = "accepted"
@@ -135,7 +141,7 @@ class Estimator:
         return outcome[0]
 
     def _decide(self, fix: PoseFix, t_s: float, x: list[float], p: Matrix,
-                dist_m: float) -> tuple[list[float], Matrix] | None:
+                dist_m: float, turn_rad: float) -> tuple[list[float], Matrix] | None:
         """Gate and guard a new fix at its capture time; apply it if accepted (None: rejected)."""
         prm = self.params
         inn = self._innovation(fix, x, p)
@@ -160,7 +166,7 @@ class Estimator:
         self._prev_big, self._prev_rejected, self._rejects_in_row = big, False, 0
         parked = abs(dist_m - self._last_fix_dist_m) < prm.freeze_below_travel_m
         free = not parked and t_s >= self._guard_until_s
-        decision = Decision(free, free and self._turning(t_s, x[TH]), boost)
+        decision = Decision(free, free and self._turning(t_s, turn_rad), boost)
         x, p = ekf.update(x, p, inn, update_multipliers=decision.update_multipliers,
                           update_track=decision.update_track)
         x = self._clamped(x, count=True)
@@ -214,8 +220,10 @@ class Estimator:
                     done = frac
                 if take_new:
                     new_done = True
-                    dist_m = ticks[k - 1].dist_m + frac * (tick.dist_m - ticks[k - 1].dist_m)
-                    result = on_new(x, p, t_s, dist_m)
+                    before = ticks[k - 1]
+                    dist_m = before.dist_m + frac * (tick.dist_m - before.dist_m)
+                    turn_rad = before.turn_rad + frac * (tick.turn_rad - before.turn_rad)
+                    result = on_new(x, p, t_s, dist_m, turn_rad)
                     if result is None:
                         return False
                     x, p = result
@@ -224,7 +232,7 @@ class Estimator:
                     i += 1
             if done < 1.0:
                 x, p = ekf.predict(x, p, (1.0 - done) * tick.u_r_m, (1.0 - done) * tick.u_l_m, noise)
-            replayed.append(Tick(tick.t_s, tick.u_r_m, tick.u_l_m, x, p, tick.dist_m))
+            replayed.append(Tick(tick.t_s, tick.u_r_m, tick.u_l_m, x, p, tick.dist_m, tick.turn_rad))
         hist.replace_from(j + 1, replayed)
         self.x, self.p = x, p
         return True
@@ -236,7 +244,7 @@ class Estimator:
         fix, reset the pose covariance, multiply the parameter covariance, replay to now."""
         prm = self.params
 
-        def on_new(x: list[float], p: Matrix, t: float, dist_m: float) -> tuple[list[float], Matrix]:
+        def on_new(x: list[float], p: Matrix, t: float, dist_m: float, turn_rad: float) -> tuple[list[float], Matrix]:
             theta_src = fix.theta_rad if pose is None else pose[2]
             if theta_src is not None and fix.std_theta_rad is not None:
                 theta = unwrap_near(theta_src - prm.yaw_offset_rad, x[TH])
@@ -324,9 +332,9 @@ class Estimator:
         p[TH][TH] += prm.guard_boost_rad ** 2
         return p
 
-    def _turning(self, t_s: float, theta_now: float) -> bool:
+    def _turning(self, t_s: float, turn_now_rad: float) -> bool:
         then = self.history.at_or_before(t_s - self.params.turn_window_s)
-        return then is not None and abs(theta_now - then.x[TH]) > self.params.min_turn_rad
+        return then is not None and abs(turn_now_rad - then.turn_rad) > self.params.min_turn_rad
 
     def _clamped(self, x: list[float], *, count: bool) -> list[float]:
         for i, lo, hi in self._bounds:

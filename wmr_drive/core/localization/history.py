@@ -29,6 +29,7 @@ class Tick:
     x: list[float]
     p: Matrix
     dist_m: float  # cumulative mean wheel travel up to the end of this tick (parked freeze)
+    turn_rad: float  # cumulative predicted heading change, by the encoders alone (l_a turn rule)
 
 
 @dataclass(frozen=True, slots=True)

@@ -15,6 +15,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -31,9 +32,10 @@ __all__ = ["LocalizationStatus", "Localizer"]
 Pose = tuple[float, float, float]
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class LocalizationStatus:
-    """One cycle's localization figures (immutable: published by reference with the cycle's sample)."""
+    """One cycle's localization figures, a new one per cycle, published by reference with the cycle's
+    sample and never written again (not frozen only because a frozen dataclass costs ~10 µs to build)."""
 
     mode: str  # fused | dead_reckoning | lost
     source: str  # the controller's pose: fused | odometry
@@ -115,6 +117,7 @@ class Localizer:
         self.estimator.set_pose(x_m, y_m, theta_rad)
         self.controls = False
         self._offset = (0.0, 0.0, 0.0)
+        self.status = dataclasses.replace(self.status, source="odometry", mode=self.estimator.mode(-math.inf))
 
     # ------------------------------------------------------------------ outputs
     def pose(self, odometry_pose: Pose) -> Pose:
