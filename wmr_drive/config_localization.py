@@ -55,7 +55,7 @@ class LocalizationConfig(_Section, frozen=True):
     apply_max_sigma_multiplier: _Small = 0.005  # the kinematics take C_r, C_l below this sigma
     apply_max_sigma_track_fraction: _Small = 0.02  # and l_a below this sigma (fraction of l_a)
     apply_period_s: _PositiveSeconds = 1.0  # the applied geometry's target changes at most this often
-    apply_max_step_per_s: Annotated[float, msgspec.Meta(gt=0.0, le=1.0)] = 0.002  # rate limit (fraction per s)
+    apply_max_step_per_s: Annotated[float, msgspec.Meta(gt=0.0, le=1.0)] = 0.01  # rate limit (fraction per s)
     max_correction_m_per_s: _Positive = 0.5  # a fused-pose jump reaches the controller at most this fast
     max_correction_rad_per_s: _Positive = 0.87
     # --- persistence (`run`; `simulate` only with --state-file)

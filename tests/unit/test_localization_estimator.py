@@ -9,7 +9,8 @@ import math
 import pytest
 
 from tests.unit.synthetic_drive import LA_M, WORN_RIGHT, Drive, figure8, params, run, straight
-from wmr_drive.core.localization import Estimator, PoseFix
+from wmr_drive.core.kinematics import DiffDriveGeometry
+from wmr_drive.core.localization import Estimator, Localizer, PoseFix
 from wmr_drive.core.localization.ekf import CL, CR, LA
 
 
@@ -190,3 +191,18 @@ def test_set_pose_forgets_the_fixes_and_the_next_fix_initialises_again() -> None
     assert not est.initialized and est.last_fix_t_s is None
     assert est.apply_fix(drive.fix()) == "initialized"
     assert est.x[0] == pytest.approx(drive.x_m, abs=0.05)
+
+
+def test_a_numerically_broken_fix_is_dropped_and_counted_never_raised_into_the_loop() -> None:
+    loc = Localizer(params(), DiffDriveGeometry(0.11, LA_M), (0.0, 0.0, 0.0))
+    drive = Drive(seed=15)
+    angles = [0.0, 0.0]
+    for k in range(30):
+        u_r, u_l = drive.step(0.1, 0.0)
+        angles = [angles[0] + u_r / 0.11, angles[1] + u_l / 0.11]
+        loc.on_wheels(drive.t_s, *angles)
+        loc.step(drive.t_s, 0.01, (drive.fix(),) if k in (10, 28) else (), (0.0, 0.0, 0.0))
+        if k == 20:
+            for tick in loc.estimator.history.ticks:  # a corrupted covariance
+                tick.p[0][0] = -1.0
+    assert loc.status.failed == 1 and loc.status.accepted == 0

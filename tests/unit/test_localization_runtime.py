@@ -39,8 +39,8 @@ def _status(**overrides: object) -> LocalizationStatus:
         left_radius_multiplier=0.9993, left_radius_multiplier_sigma=0.0022, track_half_width_m=0.3291,
         track_half_width_sigma_m=0.0138, applied_right_radius_multiplier=0.92, applied_left_radius_multiplier=0.9993,
         applied_track_half_width_m=0.32, nis_per_dof=1.2, nis_per_dof_recent=0.97, accepted=297, rejected=1,
-        too_old=2, out_of_range=0, clamped=0, reacquired=0, guard_holds=3, last_fix_age_s=0.15, distance_m=6.0,
-        distance_since_fix_m=0.01,
+        too_old=2, out_of_range=0, clamped=0, reacquired=0, guard_holds=3, failed=0, last_fix_age_s=0.15,
+        distance_m=6.0, distance_since_fix_m=0.01,
     )
     base.update(overrides)
     return LocalizationStatus(**base)  # type: ignore[arg-type]

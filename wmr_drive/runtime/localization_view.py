@@ -38,6 +38,7 @@ def status_dict(status: LocalizationStatus, configured: DiffDriveGeometry,
         "clamped": status.clamped,
         "reacquired": status.reacquired,
         "guard_holds": status.guard_holds,
+        "failed": status.failed,
         "distance_m": status.distance_m,
         "distance_since_fix_m": status.distance_since_fix_m,
     }

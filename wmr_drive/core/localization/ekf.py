@@ -228,6 +228,8 @@ def update(
 def _inverse2(s: Matrix) -> Matrix:
     a, b, d = s[0][0], s[0][1], s[1][1]
     det = a * d - b * b
+    if not det > 0.0:
+        raise ArithmeticError(f"innovation covariance not positive definite (det {det!r})")
     return [[d / det, -b / det], [-b / det, a / det]]
 
 
@@ -240,6 +242,8 @@ def _inverse3(s: Matrix) -> Matrix:
     c12 = b * c - a * e
     c22 = a * d - b * b
     det = a * c00 + b * c01 + c * c02
+    if not (det > 0.0 and a > 0.0 and c22 > 0.0):
+        raise ArithmeticError(f"innovation covariance not positive definite (det {det!r})")
     return [[c00 / det, c01 / det, c02 / det], [c01 / det, c11 / det, c12 / det], [c02 / det, c12 / det, c22 / det]]
 
 

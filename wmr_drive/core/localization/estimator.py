@@ -34,7 +34,7 @@ from wmr_drive.core.localization.params import LocalizationParams
 __all__ = ["MODES", "Estimator"]
 
 MODES = ("fused", "dead_reckoning", "lost")
-_COUNTERS = ("accepted", "rejected", "too_old", "out_of_range", "clamped", "reacquired", "guard_holds")
+_COUNTERS = ("accepted", "rejected", "too_old", "out_of_range", "clamped", "reacquired", "guard_holds", "failed")
 _NIS_RECENT_WEIGHT = 0.05  # exponential average over about the last 20 fixes
 _REACQUIRE_SPREAD_SIGMAS = 3.0
 # What a replay does at the new fix's instant: (x, p) -> the new (x, p), or None to abandon the replay.

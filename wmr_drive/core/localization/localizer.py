@@ -57,6 +57,7 @@ class LocalizationStatus:
     clamped: int
     reacquired: int
     guard_holds: int
+    failed: int  # fixes that raised a numerical error (dropped; never expected)
     last_fix_age_s: float | None  # since the newest accepted fix's capture [s]; None: never
     distance_m: float  # wheel travel since start [m]
     distance_since_fix_m: float  # wheel travel since the newest accepted fix [m]
@@ -98,7 +99,10 @@ class Localizer:
         est = self.estimator
         before = (est.x[0], est.x[1], est.x[2])
         for fix in fixes:
-            est.apply_fix(fix)
+            try:
+                est.apply_fix(fix)
+            except (ArithmeticError, ValueError):  # a degenerate fix must never stop the control loop
+                est.counters["failed"] += 1
         fused = (est.x[0], est.x[1], est.x[2])
         if est.initialized and not self.controls:
             self.controls = True  # from the odometry frame to the fix frame, without a jump
@@ -180,7 +184,7 @@ class Localizer:
             applied_track_half_width_m=geo.track_half_width_m,
             nis_per_dof=est.nis_per_dof, nis_per_dof_recent=est.nis_per_dof_recent,
             accepted=c["accepted"], rejected=c["rejected"], too_old=c["too_old"], out_of_range=c["out_of_range"],
-            clamped=c["clamped"], reacquired=c["reacquired"], guard_holds=c["guard_holds"],
+            clamped=c["clamped"], reacquired=c["reacquired"], guard_holds=c["guard_holds"], failed=c["failed"],
             last_fix_age_s=None if last is None else now_s - last,
             distance_m=est.dist_m, distance_since_fix_m=est.distance_since_fix_m,
         )

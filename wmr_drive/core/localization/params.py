@@ -79,7 +79,7 @@ class LocalizationParams:
     apply_max_sigma_multiplier: float = 0.005  # C_r, C_l used by the kinematics below this sigma
     apply_max_sigma_track_fraction: float = 0.02  # l_a used below this sigma (fraction of l_a)
     apply_period_s: float = 1.0  # the target geometry is re-evaluated at most this often
-    apply_max_step_per_s: float = 0.002  # applied C moves at most this much per second (l_a: x l_a)
+    apply_max_step_per_s: float = 0.01  # applied C moves at most this much per second (l_a: x l_a)
     max_correction_m_per_s: float = 0.5  # a fused-pose jump reaches the controller at most this fast
     max_correction_rad_per_s: float = 0.87
 
