@@ -51,3 +51,12 @@ telemetry:
     mode: peer
     listen/endpoints: ["tcp/127.0.0.1:7447"]
     scouting/multicast/enabled: false
+
+# External pose fixes and online calibration of C_r, C_l, l_a (README "Localization and online
+# calibration"). Off: the daemon tracks its odometry, as without this section.
+# localization:
+#   enabled: true
+#   latency_s: 0.1            # fixes without t_capture_s: stamped at arrival minus this
+#   fix_std_xy_m: 0.01        # fixes without std_xy_m
+#   lever_arm_m: [0.0, 0.0]   # the fix point in the robot frame (forward, left)
+#   state_file: null          # default: ~/.local/state/wmr-drive/<robot.id>/calibration.json
