@@ -65,6 +65,7 @@ class GainsConfig(_Section, frozen=True):
     Kx: Gain | None = None  # kanayama along-track gain
     Ky: Gain | None = None  # kanayama cross-track gain
     Ktheta: Gain | None = None  # kanayama heading gain
+    Kn: Gain | None = None  # proposed: cross-track gain [1/s] (lateral error steers the heading; 0: the paper)
 
     def as_dict(self) -> dict[str, float]:
         """The gains that are set, by symbol."""
@@ -73,9 +74,11 @@ class GainsConfig(_Section, frozen=True):
 
 class ControlConfig(_Section, frozen=True):
     rate_hz: Annotated[float, msgspec.Meta(ge=1.0, le=1000.0)] = 100.0
-    controller: ControllerName = "kanayama"
+    controller: ControllerName = "proposed"
     gains: GainsConfig = GainsConfig()
-    feedforward: bool = False  # add the reference (v_r, omega_r) to the feedback law
+    # Add the reference velocity (and, for proposed, acceleration) to the feedback law;
+    # unset: the controller's default (on for proposed, off for the paper's A and B).
+    feedforward: bool | None = None
     compensator: Literal["reference", "literal"] = "reference"  # proposed controller's E_ref
     realtime: bool = False  # SCHED_FIFO for the control thread and locked memory
     realtime_priority: Annotated[int, msgspec.Meta(ge=1, le=99)] = 50
@@ -86,6 +89,8 @@ class LimitsConfig(_Section, frozen=True):
     wheel_accel_rad_s2: Annotated[float, msgspec.Meta(gt=0.0, le=1.0e6)] = 100.0
     linear_speed_m_s: Annotated[float, msgspec.Meta(gt=0.0, le=100.0)] = 1.5
     angular_speed_rad_s: Annotated[float, msgspec.Meta(gt=0.0, le=100.0)] = 6.0
+    # Reference acceleration along the path [m/s^2]: trajectories' speed profiles and cmd/stop.
+    linear_accel_m_s2: Annotated[float, msgspec.Meta(gt=0.0, le=1000.0)] = 0.5
 
 
 class SafetyConfig(_Section, frozen=True):
@@ -161,6 +166,35 @@ def _default_zenoh() -> dict[str, Any]:
     }
 
 
+RosName = Annotated[str, msgspec.Meta(pattern=r"^[A-Za-z0-9_]{1,64}$")]  # a frame id or joint name
+ROS_NAMESPACE_PATTERN = r"^(/?[A-Za-z0-9_]+(/[A-Za-z0-9_]+)*/?)?$"
+Variance = Annotated[float, msgspec.Meta(gt=0.0, le=1.0e6)]
+
+
+class Ros2Config(_Section, frozen=True):
+    """ROS 2 over Zenoh (telemetry.ros2): odom, tf, joint_states out, cmd_vel in."""
+
+    enabled: bool = False
+    prefix: Annotated[str, msgspec.Meta(pattern=ROS_NAMESPACE_PATTERN)] = ""  # ROS namespace, e.g. robot1
+    key_layout: Literal["bridge", "rmw_zenoh"] = "bridge"  # zenoh-bridge-ros2dds or rmw_zenoh keys
+    domain_id: Annotated[int, msgspec.Meta(ge=0, le=232)] = 0  # ROS_DOMAIN_ID (rmw_zenoh layout)
+    odom_frame: RosName = "odom"
+    base_frame: RosName = "base_link"
+    publish_tf: bool = True  # false when another node (e.g. robot_localization) publishes odom -> base
+    cmd_vel: bool = True  # false: publish only, never driven from ROS
+    cmd_vel_type: Literal["twist", "twist_stamped", "auto"] = "auto"
+    joint_names: tuple[RosName, RosName] = ("right_wheel_joint", "left_wheel_joint")
+    pose_variance: tuple[Variance, Variance, Variance] = (1e-3, 1e-3, 1e-2)  # x m², y m², yaw rad²
+    twist_variance: tuple[Variance, Variance] = (1e-3, 1e-2)  # v (m/s)², omega (rad/s)²
+
+
+class FoxgloveConfig(_Section, frozen=True):
+    """The Foxglove WebSocket server (telemetry.foxglove); present: served."""
+
+    host: str = "127.0.0.1"
+    port: Port = 8765
+
+
 class TelemetryConfig(_Section, frozen=True):
     enabled: bool = True
     key_prefix: str | None = None  # default: wmr/<robot.id>
@@ -169,11 +203,25 @@ class TelemetryConfig(_Section, frozen=True):
     # Inserted key by key into zenoh.Config (keys are Zenoh config paths such as "listen/endpoints").
     zenoh: dict[str, Any] = msgspec.field(default_factory=_default_zenoh)
     zenoh_config_file: str | None = None  # a JSON5 Zenoh config; replaces `zenoh` when set
-    ros2_odom: bool = False
-    ros2_prefix: str = ""
+    ros2: Ros2Config = Ros2Config()
+    foxglove: FoxgloveConfig | None = None
+    ros2_odom: bool = False  # alias of ros2.enabled (older configs)
+    ros2_prefix: str = ""  # alias of ros2.prefix (older configs)
+
+    def __post_init__(self) -> None:
+        if not re.match(ROS_NAMESPACE_PATTERN, self.ros2_prefix):
+            raise ValueError(f"ros2_prefix: {self.ros2_prefix!r} is not a ROS namespace such as robot1")
+        if self.ros2_prefix and self.ros2.prefix and self.ros2_prefix.strip("/") != self.ros2.prefix.strip("/"):
+            raise ValueError(f"ros2_prefix ({self.ros2_prefix!r}) and ros2.prefix ({self.ros2.prefix!r}) differ: "
+                             "keep one")
 
     def prefix(self, robot_id: str) -> str:
         return self.key_prefix if self.key_prefix else f"wmr/{robot_id}"
+
+    def ros2_settings(self) -> Ros2Config:
+        """telemetry.ros2 with the older aliases ros2_odom and ros2_prefix folded in."""
+        r = self.ros2
+        return msgspec.structs.replace(r, enabled=r.enabled or self.ros2_odom, prefix=r.prefix or self.ros2_prefix)
 
 
 def _default_bus() -> dict[str, Any]:

@@ -23,15 +23,16 @@ from wmr_drive.core.localization import PoseFix
 from wmr_drive.core.samples import CycleSample
 from wmr_drive.core.state_machine import CoreParams, CycleInputs, QueuedCommand, SetPose, StartTrajectory, State, Stop
 from wmr_drive.core.state_machine import StateMachine as Machine
-from wmr_drive.core.trajectories import parse_trajectory
+from wmr_drive.runtime.trajectory_specs import parse_trajectory
 
 GEOMETRY = DiffDriveGeometry(wheel_radius_m=R_M, track_half_width_m=LA_M)
 DIAGONAL = {"kind": "line", "start": [0, 0], "end": [10, 10], "speed": 0.1}
 
 
-def core_params(localization: bool, **loc: Any) -> CoreParams:
+def core_params(localization: bool, controller: str = "kanayama", **loc: Any) -> CoreParams:
     return CoreParams(
-        rate_hz=100.0, controller="kanayama", gains={}, feedforward=False, compensator="reference",
+        rate_hz=100.0, controller=controller, gains={}, feedforward=controller == "proposed",
+        compensator="reference",
         wheel_speed_limit_rad_s=20.0, wheel_accel_limit_rad_s2=100.0, linear_speed_limit_m_s=1.5,
         angular_speed_limit_rad_s=6.0, feedback_timeout_s=0.05, heartbeat_timeout_s=0.3,
         cmd_vel_timeout_s=0.5, arm_timeout_s=1.0, localization=loc_params(**loc) if localization else None,
@@ -41,8 +42,8 @@ def core_params(localization: bool, **loc: Any) -> CoreParams:
 class Loop:
     """One machine, wheels that follow its commands, and the true pose of a robot with a worn right wheel."""
 
-    def __init__(self, localization: bool = True, seed: int = 0, **loc: Any) -> None:
-        self.machine = Machine(core_params(localization, **loc), GEOMETRY)
+    def __init__(self, localization: bool = True, seed: int = 0, controller: str = "kanayama", **loc: Any) -> None:
+        self.machine = Machine(core_params(localization, controller, **loc), GEOMETRY)
         self.t_s = 0.0
         self.angles = [0.0, 0.0]
         self.speeds = [0.0, 0.0]
@@ -87,7 +88,7 @@ class Loop:
 
 
 def test_without_fixes_the_machine_does_exactly_what_it_does_without_localization() -> None:
-    plain, loc = Loop(localization=False), Loop(localization=True)
+    plain, loc = Loop(localization=False, controller="proposed"), Loop(localization=True, controller="proposed")
     plain.track(8.0, fixes=False)
     loc.track(8.0, fixes=False)
     for a, b in zip(plain.samples, loc.samples, strict=True):
@@ -98,8 +99,11 @@ def test_without_fixes_the_machine_does_exactly_what_it_does_without_localizatio
     assert loc.samples[-1].localization is not None and loc.samples[-1].localization.mode == "dead_reckoning"
 
 
-def test_fixes_take_over_without_a_jump_and_bring_the_true_robot_onto_the_line() -> None:
-    loop = Loop(seed=1)
+@pytest.mark.parametrize("controller", ["kanayama", "proposed"])
+def test_fixes_take_over_without_a_jump_and_bring_the_true_robot_onto_the_line(controller: str) -> None:
+    # The proposed controller integrates wheel travel: it holds the fused heading only because the
+    # wheel angles it sees follow that heading (state_machine_localization.controller_wheel_angles).
+    loop = Loop(seed=1, controller=controller)
     loop.track(4.0, fixes=False)
     assert abs(loop.true_cross_track_m()) > 0.005  # odometry alone drifts (worn wheel)
     loop.track(40.0)

@@ -15,7 +15,6 @@ import threading
 import time
 from collections.abc import Callable, Mapping
 from contextlib import ExitStack
-from pathlib import Path
 from typing import Any
 
 from wmr_drive.backends import LockstepRobot, SimLink, backend_for
@@ -35,7 +34,7 @@ CSV_COLUMNS = (
     "t_s", "x_m", "y_m", "theta_rad", "x_ref_m", "y_ref_m", "theta_ref_rad",
     "along_track_m", "cross_track_m", "distance_m", "heading_err_rad",
     "right_cmd_rad_s", "left_cmd_rad_s", "right_rad_s", "left_rad_s",
-    "true_x_m", "true_y_m", "true_theta_rad", "state",
+    "true_x_m", "true_y_m", "true_theta_rad", "state", "v_ref_m_s", "omega_ref_rad_s",
 )
 
 
@@ -77,6 +76,7 @@ def core_params_from(cfg: Config, localization_prior: Prior | None = None) -> Co
         wheel_accel_limit_rad_s2=lim.wheel_accel_rad_s2,
         linear_speed_limit_m_s=lim.linear_speed_m_s,
         angular_speed_limit_rad_s=lim.angular_speed_rad_s,
+        linear_accel_limit_m_s2=lim.linear_accel_m_s2,
         feedback_timeout_s=s.feedback_timeout_s,
         heartbeat_timeout_s=s.heartbeat_timeout_s,
         cmd_vel_timeout_s=s.cmd_vel_timeout_s,
@@ -159,8 +159,7 @@ def simulate(
     with ExitStack() as stack:
         sim = stack.enter_context(backend.lockstep_sim(channel=channel))
         robot = sim.robot
-        state_path = Path(state_file) if state_file and cfg.localization.enabled else None
-        prior = loc_setup.load_prior(cfg, state_path) if state_path is not None else None
+        state_path, prior = loc_setup.simulation_state(cfg, state_file)  # (None, None) unless --state-file
         daemon = Daemon(cfg, sim_link=sim.link, can_log=can_log, clock=clock, localization_prior=prior)
         stack.callback(daemon.close)
         core = daemon.core
@@ -170,8 +169,12 @@ def simulate(
         except CommandError as exc:
             raise ConfigError(f"--trajectory: {exc}") from None
 
-        writer = None
-        if log_path:
+        writer = mcap_log = None
+        if log_path and log_path.lower().endswith(".mcap"):
+            from wmr_drive.cli.telemetry_build import open_simulation_log
+
+            mcap_log = open_simulation_log(log_path, cfg, core, stack)
+        elif log_path:
             fh = stack.enter_context(open(log_path, "w", newline="", encoding="utf-8"))
             writer = csv.writer(fh)
             writer.writerow(CSV_COLUMNS + (loc_setup.LOCALIZATION_CSV_COLUMNS if loc_on else ()))
@@ -188,8 +191,11 @@ def simulate(
                     f"{t_s:.4f}", s.x_m, s.y_m, s.theta_rad, s.x_ref_m, s.y_ref_m, s.theta_ref_rad,
                     s.along_track_m, s.cross_track_m, s.distance_m, s.heading_rad,
                     s.right_cmd_rad_s, s.left_cmd_rad_s, s.right_rad_s, s.left_rad_s,
-                    tx, ty, tth, s.state, *(loc_setup.csv_extra(s) if loc_on else ()),
+                    tx, ty, tth, s.state, s.v_ref_m_s, s.omega_ref_rad_s,
+                    *(loc_setup.csv_extra(s) if loc_on else ()),
                 ))
+            if mcap_log is not None and s is not None:
+                mcap_log.write_cycle(t_s, s, (tx, ty, tth))
             if on_cycle is not None:
                 on_cycle(t_s, core, robot)
 
@@ -215,11 +221,7 @@ def simulate(
                 along_track_m=round(s.along_track_m, 6), cross_track_m=round(s.cross_track_m, 6),
             )
         summary["counters"] = core.status().counters
-        if loc_on:
-            summary["localization"] = loc_setup.localization_summary(core.localization_status())
-            saver = loc_setup.saver_for(cfg, core, state_path) if state_path is not None else None
-            if saver is not None:
-                saver.save_now()
+        summary.update(loc_setup.finish_simulation(cfg, core, state_path))  # estimates; saved with --state-file
         return summary
 
 
@@ -273,15 +275,16 @@ def _start_telemetry(cfg: Config, core: ControlCore, stack: ExitStack) -> Any:
         raise ConfigError(f"telemetry.zenoh: cannot open the Zenoh session: {exc}") from None
     stack.callback(close_session, session)
     prefix = t.prefix(cfg.robot.id)
-    from wmr_drive.telemetry.ros2 import Ros2Unavailable
+    from wmr_drive.cli.telemetry_build import ros2_settings_from, start_foxglove
 
+    commands = CoreCommands(core)
     try:
-        server = TelemetryServer(CoreCommands(core), session, prefix, t.rate_hz, t.status_rate_hz,
-                                 ros2_odom=t.ros2_odom, ros2_prefix=t.ros2_prefix)
-    except Ros2Unavailable as exc:
-        raise ConfigError(f"telemetry.ros2_odom: {exc} (pip install 'wmr-drive[ros2]')") from None
+        server = TelemetryServer(commands, session, prefix, t.rate_hz, t.status_rate_hz, ros2=ros2_settings_from(t))
+    except ValueError as exc:
+        raise ConfigError(f"telemetry.ros2: {exc}") from None
     server.start()
     stack.callback(server.stop)
+    start_foxglove(cfg, commands, stack)
     return prefix
 
 
@@ -327,16 +330,11 @@ def _run_guarded(cfg: Config, guard: ProcessGuard, trajectory: Mapping[str, Any]
         embedded = stack.enter_context(backend.embedded_sim())
         if embedded is not None:
             log.info("simulated robot running in this process")
-        state_path = loc_setup.state_file_path(cfg) if cfg.localization.enabled else None
-        prior = loc_setup.load_prior(cfg, state_path) if state_path is not None else None
         daemon = Daemon(cfg, sim_link=embedded.link if embedded is not None else None, can_log=can_log,
-                        localization_prior=prior)
+                        localization_prior=loc_setup.run_prior(cfg))
         stack.callback(daemon.close)
         core = daemon.core
-        saver = loc_setup.saver_for(cfg, core, state_path)
-        if saver is not None:  # every save_period_s, and once more after the loop stopped
-            saver.start()
-            stack.callback(saver.stop)
+        loc_setup.start_saver(cfg, core, stack)  # the state file: every save_period_s and after the stop
         if trajectory is not None:
             try:
                 core.submit(StartTrajectory(core.validate_trajectory(trajectory)))

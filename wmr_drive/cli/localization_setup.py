@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import math
+from contextlib import ExitStack
 from pathlib import Path
 from typing import Any
 
@@ -27,10 +28,14 @@ from wmr_drive.runtime.control import ControlCore
 __all__ = [
     "LOCALIZATION_CSV_COLUMNS",
     "csv_extra",
+    "finish_simulation",
     "load_prior",
     "localization_params_from",
     "localization_summary",
+    "run_prior",
     "saver_for",
+    "simulation_state",
+    "start_saver",
     "state_file_path",
 ]
 
@@ -66,6 +71,38 @@ def load_prior(cfg: Config, path: Path) -> Prior | None:
              prior.right_radius_multiplier, prior.right_radius_multiplier_sigma, prior.left_radius_multiplier,
              prior.left_radius_multiplier_sigma, prior.track_half_width_m, prior.track_half_width_sigma_m)
     return prior
+
+
+def run_prior(cfg: Config) -> Prior | None:
+    """`run`: the prior from the state file (None: localization off, no file, or a bad one)."""
+    return load_prior(cfg, state_file_path(cfg)) if cfg.localization.enabled else None
+
+
+def start_saver(cfg: Config, core: ControlCore, stack: ExitStack) -> None:
+    """`run`: save the calibration every save_period_s and once more when `stack` closes (after the loop)."""
+    saver = saver_for(cfg, core)
+    if saver is not None:
+        saver.start()
+        stack.callback(saver.stop)
+
+
+def simulation_state(cfg: Config, state_file: str | None) -> tuple[Path | None, Prior | None]:
+    """`simulate --state-file`: the file and the prior it holds; (None, None) without it or localization."""
+    if not state_file or not cfg.localization.enabled:
+        return None, None
+    path = Path(state_file)
+    return path, load_prior(cfg, path)
+
+
+def finish_simulation(cfg: Config, core: ControlCore, state_path: Path | None) -> dict[str, Any]:
+    """Summary entries of a simulation (none without localization); saves the calibration to state_path."""
+    if core.params.localization is None:
+        return {}
+    if state_path is not None:
+        saver = saver_for(cfg, core, state_path)
+        if saver is not None:
+            saver.save_now()
+    return {"localization": localization_summary(core.localization_status())}
 
 
 def saver_for(cfg: Config, core: ControlCore, path: Path | None = None) -> CalibrationSaver | None:
