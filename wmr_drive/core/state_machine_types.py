@@ -17,6 +17,8 @@ from enum import StrEnum
 from typing import Any, ClassVar, Protocol
 
 from drivers.base import DriveStatus, WheelFeedback
+from wmr_drive.core.localization.fix import PoseFix
+from wmr_drive.core.localization.params import LocalizationParams
 from wmr_drive.core.samples import CycleSample
 from wmr_drive.core.trajectories import MotionLimits, Trajectory
 
@@ -87,6 +89,7 @@ class CoreParams:
     loop_stall_timeout_s: float = 0.2  # a gap between cycles longer than this faults (supervisor was blind)
     start_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
     linear_accel_limit_m_s2: float = 0.5  # reference acceleration along the path (profiles, stop)
+    localization: LocalizationParams | None = None  # None: no fixes, the controller tracks odometry
 
 
 # ---------------------------------------------------------------------------- commands
@@ -223,6 +226,7 @@ class CycleInputs:
     right_status: DriveStatus
     left_status: DriveStatus
     shutdown: bool = False
+    fixes: tuple[PoseFix, ...] = ()  # pose fixes taken from the queue this cycle (localization)
 
 
 @dataclass(slots=True)

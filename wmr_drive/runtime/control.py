@@ -27,6 +27,7 @@ from typing import Any
 
 from drivers.base import Port, WheelDrive
 from wmr_drive.core.kinematics import DiffDriveGeometry
+from wmr_drive.core.localization import LocalizationStatus, PoseFix
 from wmr_drive.core.odometry import Odometry
 from wmr_drive.core.samples import CycleSample, StatusSnapshot
 from wmr_drive.core.state_machine import StateMachine
@@ -48,12 +49,16 @@ from wmr_drive.core.state_machine_types import (
     TrajectorySource,
 )
 from wmr_drive.core.trajectories import Trajectory, TrajectoryError, hold_at
+from wmr_drive.runtime.localization_view import calibration_reply, status_dict
 from wmr_drive.runtime.loop_stats import LoopStats
 from wmr_drive.runtime.trajectory_specs import PrebuiltWaypoints, WaypointsSpec, parse_trajectory
 
 __all__ = ["ControlCore", "CoreParams"]
 
 CommandFuture = Future[dict[str, Any]]
+# A cycle applies at most this many pose fixes (each may replay up to history_s of ticks); more
+# wait for the next cycle, so a burst never makes one cycle late.
+MAX_FIXES_PER_CYCLE = 4
 
 
 class ControlCore:
@@ -86,6 +91,7 @@ class ControlCore:
         self.sample_ready = Event()  # set after every cycle's sample: publishers wake on it
         self.stopped = Event()  # set once shutdown has sent zero and IDLE
         self._commands: queue.SimpleQueue[tuple[Command, CommandFuture]] = queue.SimpleQueue()
+        self._fixes: queue.SimpleQueue[PoseFix] = queue.SimpleQueue()
         self._next_ticket = 0
         self._waiting: dict[int, CommandFuture] = {}  # pending replies (a reset: until arming ends)
         self._shutdown = Event()
@@ -115,6 +121,16 @@ class ControlCore:
     def odometry(self) -> Odometry:
         return self.machine.odometry
 
+    @property
+    def clock(self) -> Callable[[], float]:
+        """The loop's clock (the runner's now_s): command and fix stamps are on it."""
+        return self._clock
+
+    @property
+    def wall_clock(self) -> Callable[[], float]:
+        """UNIX time, as stamped on the samples."""
+        return self._wall_clock
+
     # ------------------------------------------------------------------ the cycle
     def cycle(self, now_s: float) -> None:
         """One control period: read, take the commands, step, write, answer, publish."""
@@ -126,7 +142,8 @@ class ControlCore:
         self._last_now_s = now_s
         shutdown = self._shutdown.is_set()
         commands, futures = self._take_commands(count=not shutdown)
-        inputs = CycleInputs(now_s, gap_s, fb_r, fb_l, self.right.status(), self.left.status(), shutdown)
+        inputs = CycleInputs(now_s, gap_s, fb_r, fb_l, self.right.status(), self.left.status(), shutdown,
+                             self._take_fixes())
         out = self.machine.step(inputs, commands)
         late_replies = self._carry_out(out, now_s)
         for port in self.ports:
@@ -155,6 +172,17 @@ class ControlCore:
             self._next_ticket += 1
             commands.append(QueuedCommand(self._next_ticket, command))
             futures[self._next_ticket] = fut
+
+    def _take_fixes(self) -> tuple[PoseFix, ...]:
+        """Up to MAX_FIXES_PER_CYCLE queued fixes, oldest first (the rest wait for the next cycle)."""
+        fixes: list[PoseFix] = []
+        get = self._fixes.get_nowait
+        while len(fixes) < MAX_FIXES_PER_CYCLE:
+            try:
+                fixes.append(get())
+            except queue.Empty:
+                break
+        return tuple(fixes)
 
     def _carry_out(self, out: CycleOutputs, now_s: float) -> list[tuple[int, Reply]]:
         """The step's drive calls in order, then its wheel speeds; returns replies of resets that failed here."""
@@ -225,6 +253,27 @@ class ControlCore:
         self._commands.put((command, fut))
         return fut
 
+    def submit_fix(self, fix: PoseFix) -> None:
+        """Queue a pose fix for the control thread (any thread; never blocks, never applied here).
+
+        `fix.t_capture_s` is on this core's clock (the runner's now_s). Without localization
+        (`localization.enabled: false`) fixes are dropped here.
+        """
+        if self.params.localization is not None:
+            self._fixes.put(fix)
+
+    def localization_status(self) -> LocalizationStatus | None:
+        """The latest cycle's localization figures (None without localization or before a cycle)."""
+        sample = self._latest
+        return None if sample is None else sample.localization
+
+    def calibration(self) -> dict[str, Any]:
+        """Configured and estimated geometry with sigmas (`cmd/calibration`); CommandError without localization."""
+        params = self.params.localization
+        if params is None:
+            raise CommandError("calibration: localization is not enabled (localization.enabled: false)")
+        return calibration_reply(self.localization_status(), self.geometry, params)
+
     def validate_trajectory(self, spec: Mapping[str, Any]) -> TrajectorySource:
         """Parse (and where possible build) a trajectory on the caller's thread, not the loop's."""
         try:
@@ -290,7 +339,10 @@ class ControlCore:
         for port in self.ports:
             for key, value in port.counters().items():
                 counters[key] = counters.get(key, 0) + value
+        loc = self.localization_status()
+        loc_params = self.params.localization
         return StatusSnapshot(
+            localization=None if loc is None or loc_params is None else status_dict(loc, self.geometry, loc_params),
             state=self.state.value,
             fault=self.fault,
             controller=self.params.controller,
