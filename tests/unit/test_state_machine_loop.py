@@ -231,7 +231,7 @@ def test_bad_and_unknown_commands_are_answered_and_never_kill_the_loop() -> None
         unknown.result(timeout=0)
     with pytest.raises(CommandError, match=r"^pose: ValueError: pose: expected finite numbers"):
         bad.result(timeout=0)
-    assert ok.result(timeout=0) == {"ok": True, "state": "IDLE"}
+    assert ok.result(timeout=0) == {"ok": True, "state": "IDLE", "stop_s": 0.0}
     assert loop.core.counters["command_errors"] == 1 and loop.core.counters["commands"] == 3
 
 

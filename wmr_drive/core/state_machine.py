@@ -365,6 +365,8 @@ class StateMachine:
         if state != self.state:
             self.state = state
             self._out.state_changed = True
+        if state != State.TRACKING:
+            self.stopping = False  # a deceleration to rest only exists while TRACKING
 
     @property
     def pose(self) -> tuple[float, float, float]:

@@ -8,6 +8,7 @@ control loop down.
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 from wmr_drive.core.state_machine_types import (
@@ -27,6 +28,7 @@ from wmr_drive.core.state_machine_types import (
     State,
     Stop,
 )
+from wmr_drive.core.tracking import tracking_errors
 from wmr_drive.core.trajectories import TrajectoryError, decelerate
 
 if TYPE_CHECKING:
@@ -76,6 +78,7 @@ def _dispatch(machine: StateMachine, queued: QueuedCommand, inputs: CycleInputs)
             raise CommandError(machine.not_armed_reason())
         machine.cmd_vel = command
         machine.trajectory = None
+        machine.stopping = False
         machine.set_state(State.TELEOP)
         return Accepted({"ok": True})
     raise CommandError(f"unknown command {command!r}")
@@ -105,28 +108,49 @@ def _start_trajectory(machine: StateMachine, command: StartTrajectory, inputs: C
     return Accepted({"ok": True, "state": machine.state.value, "kind": traj.kind, "duration_s": traj.duration_s})
 
 
+# A stop follows the path being tracked only while the robot is on it; a robot held back
+# (blocked wheel, lagging, pushed) is stopped from its measured state instead, so that a stop
+# never drives it towards a reference that has run ahead.
+STOP_ALONG_PATH_MAX_DISTANCE_M = 0.05
+STOP_ALONG_PATH_MAX_SPEED_ERROR_M_S = 0.05
+
+
 def _stop(machine: StateMachine, inputs: CycleInputs) -> Reply:
-    """Decelerate to rest at the motion limits along the path being followed (or, in TELEOP, along
-    the current arc), then IDLE; the reply says how long the deceleration takes."""
+    """Decelerate to rest at the motion limits, then IDLE: along the path being followed while the
+    robot is on it, else (and in TELEOP) from the measured speed along the current arc. The reply
+    says how long the deceleration takes (`stop_s`, 0 when already at rest)."""
     if machine.state not in ARMED_STATES:
         return _ok(machine)
     fb_r, fb_l = inputs.right_feedback, inputs.left_feedback
-    traj, t_s = machine.trajectory, inputs.now_s - machine.trajectory_t0_s
-    if machine.state == State.TRACKING and traj is not None and t_s < traj.duration_s:
-        machine.trajectory = traj.stopping(t_s, machine.motion)  # same time base: no controller restart
-        machine.stopping = True
-        return Accepted({"ok": True, "state": machine.state.value, "stop_s": machine.trajectory.duration_s - t_s})
-    if machine.state == State.TELEOP and fb_r is not None and fb_l is not None:
+    if machine.state in (State.TRACKING, State.TELEOP) and fb_r is not None and fb_l is not None:
         v_m_s, omega_rad_s = machine.geometry.forward(fb_r.speed_rad_s, fb_l.speed_rad_s)
+        traj, t_s = machine.trajectory, inputs.now_s - machine.trajectory_t0_s
+        if machine.state == State.TRACKING and traj is not None and t_s < traj.duration_s:
+            ref = traj.sample(t_s)
+            err = tracking_errors(*machine.pose, ref)
+            if (err.distance_m <= STOP_ALONG_PATH_MAX_DISTANCE_M
+                    and abs(v_m_s - ref.v_m_s) <= STOP_ALONG_PATH_MAX_SPEED_ERROR_M_S):
+                machine.trajectory = traj.stopping(t_s, machine.motion)  # same time base: no controller restart
+                machine.stopping = True
+                return _stopping(machine, machine.trajectory.duration_s - t_s)
+        # The wheel commands ramp down from what the wheels do now, not from the last command: a
+        # blocked wheel (measured 0) gets zero at once instead of a slow ramp from full speed.
+        if math.isfinite(fb_r.speed_rad_s) and math.isfinite(fb_l.speed_rad_s):  # else this step faults
+            machine.limiter.reset(fb_r.speed_rad_s, fb_l.speed_rad_s)
         stop = decelerate(machine.pose, v_m_s, omega_rad_s, machine.motion)
-        machine.begin_trajectory(stop, inputs.now_s, fb_r, fb_l)
-        machine.stopping = True
-        return Accepted({"ok": True, "state": machine.state.value, "stop_s": stop.duration_s})
+        if stop.duration_s > 0.0:
+            machine.begin_trajectory(stop, inputs.now_s, fb_r, fb_l)
+            machine.stopping = True
+            return _stopping(machine, stop.duration_s)
     machine.trajectory = None
     machine.cmd_vel = None
     machine.stopping = False
     machine.set_state(State.IDLE)  # at rest (or holding a pose): nothing to decelerate
-    return _ok(machine)
+    return Accepted({"ok": True, "state": machine.state.value, "stop_s": 0.0})
+
+
+def _stopping(machine: StateMachine, stop_s: float) -> Accepted:
+    return Accepted({"ok": True, "state": machine.state.value, "stopping": True, "stop_s": stop_s})
 
 
 def _reset(machine: StateMachine, ticket: int, inputs: CycleInputs) -> Reply:

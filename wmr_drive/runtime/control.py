@@ -208,6 +208,10 @@ class ControlCore:
             if call.ticket is None:
                 raise  # start-up bring-up: the runner stops the drives and reports it
             # A reset asked for it: that reset fails, the loop runs on (a bad command never kills it).
+            # One drive may have taken the bring-up before the other raised: stop both again now,
+            # so that no drive is left enabled while the state says FAULT/ESTOP.
+            for action in (DriveAction.FORGET_COMMANDS, DriveAction.ZERO, DriveAction.DISABLE):
+                self._stop_call(action, now_s)
             return self.machine.abort_arming(call.ticket, f"reset: {type(exc).__name__}: {exc}")
         return None
 

@@ -182,7 +182,7 @@ class ProcessGuard:
 def _call(callback: Callable[[], None]) -> None:
     try:
         callback()
-    except Exception:  # one failing callback never keeps the others from stopping
+    except BaseException:  # one failing callback (even SystemExit) never keeps the others from stopping
         log.exception("stop callback %r failed", callback)
 
 

@@ -134,17 +134,18 @@ class ProposedController(Controller):
 
     def start(self, trajectory: Trajectory, pose: Pose, right_angle_rad: float, left_angle_rad: float) -> None:
         """Reset integrators; d_i origins are these wheel angles [rad], theta_0 = pose[2] [rad]."""
-        self._right_scale = self._left_scale = 1.0
+        right_scale = left_scale = 1.0
         if self.compensator == "literal" and trajectory.circle_radius_m is not None:
             radius = trajectory.circle_radius_m
             la = self.geometry.track_half_width_m
-            if not radius > la:
+            if not radius > la:  # refused before anything changes: the running trajectory goes on as it was
                 raise ValueError(f"compensator literal: circle radius {radius} m must exceed track_half_width_m {la} m")
             ratio = (1.0 + la / radius) / (1.0 - la / radius)  # eq. 19
             if trajectory.circle_direction == "cw":
-                self._right_scale = ratio
+                right_scale = ratio
             else:
-                self._left_scale = ratio
+                left_scale = ratio
+        self._right_scale, self._left_scale = right_scale, left_scale
         self._right0 = right_angle_rad
         self._left0 = left_angle_rad
         self._theta0 = pose[2]
