@@ -38,6 +38,13 @@ class DriveStatus:
     error_code: int  # protocol error bits, 0 when none
     error_text: str  # human-readable error names, "" when none
     alive_stamp_s: float | None  # last heartbeat (or other proof of life) received, None if never
+    # True when error_code is a definitive refusal of the current arming attempt: the drive refused
+    # a bring-up step (e.g. a CiA 402 SDO abort), gave no answer to one after every retry, or is
+    # not the device configured (a RoboClaw whose identity does not match). Waiting cannot clear
+    # it, only a new request_enable once the cause is fixed: the caller fails arming at once and
+    # reports this error before any consequence (missing heartbeat or feedback). Never true while
+    # armed. Defaults to False, so drives that never refuse need not set it.
+    refused: bool = False
 
 
 @runtime_checkable
@@ -74,7 +81,8 @@ class WheelDrive(Protocol):
     def request_enable(self, now_s: float) -> None:
         """Send the bring-up sequence (clear errors, velocity mode, closed loop); returns at once.
 
-        The caller then polls the port and `status().armed` until it is true or a timeout passes.
+        The caller then polls the port and `status().armed` until it is true or a timeout passes,
+        and gives up at once when `status().refused` is true.
         """
         ...
 

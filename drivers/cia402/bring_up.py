@@ -11,7 +11,15 @@ Sequence: NMT enter pre-operational; RPDO1 = controlword 0x6040 + target velocit
 both transmission type 1 (every SYNC); every other PDO the EDS lists is switched off; modes of
 operation 0x6060 (9 csv or 3 pv); quick stop option code 0x605A = 2 (ramp, then SWITCH ON
 DISABLED); producer heartbeat 0x1017; consumer heartbeat 0x1016:1 watching the daemon's own
-heartbeat; read 0x603F (error code) and 0x6041; NMT start.
+heartbeat; read 0x603F (error code) and 0x6041; NMT start; then, where the EDS lists it, abort
+connection option code 0x6007 = 3 (quick stop when the drive loses the daemon: its heartbeat
+consumer timed out, or bus-off).
+
+0x6007 is written after NMT start, while the 402 state machine takes its first steps (the RPDO
+stream starts at NMT start, `BringUpRunner.operational`): it costs no cycle of arming, and the
+drive arms only once it is answered (`Phase.RUNNING`). A refused step (SDO abort) or one left
+unanswered after SDO_ATTEMPTS fails the bring-up for good (`Phase.FAILED`): the drive reports it
+as a definitive refusal (`DriveStatus.refused`), and only a new request starts over.
 """
 
 from __future__ import annotations
@@ -41,6 +49,7 @@ from drivers.cia402.frames import (
 )
 
 __all__ = [
+    "ABORT_CONNECTION_OPTION",
     "CONSUMER_TIMEOUT_MS",
     "DEFAULT_EDS_PATH",
     "ERROR_SDO_TIMEOUT",
@@ -63,6 +72,7 @@ CONSUMER_TIMEOUT_MS: Final = 250  # the drives fault if the daemon's heartbeat s
 SDO_TIMEOUT_S: Final = 0.3
 SDO_ATTEMPTS: Final = 3
 QUICK_STOP_OPTION: Final = 2  # 0x605A: slow down on the quick-stop ramp, then SWITCH ON DISABLED
+ABORT_CONNECTION_OPTION: Final = 3  # 0x6007: on a lost connection (heartbeat consumer, bus-off): quick stop
 
 PDO_NOT_VALID: Final = 0x8000_0000  # COB-id bit 31
 RTR_NOT_ALLOWED: Final = 0x4000_0000  # COB-id bit 30
@@ -137,7 +147,9 @@ def bring_up_steps(od: ObjectDictionary, node_id: int, mode: str, heartbeat_ms: 
         write(comm, 1, cob_id | PDO_NOT_VALID, f"{name} off while mapping")
         write(mapping, 0, 0, f"{name} mapping cleared")
         for k, (index, subindex, data_type) in enumerate(entries, start=1):
-            write(mapping, k, pdo_mapping_entry(index, subindex, _BITS[data_type]), f"{name} entry {k}")
+            # The label names the mapped object: a refused entry then says what could not be mapped.
+            mapped = f"{name} entry {k} = 0x{index:04X}:{subindex:02X} {od_var(od, index, subindex).name}"
+            write(mapping, k, pdo_mapping_entry(index, subindex, _BITS[data_type]), mapped)
         write(mapping, 0, len(entries), f"{name} mapping count")
         write(comm, 2, transmission, f"{name} transmission type")
         write(comm, 1, cob_id, f"{name} on")
@@ -163,6 +175,9 @@ def bring_up_steps(od: ObjectDictionary, node_id: int, mode: str, heartbeat_ms: 
     od_var(od, 0x6041, 0)
     steps.append(BringUpStep("read", "statusword", 0x6041, 0))
     steps.append(BringUpStep("nmt", "start", data=bytes((NMT_START,))))
+    # After NMT start (see the module docstring): costs no arming cycle.
+    if 0x6007 in od:
+        write(0x6007, 0, ABORT_CONNECTION_OPTION, "abort connection option code: quick stop")
     return steps
 
 
@@ -185,9 +200,9 @@ class Phase(Enum):
     """Where a drive's bring-up is."""
 
     IDLE = "idle"  # nothing sent yet (or a bring-up was abandoned by disable)
-    CONFIGURING = "configuring"  # bring-up steps in progress
+    CONFIGURING = "configuring"  # bring-up steps in progress (possibly past NMT start: see `operational`)
     FAILED = "failed"  # a bring-up step was refused or never answered
-    RUNNING = "running"  # NMT start sent: RPDO1 goes out every cycle
+    RUNNING = "running"  # every step done: NMT start sent (RPDO1 goes out every cycle), the drive may arm
 
 
 class BringUpRunner:
@@ -211,6 +226,9 @@ class BringUpRunner:
         self.node_id = node_id
         self.phase = Phase.IDLE
         self.failure: tuple[int, str] | None = None  # (code, text) of a failed bring-up
+        # NMT start went out in this bring-up: the PDO mapping is valid and the drive operational,
+        # so RPDO1 goes out every cycle (also while later steps, or a failure, keep it from arming).
+        self.operational = False
         self._send = send
         self._counters = counters
         self._on_read = on_read
@@ -224,6 +242,7 @@ class BringUpRunner:
         self._counters["bring_ups"] += 1
         self.phase = Phase.CONFIGURING
         self.failure = None
+        self.operational = False  # the first step (enter pre-operational) stops the PDOs
         self._step_k = 0
         self._step_attempts = 0
         self._send_step(now_s)
@@ -237,6 +256,7 @@ class BringUpRunner:
     def lost(self) -> None:
         """The drive lost its configuration (rebooted, or stopped by someone else): bring up again."""
         self.phase = Phase.IDLE
+        self.operational = False
 
     def on_end_cycle(self, now_s: float) -> None:
         """Retry, or fail after SDO_ATTEMPTS, a request unanswered for SDO_TIMEOUT_S."""
@@ -278,6 +298,8 @@ class BringUpRunner:
         while self.phase is Phase.CONFIGURING:
             step = self.steps[self._step_k]
             self._send(step.frame(self.node_id))
+            if step.kind == "nmt" and step.data[0] == NMT_START:
+                self.operational = True
             if step.kind != "nmt":
                 self._step_sent_s = now_s
                 self._step_attempts += 1

@@ -19,7 +19,9 @@ Faults: an EMCY frame, a statusword in FAULT or a missing heartbeat show in `sta
 (error_code = the EMCY code, error_text names the node, state = the 402 state) and the core's
 supervisor takes its fault path. A fault reset (one rising edge of controlword bit 7) is only
 sent after `request_enable`, i.e. on arming at start-up and on the reset command.
-`disable` sends quick stop then disable voltage at once.
+`disable` sends quick stop then disable voltage at once. A failed bring-up (SDO abort, or no
+answer after every retry) is reported first, as a definitive refusal (`status().refused`, the
+abort code as error_code, the text naming node, object and the abort code's meaning).
 """
 
 from __future__ import annotations
@@ -213,7 +215,7 @@ class Cia402Drive:
             raise ValueError(f"{self.name}: wheel speed must be finite, got {wheel_speed_rad_s!r}")
         counts = round(self._scaling.to_motor(wheel_speed_rad_s))
         self._target_counts_s = max(_INT32_MIN, min(_INT32_MAX, counts)) if self._enable.armed else 0
-        if self._bring_up.phase is not Phase.RUNNING:
+        if not self._bring_up.operational:
             return  # no valid RPDO mapping yet (and a pre-operational drive ignores PDOs)
         cw = next_controlword(self._state402, self._goal, self._last_controlword, self._reset_edge_pending)
         if cw & CW_FAULT_RESET:
@@ -238,7 +240,7 @@ class Cia402Drive:
         self._enable.drop()
         self._target_counts_s = 0
         self._bring_up.abandon()
-        if self._bring_up.phase is Phase.RUNNING:
+        if self._bring_up.operational:
             self._send_rpdo(CW_QUICK_STOP, 0)
             self._send_rpdo(CW_DISABLE_VOLTAGE, 0)
         self._refresh_status()
@@ -274,6 +276,8 @@ class Cia402Drive:
         self._bring_up.start(now_s)
 
     def _on_bring_up_failed(self) -> None:
+        # Failed after NMT start: the RPDOs go on, walking the drive back to SWITCH ON DISABLED.
+        self._goal = Goal.DISABLED
         self._enable.drop()
         self._refresh_status()
 
@@ -364,7 +368,7 @@ class Cia402Drive:
         self.counters["heartbeats"] += 1
         self._nmt_state = nmt_state
         self._alive(now_s)
-        if self._bring_up.phase is Phase.RUNNING:
+        if self._bring_up.operational:
             if nmt_state == NMT_STATE_OPERATIONAL:
                 self._nmt_confirmed = True
             elif nmt_state == NMT_STATE_BOOT_UP or self._nmt_confirmed:
@@ -410,14 +414,14 @@ class Cia402Drive:
             self.counters["send_failures"] += 1
 
     def _state_name(self) -> str:
+        if self._bring_up.phase is Phase.FAILED:
+            return "BRING_UP_FAILED"
         if self._statusword is not None:
             name = self._state402.name
             if self._mode_display is not None and self._mode_display != self.mode_code \
                     and self._state402 is State402.OPERATION_ENABLED:
                 name += f" (mode {self._mode_display}, expected {self.mode_code})"
             return name
-        if self._bring_up.phase is Phase.FAILED:
-            return "BRING_UP_FAILED"
         if self._bring_up.phase is Phase.CONFIGURING:
             return "CONFIGURING"
         if self._nmt_state is not None:
@@ -426,11 +430,11 @@ class Cia402Drive:
 
     def _error(self) -> tuple[int, str]:
         node = f"node {self.node_id}"
+        if self._bring_up.failure is not None:  # a refused bring-up is the root cause of what follows
+            return self._bring_up.failure
         if self._emcy is not None:
             code, register = self._emcy
             return code, f"{node}: EMCY 0x{code:04X} ({describe_emcy(code)}), error register 0x{register:02X}"
-        if self._bring_up.failure is not None:
-            return self._bring_up.failure
         if self._state402 in (State402.FAULT, State402.FAULT_REACTION_ACTIVE):
             if self._error_code_603f:
                 code = self._error_code_603f
@@ -442,4 +446,4 @@ class Cia402Drive:
         code, text = self._error()
         armed = self._enable.armed and code == 0
         self._status = DriveStatus(armed=armed, state=self._state_name(), error_code=code, error_text=text,
-                                   alive_stamp_s=self._alive_stamp_s)
+                                   alive_stamp_s=self._alive_stamp_s, refused=self._bring_up.failure is not None)

@@ -57,6 +57,7 @@ GOLDEN_BRING_UP = [
     (SDO_RX, "40 3f 60 00 00 00 00 00"),  # read 0x603F error code
     (SDO_RX, "40 41 60 00 00 00 00 00"),  # read 0x6041 statusword
     (0x000, "01 03"),                     # NMT start node 3
+    (SDO_RX, "2b 07 60 00 03 00 00 00"),  # 0x6007 = 3: quick stop on a lost connection (after start)
 ]
 
 

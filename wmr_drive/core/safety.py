@@ -7,6 +7,7 @@ was seen, so that FAULT states and start-up failures tell the operator what to f
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from drivers.base import DriveStatus, WheelFeedback
@@ -30,18 +31,34 @@ def feedback_fault(name: str, now_s: float, feedback: WheelFeedback | None, limi
     return None
 
 
+def _error_cause(name: str, status: DriveStatus) -> str:
+    text = status.error_text or "unknown"
+    return f"{name} drive: error 0x{status.error_code:08X} ({text}), state {status.state}"
+
+
+def refusal(name: str, status: DriveStatus) -> str | None:
+    """The drive's definitive refusal of the arming attempt (`DriveStatus.refused`), or None.
+
+    Arming fails at once on it: waiting for the arm timeout cannot change the answer.
+    """
+    return _error_cause(name, status) if status.refused else None
+
+
 def drive_fault(
     name: str, now_s: float, status: DriveStatus, limits: SafetyLimits, *, armed_expected: bool
 ) -> str | None:
-    """Why this drive is not fit to move the robot now, or None."""
+    """Why this drive is not fit to move the robot now, or None.
+
+    An error the drive reported comes before a missing heartbeat: it is the root cause more
+    often than the consequence (a drive that refused its bring-up never starts its heartbeat).
+    """
+    if status.error_code or status.refused:
+        return _error_cause(name, status)
     if status.alive_stamp_s is None:
         return f"{name} drive: no heartbeat received"
     age_s = now_s - status.alive_stamp_s
     if age_s > limits.heartbeat_timeout_s:
         return f"{name} drive: heartbeat missing for {age_s:.2f} s (limit {limits.heartbeat_timeout_s:.2f} s)"
-    if status.error_code:
-        text = status.error_text or "unknown"
-        return f"{name} drive: error 0x{status.error_code:08X} ({text}), state {status.state}"
     if armed_expected and not status.armed:
         detail = f", {status.error_text}" if status.error_text else ""
         return f"{name} drive: not in closed loop (state {status.state}{detail})"
@@ -61,3 +78,29 @@ def wheel_fault(
     return drive_fault(name, now_s, status, limits, armed_expected=armed_expected) or feedback_fault(
         name, now_s, feedback, limits
     )
+
+
+def arming_failure(
+    now_s: float, wheels: Sequence[tuple[str, WheelFeedback | None, DriveStatus]], limits: SafetyLimits
+) -> str | None:
+    """Why these wheels are not armed, root cause first, or None.
+
+    wheels: (name, feedback, status) of each wheel. Every wheel's definitive refusal comes
+    first, then every drive error, then each drive's liveness and state, then feedback: a
+    refusal or an error code explains a missing heartbeat or feedback, never the reverse.
+    """
+    for name, _, status in wheels:
+        if status.refused:
+            return _error_cause(name, status)
+    for name, _, status in wheels:
+        if status.error_code:
+            return _error_cause(name, status)
+    for name, _, status in wheels:
+        cause = drive_fault(name, now_s, status, limits, armed_expected=True)
+        if cause is not None:
+            return cause
+    for name, feedback, _ in wheels:
+        cause = feedback_fault(name, now_s, feedback, limits)
+        if cause is not None:
+            return cause
+    return None

@@ -29,7 +29,7 @@ from wmr_drive.core.controllers import make_controller
 from wmr_drive.core.kinematics import DiffDriveGeometry
 from wmr_drive.core.limits import Limiter
 from wmr_drive.core.odometry import Odometry
-from wmr_drive.core.safety import SafetyLimits, drive_fault, feedback_fault, wheel_fault
+from wmr_drive.core.safety import SafetyLimits, arming_failure, refusal, wheel_fault
 from wmr_drive.core.tracking import tracking_errors
 from wmr_drive.core.trajectories import Trajectory, TrajectoryError, WaypointsSpec, hold_at, parse_trajectory
 from wmr_drive.runtime.api import CommandError, CycleSample, StatusSnapshot
@@ -237,6 +237,11 @@ class ControlCore:
             self.right.request_enable(now_s)
             self.left.request_enable(now_s)
             return
+        # A drive that definitively refused its bring-up fails arming now, not at the timeout.
+        refused = refusal("right", st_r) or refusal("left", st_l)
+        if refused is not None:
+            self._enter_fault(f"arming failed: {refused}", now_s)
+            return
         ready = (
             st_r.armed and st_l.armed
             and wheel_fault("right", now_s, fb_r, st_r, self.safety) is None
@@ -258,14 +263,9 @@ class ControlCore:
             return
         if now_s - self._arming_since_s > self.params.arm_timeout_s:
             self._arming_since_s = None
-            # A drive's own error or state explains more than a late frame: report those first.
-            why = (
-                drive_fault("right", now_s, st_r, self.safety, armed_expected=True)
-                or drive_fault("left", now_s, st_l, self.safety, armed_expected=True)
-                or feedback_fault("right", now_s, fb_r, self.safety)
-                or feedback_fault("left", now_s, fb_l, self.safety)
-                or "drives did not confirm closed loop"
-            )
+            # Root cause first: a drive's refusal or error explains a missing heartbeat or feedback.
+            wheels = (("right", fb_r, st_r), ("left", fb_l, st_l))
+            why = arming_failure(now_s, wheels, self.safety) or "drives did not confirm closed loop"
             self._enter_fault(f"arming timed out after {self.params.arm_timeout_s:.1f} s: {why}", now_s)
 
     def _enter_fault(self, cause: str, now_s: float, state: str = "FAULT") -> None:
