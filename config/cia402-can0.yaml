@@ -45,7 +45,7 @@ safety:
   stop_timeout_s: 0.2           # shutdown: quick stop and disable voltage sent within this
 
 bus:                            # passed as keyword arguments to python-can's can.Bus
-  interface: socketcan          # also: slcan (channel: /dev/ttyACM0, bitrate: 500000), pcan, kvaser, ...
+  interface: socketcan          # also: slcan (channel: /dev/serial/by-id/usb-..., bitrate: 500000), pcan, kvaser, ...
   channel: can0                 # bring can0 up with systemd/80-can0.network; match the drives' bit rate
 
 drives:

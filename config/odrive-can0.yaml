@@ -33,7 +33,7 @@ safety:
   stop_timeout_s: 0.2           # shutdown: zero velocity and IDLE sent within this
 
 bus:                            # passed as keyword arguments to python-can's can.Bus
-  interface: socketcan          # also: slcan (channel: /dev/ttyACM0, bitrate: 500000), socketcand, pcan, ...
+  interface: socketcan          # also: slcan (channel: /dev/serial/by-id/usb-..., bitrate: 500000), socketcand, pcan, ...
   channel: can0                 # bring can0 up with systemd/80-can0.network (500 kbit/s)
 
 drives:

@@ -1,4 +1,4 @@
-# A real robot: one Basicmicro RoboClaw (packet serial) driving both wheels over USB (/dev/ttyACM0).
+# A real robot: one Basicmicro RoboClaw (packet serial) driving both wheels over USB.
 # Copy to /etc/wmr-drive/robot1.yaml and adjust; check it with `wmr-drive check-config FILE`.
 # Every key is optional unless noted; omitted keys take the defaults shown in the README.
 # In Basicmicro Motion Studio first: packet serial mode at address 0x80, the baud rate below,
@@ -43,10 +43,14 @@ safety:
 drives:
   right:
     type: roboclaw
-    port: /dev/ttyACM0          # the RoboClaw's USB port (native USB: baud rate irrelevant but must be set);
-                                # a TTL-serial adapter: /dev/ttyUSB0 (FTDI: set its latency_timer to 1 ms,
-                                # echo 1 > /sys/bus/usb-serial/devices/ttyUSB0/latency_timer, or 100 Hz
-                                # is out of reach); prefer a stable /dev/serial/by-id/... path
+    port: /dev/serial/by-id/usb-Basicmicro_Inc._USB_Roboclaw_2x15A-if00
+                                # the RoboClaw's USB port by its stable name (`ls -l /dev/serial/by-id/`):
+                                # /dev/ttyACM0 may become ttyACM1 after a re-plug, or name another device.
+                                # Opened exclusively (a second program fails instead of interleaving bytes).
+                                # A serial-less TTL adapter (CH340): /dev/serial/by-path/... or a udev SYMLINK
+                                # rule; FTDI: set its latency_timer to 1 ms (echo 1 >
+                                # /sys/bus/usb-serial/devices/ttyUSB0/latency_timer) or 100 Hz is out of reach.
+                                # Native USB: the baud rate is irrelevant but must be set
     baudrate: 115200            # packet serial baud rate set on the controller [bit/s]; sizes reply timeouts
     address: 0x80               # packet serial address 0x80..0x87 (mode 7..14 on the controller)
     channel: M1                 # the motor channel of this wheel: M1 or M2 (check: M1/M2 mirrored is a
@@ -56,9 +60,13 @@ drives:
     direction: 1                # +1: positive counts drive this wheel forward
     serial_timeout_s: 0.5       # set on the controller at bring-up (command 14, 0.1..25.5 s): the motors stop
                                 # by themselves when no packet arrives this long (host crashed or unplugged)
+    expect_version: Roboclaw    # after every (re)open, before anything moves, the controller at `address`
+                                # must answer Read Version (21) with text containing this (case-insensitive),
+                                # e.g. "USB Roboclaw 2x15a"; else start-up fails at once naming what answered
   left:
     type: roboclaw
-    port: /dev/ttyACM0          # the same port and address: one controller, one shared serial connection
+    port: /dev/serial/by-id/usb-Basicmicro_Inc._USB_Roboclaw_2x15A-if00
+                                # the same port and address: one controller, one shared serial connection
     baudrate: 115200            # must equal the right wheel's on a shared port
     address: 0x80
     channel: M2
@@ -66,6 +74,7 @@ drives:
     gear_ratio: 1.0
     direction: -1               # the left motor is mounted mirrored
     serial_timeout_s: 0.5       # one controller: the shorter of the two wheels' values is set
+    expect_version: Roboclaw    # one controller: must equal the right wheel's
 
 telemetry:
   enabled: true

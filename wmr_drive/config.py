@@ -119,6 +119,9 @@ class RoboclawDriveConfig(_Section, frozen=True, tag="roboclaw", tag_field="type
     gear_ratio: Annotated[float, msgspec.Meta(gt=0.0, le=1000.0)] = 1.0
     direction: Literal[1, -1] = 1
     serial_timeout_s: Annotated[float, msgspec.Meta(ge=0.1, le=25.5)] = 0.5  # controller stops by itself
+    # Checked after every (re)open, before anything moves: a part of the controller's Read Version
+    # (command 21) text, case-insensitive; "" accepts any controller answering at `address`.
+    expect_version: Annotated[str, msgspec.Meta(max_length=48)] = "Roboclaw"
 
 
 DriveConfig = OdriveDriveConfig | Cia402DriveConfig | RoboclawDriveConfig

@@ -36,6 +36,7 @@ class Controller:
         self.address = address
         self.motors: dict[str, RoboclawMotor] = {}
         self.serial_timeout_s = 0.5
+        self.expected_version = ""  # a part of its Read Version text (drivers.roboclaw.identity)
         # control thread -> I/O
         self.cmd: tuple[int, int] | None = None  # (L) latest (M1, M2) counts/s not yet sent
         self.cmd_epoch = 0  # (L) the port epoch the command was queued in
@@ -48,6 +49,9 @@ class Controller:
         self.alive_stamp_s: float | None = None  # (L) last good reply
         self.port_lost = False  # (L)
         self.loss_count = 0  # (L)
+        # Identity since the latest (re)open: nothing is sent to it but Read Version until `version` is set.
+        self.version: str | None = None  # (L) its Read Version text once it matched
+        self.identity_error: str | None = None  # (L) why the controller that answered is not this one
 
 
 @dataclass(frozen=True, slots=True)
@@ -60,9 +64,11 @@ class Snapshot:
     bringup_done: int
     port_lost: bool
     loss_count: int
+    version: str | None = None
+    identity_error: str | None = None
 
     @staticmethod
     def of(ctl: Controller) -> Snapshot:
         """Copy `ctl`'s shared fields; the caller holds the port lock."""
         return Snapshot(dict(ctl.samples), ctl.status_bits, ctl.alive_stamp_s, ctl.bringup_done,
-                         ctl.port_lost, ctl.loss_count)
+                         ctl.port_lost, ctl.loss_count, ctl.version, ctl.identity_error)

@@ -12,6 +12,7 @@ import math
 from drivers.base import DriveStatus, WheelFeedback
 from drivers.common import STATUS_BEFORE_CONTACT, EnableLatch, WheelScaling
 from drivers.roboclaw.controller import Channel, Sample, Snapshot
+from drivers.roboclaw.identity import DEFAULT_EXPECTED_VERSION, ERROR_IDENTITY
 from drivers.roboclaw.port import RoboclawPort
 from drivers.roboclaw.protocol import channel_error_mask, describe_status
 
@@ -27,7 +28,9 @@ class RoboclawMotor:
     armed: true once the bring-up started by `request_enable` (14 serial timeout, 90 status,
     37 zero speeds) was acknowledged and while no error bit of this channel is set; it drops on
     an error bit, on `disable`, and on a port loss, and comes back only through request_enable.
-    Speeds set while not armed go out as zero.
+    Speeds set while not armed go out as zero. Nothing at all goes to the controller until it
+    proved its identity after the latest (re)open (`drivers.roboclaw.identity`); a controller
+    that is not the expected one is a definitive refusal (error ERROR_IDENTITY, `refused`).
     """
 
     def __init__(
@@ -40,12 +43,14 @@ class RoboclawMotor:
         gear_ratio: float = 1.0,
         direction: int = 1,
         serial_timeout_s: float = 0.5,
+        expected_version: str = DEFAULT_EXPECTED_VERSION,
     ) -> None:
         """name: the wheel ("right" or "left"); address: 0x80..0x87; channel: "M1" or "M2".
 
         counts_per_rev: quadrature encoder counts per motor turn; gear_ratio: motor turns per
         wheel turn; direction: +1 if positive counts drive the wheel forward, -1 if mirrored;
-        serial_timeout_s: the controller's own timeout [s] set at bring-up (0.1..25.5).
+        serial_timeout_s: the controller's own timeout [s] set at bring-up (0.1..25.5);
+        expected_version: a part of the controller's Read Version text (case-insensitive, "" any).
         """
         if not 0x80 <= address <= 0x87:
             raise ValueError(f"{name}: RoboClaw address must be 0x80..0x87, got 0x{address:X}")
@@ -62,6 +67,7 @@ class RoboclawMotor:
         self.gear_ratio = scaling.gear_ratio
         self.direction = direction
         self.serial_timeout_s = serial_timeout_s
+        self.expected_version = expected_version
         self._scaling = scaling
         self._error_mask = channel_error_mask(channel)
         self._port = port
@@ -94,8 +100,8 @@ class RoboclawMotor:
         return self._feedback
 
     def status(self) -> DriveStatus:
-        """armed, state (UNKNOWN, DISARMED, ARMING, SPEED_CONTROL, ERROR, PORT_LOST), this channel's
-        error bits and names, and the time of the controller's last good reply [s]."""
+        """armed, state (UNKNOWN, IDENTIFYING, WRONG_CONTROLLER, DISARMED, ARMING, SPEED_CONTROL, ERROR,
+        PORT_LOST), this channel's error bits and names, and the time of the controller's last good reply [s]."""
         return self._status
 
     def disable(self, now_s: float) -> None:
@@ -134,25 +140,33 @@ class RoboclawMotor:
             if snap.loss_count != self._enable_loss_count:
                 self._enable.drop()  # the port was lost since the request: re-arm deliberately only
             else:
-                self._enable.update(not errors, may_arm=snap.bringup_done >= self._enable_gen)
+                ok = not errors and snap.identity_error is None
+                self._enable.update(ok, may_arm=snap.bringup_done >= self._enable_gen)
         if snap.alive_stamp_s is None and not snap.port_lost:
             self._status = STATUS_BEFORE_CONTACT
             return
         armed = self._enable.armed
         state = self._state_name(snap, errors)
+        code = ERROR_IDENTITY if snap.identity_error is not None else errors
         st = self._status
-        if (st.armed, st.state, st.error_code, st.alive_stamp_s) != (armed, state, errors, snap.alive_stamp_s):
+        if (st.armed, st.state, st.error_code, st.alive_stamp_s) != (armed, state, code, snap.alive_stamp_s):
+            text = describe_status(errors) if errors else ("serial port lost" if snap.port_lost else "")
             self._status = DriveStatus(
                 armed=armed,
                 state=state,
-                error_code=errors,
-                error_text=describe_status(errors) if errors else ("serial port lost" if snap.port_lost else ""),
+                error_code=code,
+                error_text=snap.identity_error or text,
                 alive_stamp_s=snap.alive_stamp_s,
+                refused=snap.identity_error is not None,
             )
 
     def _state_name(self, snap: Snapshot, errors: int) -> str:
         if snap.port_lost:
             return "PORT_LOST"
+        if snap.identity_error is not None:
+            return "WRONG_CONTROLLER"
+        if snap.version is None:
+            return "IDENTIFYING"
         if errors:
             return "ERROR"
         if self._enable.armed:

@@ -1,7 +1,8 @@
 """`RoboclawPort`: one serial connection to one or more RoboClaws, a `drivers.base.Port`, and its I/O.
 
 Each control cycle it runs one exchange per controller (write 37, read 16/17, 79, and 90 every
-`status_every` cycles; the budget and failure rules are in `drivers.roboclaw`'s docstring): on
+`status_every` cycles; the budget and failure rules are in `drivers.roboclaw`'s docstring), after
+every (re)open preceded by the identity check of `drivers.roboclaw.identity` (Read Version): on
 its own I/O thread with a real port, inline in lock-step (`threaded=False`). The motors
 (`drivers.roboclaw.motor`) meet it through `drivers.roboclaw.controller`, under the port lock.
 """
@@ -15,23 +16,22 @@ import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Final, TypeVar
 
+from drivers.roboclaw import identity, replies
 from drivers.roboclaw.controller import ENCODER_COMMANDS, Controller, Sample, Snapshot
 from drivers.roboclaw.protocol import (
     CMD_READ_ISPEEDS,
     CMD_READ_STATUS,
+    CMD_READ_VERSION,
     READ_REPLY_LENGTHS,
     BadReply,
     CrcMismatch,
     Nack,
     NoReply,
-    ShortReply,
-    check_ack,
-    decode_encoder,
-    decode_speed_pair,
     decode_status,
     encode_drive_speeds,
     encode_set_serial_timeout,
     read_request,
+    version_reply_complete,
     wire_time_s,
 )
 from drivers.roboclaw.transport import PortLost, Transport
@@ -129,6 +129,7 @@ class RoboclawPort:
         self.reopens = 0
         self.stale_commands = 0
         self.io_errors = 0
+        self.identity_mismatches = 0
         self.exchanges = 0
         self.exchange_total_s = 0.0
         self.exchange_max_s = 0.0
@@ -144,6 +145,10 @@ class RoboclawPort:
         if motor.channel in ctl.motors:
             raise ValueError(f"{motor.name}: address 0x{motor.address:02X} {motor.channel} is already used by "
                              f"{ctl.motors[motor.channel].name}")
+        if ctl.motors and motor.expected_version != ctl.expected_version:
+            raise ValueError(f"{motor.name}: the motors of controller 0x{motor.address:02X} expect different "
+                             f"versions ({ctl.expected_version!r}, {motor.expected_version!r})")
+        ctl.expected_version = motor.expected_version
         ctl.motors[motor.channel] = motor
         # Both motors of one controller share its timeout: the shorter one wins.
         ctl.serial_timeout_s = min(m.serial_timeout_s for m in ctl.motors.values())
@@ -197,6 +202,7 @@ class RoboclawPort:
             "serial_reopens": self.reopens,
             "serial_stale_commands": self.stale_commands,
             "serial_io_errors": self.io_errors,
+            "serial_identity_mismatches": self.identity_mismatches,
             "encoder_wraps": sum(u.wraps for c in self._controllers.values() for u in c.unwrappers.values()),
             "encoder_status_mismatches": sum(
                 u.mismatches for c in self._controllers.values() for u in c.unwrappers.values()
@@ -225,7 +231,7 @@ class RoboclawPort:
         if self._transport.is_open:
             for ctl in self._controllers.values():
                 try:
-                    self._transact(ctl, encode_drive_speeds(ctl.address, 0, 0), _ACK_LEN, _ack, math.inf, 1)
+                    self._transact(ctl, encode_drive_speeds(ctl.address, 0, 0), _ACK_LEN, replies.ack, math.inf, 1)
                 except _Lost:
                     break
         self._transport.close()
@@ -233,6 +239,7 @@ class RoboclawPort:
     # --- commands from the motors (control thread) --------------------------------------------
     def _request_bringup(self, ctl: Controller) -> int:
         with self._lock:
+            ctl.identity_error = None  # asked to arm: read the version again (a mismatch stays one)
             ctl.bringup_requested += 1
             return ctl.bringup_requested
 
@@ -244,13 +251,11 @@ class RoboclawPort:
     def _now(self) -> float:
         return self._clock() if self.threaded else self._sync_now_s
 
-    def _deadline(self) -> float:
-        return self._clock() + self._budget_s if self.threaded else math.inf
-
     def _run_sync(self, phase: Callable[[float], None]) -> None:
         try:
             if self._lost and not self._try_reopen():
                 return
+            self._identify(math.inf)
             phase(math.inf)
         except _Lost:
             pass
@@ -270,6 +275,7 @@ class RoboclawPort:
             try:
                 if self._lost and not self._try_reopen():
                     continue
+                self._identify(deadline)
                 self._write_phase(deadline)
                 self._read_phase(deadline)
             except _Lost:
@@ -296,6 +302,7 @@ class RoboclawPort:
         with self._lock:
             for ctl in self._controllers.values():
                 ctl.port_lost = False
+                ctl.version = ctl.identity_error = None  # whatever answers now proves itself again
         _LOG.warning("%s: serial port is back; drives stay disarmed until re-armed", self.name)
         return True
 
@@ -315,7 +322,7 @@ class RoboclawPort:
 
     def _transact(
         self, ctl: Controller, request: bytes, reply_len: int, decode: Callable[[int, bytes], _T],
-        deadline_s: float, attempts: int | None = None,
+        deadline_s: float, attempts: int | None = None, complete: Callable[[bytes], bool] | None = None,
     ) -> _T | None:
         """One transaction with retries inside the deadline; the decoded value or None.
 
@@ -336,27 +343,16 @@ class RoboclawPort:
             if attempt:
                 self.retries += 1
             try:
-                reply = self._transport.exchange(request, reply_len, timeout_s)
+                reply = (self._transport.exchange(request, reply_len, timeout_s) if complete is None
+                         else self._transport.exchange(request, reply_len, timeout_s, complete))
             except PortLost as exc:
                 self._on_lost(str(exc))
                 raise _Lost from exc
             self.tx_packets += 1
             try:
                 value = decode(ctl.address, reply)
-            except NoReply:
-                self.no_replies += 1
-                continue
-            except ShortReply:
-                self.short_replies += 1
-                continue
-            except CrcMismatch:
-                self.crc_errors += 1
-                continue
-            except Nack:
-                self.nacks += 1
-                continue
-            except BadReply:
-                self.short_replies += 1
+            except BadReply as exc:
+                self._count_bad_reply(exc)
                 continue
             self.rx_replies += 1
             stamp = self._now()
@@ -365,26 +361,56 @@ class RoboclawPort:
             return value
         return None
 
+    def _identify(self, deadline_s: float) -> None:
+        """Read Version from each controller not yet identified since the latest open (none refused)."""
+        for ctl in self._controllers.values():
+            with self._lock:
+                if ctl.version is not None or ctl.identity_error is not None:
+                    continue
+            text = self._transact(ctl, read_request(ctl.address, CMD_READ_VERSION), identity.VERSION_REPLY_MAX,
+                                  replies.version, deadline_s, complete=version_reply_complete)
+            if text is None:
+                continue
+            mismatch = identity.identity_mismatch(text, ctl.expected_version)
+            why = None if mismatch is None else f"{self.name}: address 0x{ctl.address:02X} answers {text!r}, {mismatch}"
+            with self._lock:
+                ctl.version, ctl.identity_error = (text, None) if why is None else (None, why)
+            self.identity_mismatches += why is not None
+            _LOG.log(logging.INFO if why is None else logging.ERROR, "%s: address 0x%02X: %r%s", self.name,
+                     ctl.address, text, "" if why is None else f", {mismatch}")
+
+    def _count_bad_reply(self, exc: BadReply) -> None:
+        if isinstance(exc, NoReply):
+            self.no_replies += 1
+        elif isinstance(exc, CrcMismatch):
+            self.crc_errors += 1
+        elif isinstance(exc, Nack):
+            self.nacks += 1
+        else:  # ShortReply, or any other reply that cannot be used
+            self.short_replies += 1
+
     def _write_phase(self, deadline_s: float) -> None:
         for ctl in self._controllers.values():
             with self._lock:
                 cmd, epoch, ctl.cmd = ctl.cmd, ctl.cmd_epoch, None
                 wanted, done = ctl.bringup_requested, ctl.bringup_done
+                if ctl.version is None:
+                    continue  # not identified since the latest open: nothing but Read Version goes to it
             if cmd is not None and epoch != self._epoch:
                 self.stale_commands += 1
                 cmd = None
             if wanted > done:
                 ok = self._transact(ctl, encode_set_serial_timeout(ctl.address, ctl.serial_timeout_s), _ACK_LEN,
-                                    _ack, deadline_s) is not None
+                                    replies.ack, deadline_s) is not None
                 ok = ok and self._read_status(ctl, deadline_s)
-                ok = ok and self._transact(ctl, encode_drive_speeds(ctl.address, 0, 0), _ACK_LEN, _ack,
+                ok = ok and self._transact(ctl, encode_drive_speeds(ctl.address, 0, 0), _ACK_LEN, replies.ack,
                                            deadline_s) is not None
                 if ok:
                     with self._lock:
                         ctl.bringup_done = max(ctl.bringup_done, wanted)
                 continue  # this cycle's command predates the bring-up: the zero just sent stands
             if cmd is not None:
-                self._transact(ctl, encode_drive_speeds(ctl.address, *cmd), _ACK_LEN, _ack, deadline_s)
+                self._transact(ctl, encode_drive_speeds(ctl.address, *cmd), _ACK_LEN, replies.ack, deadline_s)
 
     def _read_status(self, ctl: Controller, deadline_s: float) -> bool:
         bits = self._transact(ctl, read_request(ctl.address, CMD_READ_STATUS), READ_REPLY_LENGTHS[CMD_READ_STATUS],
@@ -398,15 +424,17 @@ class RoboclawPort:
     def _read_phase(self, deadline_s: float) -> None:
         self._reads += 1
         for ctl in self._controllers.values():
+            if ctl.version is None:  # read without the lock: only this (exchange) side writes it
+                continue
             encoders: dict[str, tuple[int, int]] = {}
             for channel in ctl.motors:
                 cmd = ENCODER_COMMANDS[channel]
                 got = self._transact(ctl, read_request(ctl.address, cmd), READ_REPLY_LENGTHS[cmd],
-                                     _encoder_decoder(cmd), deadline_s)
+                                     replies.encoder_decoder(cmd), deadline_s)
                 if got is not None:
                     encoders[channel] = got
             speeds = self._transact(ctl, read_request(ctl.address, CMD_READ_ISPEEDS),
-                                    READ_REPLY_LENGTHS[CMD_READ_ISPEEDS], _ispeeds, deadline_s)
+                                    READ_REPLY_LENGTHS[CMD_READ_ISPEEDS], replies.ispeeds, deadline_s)
             stamp = self._now()
             samples: dict[str, Sample] = {}
             for channel, (raw, enc_status) in encoders.items():
@@ -419,18 +447,3 @@ class RoboclawPort:
             if self._reads % self._status_every == 0:
                 self._read_status(ctl, deadline_s)
 
-
-def _ack(address: int, reply: bytes) -> bool:
-    check_ack(reply)
-    return True
-
-
-def _ispeeds(address: int, reply: bytes) -> tuple[int, int]:
-    return decode_speed_pair(address, CMD_READ_ISPEEDS, reply)
-
-
-def _encoder_decoder(command: int) -> Callable[[int, bytes], tuple[int, int]]:
-    def decode(address: int, reply: bytes) -> tuple[int, int]:
-        return decode_encoder(address, command, reply)
-
-    return decode

@@ -17,6 +17,10 @@ pages) and Basicmicro's own Arduino/C library (`read_n`, `write_n`, command enum
 - 16 / 17 Read Encoder M1 / M2: u32 count (0..4294967295, wraps) + status byte: bit0 underflow,
   bit1 direction (1 backwards), bit2 overflow; the wrap bits are cleared by the read.
 - 18 / 19 Read Encoder Speed M1 / M2: u32 counts/s + direction byte (not used here).
+- 21 Read Firmware Version: up to 48 bytes of text ending in a line feed and a NUL, e.g.
+  "USB Roboclaw 2x15a v4.2.8\n\0", then CRC16 over address + command + text + NUL (the NUL
+  included, as Basicmicro's libraries compute it). Its length varies by model: a reply is
+  complete two bytes after the NUL. The driver reads it after every (re)open (identity).
 - 20 Reset Quadrature Encoders (both to zero; not used: the driver keeps its own origin).
 - 35 / 36 / 37 Drive M1 / M2 / both With Signed Speed: i32 counts/s ("QPPS") each; the
   controller's own velocity PID holds it. The driver uses 37 (one packet for both motors).
@@ -50,6 +54,7 @@ __all__ = [
     "CMD_READ_ISPEEDS",
     "CMD_READ_SERIAL_TIMEOUT",
     "CMD_READ_STATUS",
+    "CMD_READ_VERSION",
     "CMD_SET_SERIAL_TIMEOUT",
     "ENC_STATUS_DIRECTION",
     "ENC_STATUS_OVERFLOW",
@@ -57,6 +62,7 @@ __all__ = [
     "ERROR_MASK",
     "READ_REPLY_LENGTHS",
     "STATUS_BIT_NAMES",
+    "VERSION_MAX_LEN",
     "BadReply",
     "CrcMismatch",
     "EncoderUnwrapper",
@@ -71,11 +77,13 @@ __all__ = [
     "decode_encoder_pair",
     "decode_speed_pair",
     "decode_status",
+    "decode_version",
     "describe_status",
     "encode_drive_speeds",
     "encode_set_serial_timeout",
     "read_request",
     "serial_timeout_value",
+    "version_reply_complete",
     "wire_time_s",
     "write_packet",
 ]
@@ -84,6 +92,7 @@ CMD_SET_SERIAL_TIMEOUT: Final = 14  # write: u8 [x 100 ms]
 CMD_READ_SERIAL_TIMEOUT: Final = 15  # read: u8
 CMD_READ_ENCODER_M1: Final = 16  # read: u32 count, u8 status
 CMD_READ_ENCODER_M2: Final = 17
+CMD_READ_VERSION: Final = 21  # read: text + "\n" + NUL (<= 48 bytes), CRC16
 CMD_DRIVE_M1_SPEED: Final = 35  # write: i32 counts/s
 CMD_DRIVE_M2_SPEED: Final = 36
 CMD_DRIVE_M1M2_SPEED: Final = 37  # write: i32 M1 counts/s, i32 M2 counts/s
@@ -93,6 +102,7 @@ CMD_READ_STATUS: Final = 90  # read: u32 status bits
 CMD_READ_AVERAGE_SPEEDS: Final = 108  # read: i32 M1, i32 M2 counts/s over 1 s
 
 ACK: Final = 0xFF
+VERSION_MAX_LEN: Final = 48  # Read Version's text, line feed and NUL [bytes], before the CRC
 
 # Reply length in bytes (data + 2 CRC bytes) of each read command used or emulated.
 READ_REPLY_LENGTHS: Final[dict[int, int]] = {
@@ -270,6 +280,34 @@ def decode_speed_pair(address: int, command: int, reply: bytes | bytearray) -> t
     """(M1, M2) signed speeds [counts/s] of a 79 or 108 reply."""
     m1, m2 = _I32_I32.unpack(check_reply(address, command, reply))
     return m1, m2
+
+
+def version_reply_complete(reply: bytes | bytearray) -> bool:
+    """True once a Read Version reply has its NUL and the two CRC bytes after it (or is at its longest)."""
+    nul = reply.find(0)
+    return (nul >= 0 and len(reply) >= nul + 3) or len(reply) >= VERSION_MAX_LEN + 2
+
+
+def decode_version(address: int, reply: bytes | bytearray) -> str:
+    """The text of a 21 reply without its line feed and NUL; BadReply if it cannot be used.
+
+    Raises NoReply (empty), ShortReply (no NUL within 48 bytes, or the CRC cut off),
+    CrcMismatch, or BadReply (text that is not printable ASCII: not a RoboClaw talking).
+    """
+    if not reply:
+        raise NoReply(f"command {CMD_READ_VERSION}: no reply")
+    nul = bytes(reply[:VERSION_MAX_LEN]).find(0)
+    if nul < 0 or len(reply) < nul + 3:
+        raise ShortReply(f"command {CMD_READ_VERSION}: {len(reply)} bytes, no complete version")
+    data = bytes(reply[: nul + 1])
+    got = int.from_bytes(reply[nul + 1 : nul + 3], "big")
+    want = crc16(data, crc16(bytes((address, CMD_READ_VERSION))))
+    if got != want:
+        raise CrcMismatch(f"command {CMD_READ_VERSION}: CRC 0x{got:04X}, expected 0x{want:04X}")
+    text = data[:-1].rstrip(b"\r\n")
+    if not all(0x20 <= b < 0x7F for b in text):
+        raise BadReply(f"command {CMD_READ_VERSION}: not a version string: {text!r}")
+    return text.decode("ascii")
 
 
 def decode_status(address: int, reply: bytes | bytearray) -> int:

@@ -2,7 +2,8 @@
 
 A transport does one request/reply exchange at a time: `exchange(request, reply_len,
 timeout_s)` writes the request and returns the bytes that arrived within `timeout_s` (possibly
-fewer than `reply_len`, possibly none); checking them is the caller's job. A port that vanished
+fewer than `reply_len`, possibly none), or as soon as `complete(bytes so far)` says a reply of
+variable length (Read Version) is whole; checking them is the caller's job. A port that vanished
 (adapter unplugged, pty closed) raises `PortLost`; `reopen()` tries to get it back.
 """
 
@@ -33,8 +34,10 @@ class Transport(Protocol):
     @property
     def is_open(self) -> bool: ...
 
-    def exchange(self, request: bytes, reply_len: int, timeout_s: float) -> bytes:
-        """Send `request`, return what arrived of a `reply_len`-byte reply within `timeout_s` [s]."""
+    def exchange(self, request: bytes, reply_len: int, timeout_s: float,
+                 complete: Callable[[bytes], bool] | None = None) -> bytes:
+        """Send `request`, return what arrived of a `reply_len`-byte reply within `timeout_s` [s]
+        (or once `complete` is true of it)."""
         ...
 
     def reopen(self) -> bool:
@@ -71,7 +74,8 @@ class SerialTransport:
     def is_open(self) -> bool:
         return self._serial is not None
 
-    def exchange(self, request: bytes, reply_len: int, timeout_s: float) -> bytes:
+    def exchange(self, request: bytes, reply_len: int, timeout_s: float,
+                 complete: Callable[[bytes], bool] | None = None) -> bytes:
         port = self._serial
         if port is None:
             raise PortLost(f"{self.path}: not open")
@@ -82,7 +86,7 @@ class SerialTransport:
             deadline = time.monotonic() + timeout_s
             buf = bytearray()
             fd = port.fileno()
-            while len(buf) < reply_len:
+            while len(buf) < reply_len and not (complete is not None and complete(bytes(buf))):
                 remaining = deadline - time.monotonic()
                 if remaining <= 0.0:
                     break
@@ -147,7 +151,8 @@ class InProcessTransport:
     def is_open(self) -> bool:
         return self._open
 
-    def exchange(self, request: bytes, reply_len: int, timeout_s: float) -> bytes:
+    def exchange(self, request: bytes, reply_len: int, timeout_s: float,
+                 complete: Callable[[bytes], bool] | None = None) -> bytes:
         if not self._open or (self._available is not None and not self._available()):
             self._open = False
             raise PortLost("in-process port: gone")

@@ -25,10 +25,14 @@ def crc(data: bytes) -> bytes:
     return binascii.crc_hqx(data, 0).to_bytes(2, "big")
 
 
+VERSION = b"USB Roboclaw 2x15a v4.2.8\n"
+
+
 class FakeController:
-    """Answers 14, 37 (0xFF), 16/17 (u32 + status), 79 (two i32), 90 (u32) at address 0x80."""
+    """Answers 14, 37 (0xFF), 16/17 (u32 + status), 21 (version), 79 (two i32), 90 (u32) at address 0x80."""
 
     def __init__(self) -> None:
+        self.version = VERSION  # the Read Version text (line feed included; the NUL is added)
         self.counts = {16: 0, 17: 0}
         self.enc_status = {16: 0, 17: 0}
         self.speeds = (0, 0)
@@ -58,6 +62,9 @@ class FakeController:
             out = data + crc(request + data)
         elif command == 90:
             data = struct.pack(">I", self.status)
+            out = data + crc(request + data)
+        elif command == 21:
+            data = self.version + b"\0"
             out = data + crc(request + data)
         else:
             raise AssertionError(f"unexpected command {command}")
@@ -290,7 +297,8 @@ class BlockingTransport:
     def is_open(self) -> bool:
         return True
 
-    def exchange(self, request: bytes, reply_len: int, timeout_s: float) -> bytes:
+    def exchange(self, request: bytes, reply_len: int, timeout_s: float,
+                 complete: Callable[[bytes], bool] | None = None) -> bytes:
         self.threads.add(threading.current_thread().name)
         self.entered.set()
         if not self.release.wait(5.0):

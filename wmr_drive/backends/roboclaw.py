@@ -80,7 +80,7 @@ def build_hardware(
                 port = ports[key] = _open_port(name, d, key, in_process, period_s, clock)
             motors.append(RoboclawMotor(name, port, d.address, d.channel, d.counts_per_rev,
                                         gear_ratio=d.gear_ratio, direction=d.direction,
-                                        serial_timeout_s=d.serial_timeout_s))
+                                        serial_timeout_s=d.serial_timeout_s, expected_version=d.expect_version))
     except BaseException:
         for port in ports.values():
             port.close()
