@@ -29,6 +29,7 @@ PDO_MAX_BITS: Final = 64
 # Objects with live values (read or written through the drive, not only stored).
 OD_ERROR_REGISTER: Final = 0x1001
 OD_CONSUMER_HEARTBEAT: Final = 0x1016
+OD_ABORT_CONNECTION_OPTION: Final = 0x6007
 OD_PRODUCER_HEARTBEAT: Final = 0x1017
 OD_ERROR_CODE: Final = 0x603F
 OD_CONTROLWORD: Final = 0x6040

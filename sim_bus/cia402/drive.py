@@ -25,8 +25,13 @@ Behaviour (simplifications of a real drive, chosen and documented here):
 - Heartbeat producer 0x1017 [ms] (0: none), first one a period after it is written.
   Heartbeat consumer 0x1016:1 = node << 16 | time [ms]: monitoring starts at the first
   heartbeat of that node; a gap longer than the time sends EMCY 0x8130 and, while the power
-  stage is on (READY TO SWITCH ON, SWITCHED ON, OPERATION ENABLED, QUICK STOP ACTIVE),
-  goes to FAULT.
+  stage is on (READY TO SWITCH ON, SWITCHED ON, OPERATION ENABLED, QUICK STOP ACTIVE), reacts
+  as the abort connection option code 0x6007 says (1 or absent from the EDS: FAULT; 2: disable
+  voltage; 3: quick stop, i.e. QUICK STOP ACTIVE on the 0x6085 ramp, then as 0x605A says; 0:
+  nothing more; other values: FAULT).
+- Refused writes (`refuse_writes[(index, subindex)] = abort code`, a test hook): an SDO
+  download to that object is answered with that abort code, as a real drive refuses an
+  object it cannot take (e.g. 0x06040041 for a mapping entry it cannot map).
 - Injected error (`set_fault(True)`): FAULT with EMCY `fault_emcy_code` (default 0x2310,
   continuous over current) and 0x603F set; a fault reset while it is in force is refused and
   the EMCY is sent again; once it is gone a reset goes to SWITCH ON DISABLED and sends the
@@ -61,6 +66,7 @@ from sim_bus.cia402.constants import (
     NMT_RESET_COMMUNICATION,
     NMT_RESET_NODE,
     NMT_STOPPED,
+    OD_ABORT_CONNECTION_OPTION,
     OD_CONSUMER_HEARTBEAT,
     OD_CONTROLWORD,
     OD_ERROR_CODE,
@@ -85,7 +91,9 @@ from sim_bus.cia402.state_machine import (
     DRIVING,
     FROZEN,
     POWER_ON,
+    ConnectionLossReaction,
     DriveState,
+    connection_loss_reaction,
     controlword_transition,
     quick_stop_ends_disabled,
     ramp,
@@ -119,6 +127,7 @@ class Cia402DriveSim:
         self.error_code = 0  # 0x603F
         self.error_register = 0  # 0x1001
         self._fault_active = False
+        self.refuse_writes: dict[tuple[int, int], int] = {}  # (index, subindex) -> SDO abort code
         self._frames: list[tuple[int, bytes, bool]] = []  # (can id, data, carries feedback)
         self._pdos = PdoConfig(self.node, self._on_rpdo)
         self._sync_count = 0
@@ -186,10 +195,7 @@ class Cia402DriveSim:
         self.t_s = t_s
         if self._consumer.expired(t_s):
             self.counters["heartbeat_timeouts"] += 1
-            if self.state in POWER_ON:
-                self._enter_fault(EMCY_HEARTBEAT, ERROR_REGISTER_GENERIC | ERROR_REGISTER_COMMUNICATION)
-            else:
-                self._send_emcy(EMCY_HEARTBEAT, ERROR_REGISTER_COMMUNICATION)
+            self._on_connection_lost()
         if self.state is DriveState.QUICK_STOP_ACTIVE:
             self.demand_counts_s = ramp(self.demand_counts_s, 0.0, self._od_int(OD_QUICK_STOP_DECELERATION), dt)
             if self.demand_counts_s == 0.0 and quick_stop_ends_disabled(self._od_int(OD_QUICK_STOP_OPTION, 2)):
@@ -292,8 +298,25 @@ class Cia402DriveSim:
             return self.error_register
         return None
 
+    def _on_connection_lost(self) -> None:
+        """The watched heartbeat is missing: EMCY 0x8130 and, with the power stage on, 0x6007's reaction."""
+        reaction = connection_loss_reaction(self._od_int(OD_ABORT_CONNECTION_OPTION, 1))
+        if self.state in POWER_ON and reaction is ConnectionLossReaction.FAULT:
+            self._enter_fault(EMCY_HEARTBEAT, ERROR_REGISTER_GENERIC | ERROR_REGISTER_COMMUNICATION)
+            return
+        self._send_emcy(EMCY_HEARTBEAT, ERROR_REGISTER_COMMUNICATION)
+        if self.state not in POWER_ON or reaction is ConnectionLossReaction.NONE:
+            return
+        cw = 0x00 if reaction is ConnectionLossReaction.DISABLE_VOLTAGE else 0x02  # disable voltage / quick stop
+        self.state = controlword_transition(self.state, cw)
+        if self.state not in DRIVING:
+            self.demand_counts_s = 0.0
+
     def _on_write(self, *, index: int, subindex: int, od: ODVariable, data: bytes) -> None:
         """Called by canopen before a write is stored; SdoAbortedError refuses it."""
+        refused = self.refuse_writes.get((index, subindex))
+        if refused is not None:
+            raise SdoAbortedError(refused)
         if index == OD_CONTROLWORD:
             self._on_controlword(int.from_bytes(data, "little"))
         elif index == OD_MODE:

@@ -89,3 +89,20 @@ def ramp(value: float, target: float, rate: float, dt_s: float) -> float:
     if abs(target - value) <= step:
         return target
     return value + math.copysign(step, target - value)
+
+
+class ConnectionLossReaction(Enum):
+    """What the abort connection option code 0x6007 makes a drive do when it loses its master."""
+
+    NONE = 0  # no action (the EMCY still goes out)
+    FAULT = 1  # fault signal: FAULT
+    DISABLE_VOLTAGE = 2  # disable voltage command: SWITCH ON DISABLED, the motor coasts
+    QUICK_STOP = 3  # quick stop command: QUICK STOP ACTIVE, then as 0x605A says
+
+
+def connection_loss_reaction(option_code: int) -> ConnectionLossReaction:
+    """The reaction to 0x6007 = option_code; the manufacturer-specific (negative) and reserved
+    values are taken as a fault, the safe choice."""
+    if 0 <= option_code <= 3:
+        return ConnectionLossReaction(option_code)
+    return ConnectionLossReaction.FAULT

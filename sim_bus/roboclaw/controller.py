@@ -6,7 +6,11 @@ power-up value here: 0): with no packet for that long both motors stop; 15 reads
 by the read); 78 both encoders (u32, u32, no status); 79 both speeds (i32 counts/s); 108 both
 "average" speeds (emulated as the same instantaneous value); 20 reset both encoders;
 35/36/37 signed speed M1/M2/both (i32 counts/s); 90 status (u32; M1 0x40 / M2 0x80 driver
-fault are the bits the `error` fault raises).
+fault are the bits the `error` fault raises). Set-up and monitoring reads of Basicmicro's own
+libraries: 21 version (`version`, text + "\n" + NUL, the CRC over the NUL too); 18/19 speed
+and 30/31 raw ("ISpeed") speed of one channel (i32 counts/s + direction byte, 1 backwards);
+24/25 main / logic battery (u16, 0.1 V: `main_battery_v`, `logic_battery_v`); 47 buffer
+lengths (0x80 0x80: speed commands are not buffered, so both are always empty).
 
 Emulation limits: the controller's velocity PID is ideal (the motor follows its counts/s command
 through the plant's first-order lag); 79 returns the exact speed rounded to a count/s rather than
@@ -23,13 +27,22 @@ from dataclasses import dataclass
 from sim_bus.mounting import TWO_PI
 from sim_bus.roboclaw.protocol import (
     ACK,
+    BUFFER_EMPTY,
     CMD_READ_AVERAGE_SPEEDS,
+    CMD_READ_BUFFERS,
     CMD_READ_ENCODER_M1,
     CMD_READ_ENCODER_M2,
     CMD_READ_ENCODERS,
+    CMD_READ_LOGIC_BATTERY,
+    CMD_READ_MAIN_BATTERY,
+    CMD_READ_RAW_SPEED_M1,
+    CMD_READ_RAW_SPEED_M2,
     CMD_READ_SERIAL_TIMEOUT,
+    CMD_READ_SPEED_M1,
+    CMD_READ_SPEED_M2,
     CMD_READ_SPEEDS,
     CMD_READ_STATUS,
+    CMD_READ_VERSION,
     CMD_RESET_ENCODERS,
     CMD_SET_SERIAL_TIMEOUT,
     CMD_SPEED_M1,
@@ -46,6 +59,11 @@ from sim_bus.roboclaw.protocol import (
     write_is_valid,
 )
 from sim_bus.sampling import SampleFn
+
+DEFAULT_VERSION = b"USB Roboclaw 2x15a v4.2.8\n"  # 21's text as a 2x15A on USB answers it
+# 18/19 and 30/31 -> the channel: the emulated speed is exact, so the "raw" 1/300 s one is the same
+_ONE_CHANNEL_SPEEDS = {CMD_READ_SPEED_M1: "M1", CMD_READ_SPEED_M2: "M2",
+                       CMD_READ_RAW_SPEED_M1: "M1", CMD_READ_RAW_SPEED_M2: "M2"}
 
 
 @dataclass(frozen=True, slots=True)
@@ -113,6 +131,9 @@ class RoboclawControllerSim:
         self.address = address
         self.channels = channels
         self.serial_timeout_s = 0.0  # power-up: disabled
+        self.version = DEFAULT_VERSION  # what 21 answers (without the NUL); tests set another controller's
+        self.main_battery_v = 12.0
+        self.logic_battery_v = 5.0
         self.last_packet_s: float | None = None
         self.fault_bits = 0  # driver-fault bits raised by the `error` fault
         self.first_speed_command_s: float | None = None  # simulated time of the first speed packet
@@ -226,5 +247,15 @@ class RoboclawControllerSim:
             return struct.pack(">II", self._encoder("M1")[0], self._encoder("M2")[0])
         if command in (CMD_READ_SPEEDS, CMD_READ_AVERAGE_SPEEDS):
             return struct.pack(">ii", self._speed("M1"), self._speed("M2"))
+        if command in _ONE_CHANNEL_SPEEDS:
+            speed = self._speed(_ONE_CHANNEL_SPEEDS[command])
+            return struct.pack(">iB", speed, 1 if speed < 0 else 0)
+        if command == CMD_READ_VERSION:
+            return self.version + b"\0"
+        if command in (CMD_READ_MAIN_BATTERY, CMD_READ_LOGIC_BATTERY):
+            volts = self.main_battery_v if command == CMD_READ_MAIN_BATTERY else self.logic_battery_v
+            return struct.pack(">H", round(volts * 10.0))
+        if command == CMD_READ_BUFFERS:
+            return bytes((BUFFER_EMPTY, BUFFER_EMPTY))
         assert command == CMD_READ_STATUS
         return struct.pack(">I", self.status_bits())

@@ -22,6 +22,14 @@ CMD_SET_SERIAL_TIMEOUT: Final = 14  # u8, 100 ms units, 0 disables
 CMD_READ_SERIAL_TIMEOUT: Final = 15
 CMD_READ_ENCODER_M1: Final = 16  # u32 count + status byte
 CMD_READ_ENCODER_M2: Final = 17
+CMD_READ_SPEED_M1: Final = 18  # i32 counts/s + direction byte (1: backwards)
+CMD_READ_SPEED_M2: Final = 19
+CMD_READ_VERSION: Final = 21  # text ending "\n", a NUL, then the CRC (which covers the NUL)
+CMD_READ_MAIN_BATTERY: Final = 24  # u16 [0.1 V]
+CMD_READ_LOGIC_BATTERY: Final = 25  # u16 [0.1 V]
+CMD_READ_RAW_SPEED_M1: Final = 30  # i32 counts/s over the last 1/300 s + direction byte
+CMD_READ_RAW_SPEED_M2: Final = 31
+CMD_READ_BUFFERS: Final = 47  # u8 M1, u8 M2: 0x80 = empty (nothing buffered, last command done)
 CMD_RESET_ENCODERS: Final = 20
 CMD_SPEED_M1: Final = 35  # i32 counts/s
 CMD_SPEED_M2: Final = 36
@@ -41,8 +49,11 @@ WRITE_LENGTHS: Final[dict[int, int]] = {
 }
 READ_COMMANDS: Final = frozenset({
     CMD_READ_SERIAL_TIMEOUT, CMD_READ_ENCODER_M1, CMD_READ_ENCODER_M2, CMD_READ_ENCODERS,
-    CMD_READ_SPEEDS, CMD_READ_STATUS, CMD_READ_AVERAGE_SPEEDS,
+    CMD_READ_SPEEDS, CMD_READ_STATUS, CMD_READ_AVERAGE_SPEEDS, CMD_READ_SPEED_M1, CMD_READ_SPEED_M2,
+    CMD_READ_VERSION, CMD_READ_MAIN_BATTERY, CMD_READ_LOGIC_BATTERY, CMD_READ_RAW_SPEED_M1,
+    CMD_READ_RAW_SPEED_M2, CMD_READ_BUFFERS,
 })
+BUFFER_EMPTY: Final = 0x80  # 47's value for a channel with no buffered command
 SPEED_COMMANDS: Final = frozenset({CMD_SPEED_M1, CMD_SPEED_M2, CMD_SPEED_M1M2})
 
 # Status (90) bits the emulation raises: driver fault of each channel.

@@ -45,7 +45,7 @@ class Watch:
         self.states.append(core.state)
         if self.fault_t_s is None and core.state == "FAULT":
             self.fault_t_s = t_s
-        self.enabled_ever |= {w for w, a in robot.axes.items() if a.armed}
+        self.enabled_ever |= {w for w, a in getattr(robot, "axes", {}).items() if a.armed}  # CAN drives
 
 
 def config(*overrides: str) -> Config:
@@ -85,3 +85,18 @@ def test_an_arming_timeout_names_a_drive_error_before_the_other_wheels_missing_h
     summary = simulate(cfg, DIAGONAL, 1.0)
     assert summary["startup_failure"].startswith("arming timed out after 0.5 s: left drive: error 0x00002310 "
                                                  "(node 2: EMCY 0x2310")
+
+
+def test_a_roboclaw_that_is_not_the_expected_model_fails_start_up_at_once_and_never_gets_a_command() -> None:
+    cfg = load(REPO / "config" / "sim-roboclaw.yaml",
+               ["drives.right.expect_version=2x60a", "drives.left.expect_version=2x60a"])
+    watch = Watch()
+    speed_commands: list[int] = []
+    summary = simulate(cfg, DIAGONAL, 1.0,
+                       on_cycle=lambda t_s, core, robot: (watch(t_s, core, robot), speed_commands.append(
+                           robot.speed_commands())))
+    assert summary["startup_failure"] == (
+        "arming failed: right drive: error 0x80000000 (roboclaw-sim: address 0x80 answers 'USB Roboclaw 2x15a "
+        "v4.2.8', expected a version containing '2x60a'), state WRONG_CONTROLLER")
+    assert watch.fault_t_s is not None and watch.fault_t_s <= 0.05
+    assert max(speed_commands) == 0  # not even a zero speed went to the wrong controller
