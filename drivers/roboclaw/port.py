@@ -1,10 +1,9 @@
 """`RoboclawPort`: one serial connection to one or more RoboClaws, a `drivers.base.Port`, and its I/O.
 
-Each control cycle it runs one exchange per controller (write 37, read 16/17, 79, and 90 every
-`status_every` cycles; the budget and failure rules are in `drivers.roboclaw`'s docstring), after
-every (re)open preceded by the identity check of `drivers.roboclaw.identity` (Read Version): on
-its own I/O thread with a real port, inline in lock-step (`threaded=False`). The motors
-(`drivers.roboclaw.motor`) meet it through `drivers.roboclaw.controller`, under the port lock.
+Each control cycle it runs one exchange per controller (write 37, read 16/17, 79, 90 every
+`status_every` cycles; budget and failure rules: `drivers.roboclaw`), after each (re)open first
+the identity check (`drivers.roboclaw.identity`): on its own I/O thread with a real port, inline
+in lock-step (`threaded=False`). The motors meet it through `drivers.roboclaw.controller`.
 """
 
 from __future__ import annotations
@@ -21,7 +20,6 @@ from drivers.roboclaw.controller import ENCODER_COMMANDS, Controller, Sample, Sn
 from drivers.roboclaw.protocol import (
     CMD_READ_ISPEEDS,
     CMD_READ_STATUS,
-    CMD_READ_VERSION,
     READ_REPLY_LENGTHS,
     BadReply,
     CrcMismatch,
@@ -210,9 +208,8 @@ class RoboclawPort:
             "serial_io_errors": self.io_errors,
             "serial_identity_mismatches": self.identity_mismatches,
             "encoder_wraps": sum(u.wraps for c in self._controllers.values() for u in c.unwrappers.values()),
-            "encoder_status_mismatches": sum(
-                u.mismatches for c in self._controllers.values() for u in c.unwrappers.values()
-            ),
+            "encoder_status_mismatches": sum(u.mismatches for c in self._controllers.values()
+                                             for u in c.unwrappers.values()),
         }
 
     def exchange_stats(self) -> dict[str, float]:
@@ -375,22 +372,13 @@ class RoboclawPort:
         return None
 
     def _identify(self, deadline_s: float) -> None:
-        """Read Version from each controller not yet identified since the latest open (none refused)."""
+        """Read Version from each controller not identified since the latest open (drivers.roboclaw.identity)."""
         for ctl in self._controllers.values():
-            with self._lock:
-                if ctl.version is not None or ctl.identity_error is not None:
-                    continue
-            text = self._transact(ctl, read_request(ctl.address, CMD_READ_VERSION), identity.VERSION_REPLY_MAX,
-                                  replies.version, deadline_s, complete=version_reply_complete)
-            if text is None:
-                continue
-            mismatch = identity.identity_mismatch(text, ctl.expected_version)
-            why = None if mismatch is None else f"{self.name}: address 0x{ctl.address:02X} answers {text!r}, {mismatch}"
-            with self._lock:
-                ctl.version, ctl.identity_error = (text, None) if why is None else (None, why)
-            self.identity_mismatches += why is not None
-            _LOG.log(logging.INFO if why is None else logging.ERROR, "%s: address 0x%02X: %r%s", self.name,
-                     ctl.address, text, "" if why is None else f", {mismatch}")
+            def read(ctl: Controller = ctl) -> str | None:
+                return self._transact(ctl, identity.version_request(ctl.address), identity.VERSION_REPLY_MAX,
+                                      replies.version, deadline_s, complete=version_reply_complete)
+
+            self.identity_mismatches += identity.identify(ctl, read, self._lock, self.name) is False
 
     def _count_bad_reply(self, exc: BadReply) -> None:
         if isinstance(exc, NoReply):
