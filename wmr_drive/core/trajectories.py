@@ -294,7 +294,8 @@ class Trajectory:
     def sample(self, t_s: float, out: Reference | None = None) -> Reference:
         """The reference at t_s [s] since start (clamped to >= 0); fills and returns `out` if given."""
         ref = out if out is not None else Reference()
-        if not t_s < self.duration_s:  # also the NaN case: hold the end
+        # NaN holds the end too; so does any time for a hold, which has no moving part (even t < 0).
+        if not t_s < self.duration_s or self.duration_s <= 0.0:
             ref.x_m, ref.y_m, ref.theta_rad = self._final
             ref.v_m_s = 0.0
             ref.omega_rad_s = 0.0
