@@ -11,10 +11,13 @@ after the full arm timeout.
 from __future__ import annotations
 
 import re
+import time
+import uuid
 from pathlib import Path
 from typing import Any
 
 from drivers.cia402 import DEFAULT_EDS_PATH
+from tests.integration.hub_helpers import start, stop
 from wmr_drive.cli.app import simulate
 from wmr_drive.config import Config, load
 
@@ -100,3 +103,19 @@ def test_a_roboclaw_that_is_not_the_expected_model_fails_start_up_at_once_and_ne
         "v4.2.8', expected a version containing '2x60a'), state WRONG_CONTROLLER")
     assert watch.fault_t_s is not None and watch.fault_t_s <= 0.05
     assert max(speed_commands) == 0  # not even a zero speed went to the wrong controller
+
+
+def test_run_in_real_time_exits_3_on_a_refusal_long_before_the_arm_timeout(tmp_path: Path) -> None:
+    """`wmr-drive run` with the embedded simulator: exit 3 naming the refusal, the 30 s arm timeout unused."""
+    eds = eds_with_unmappable_velocity(tmp_path)
+    t0 = time.monotonic()
+    channel = f"wmr-{uuid.uuid4().hex[:8]}"
+    daemon = start(["run", "--config", str(SIM_YAML), "--no-telemetry", "--set", f"bus.channel={channel}",
+                    "--set", f"drives.right.eds={eds}", "--set", "safety.arm_timeout_s=30"])
+    try:
+        daemon.wait(timeout=25.0)
+    finally:
+        code, out = stop(daemon)
+    assert time.monotonic() - t0 < 25.0  # the process, imports included: nowhere near the 30 s arm timeout
+    assert code == 3, out
+    assert "arming failed: right drive: error 0x06040041 (node 1: bring-up failed: SDO abort 0x06040041" in out
