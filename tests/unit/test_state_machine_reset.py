@@ -178,12 +178,12 @@ def test_a_failed_bring_up_aborts_arming_and_fails_that_reset() -> None:
 
 # ---------------------------------------------------------------------------- command rejections
 class _BadSource:
-    def build(self, start_pose: tuple[float, float, float]) -> Trajectory:
+    def build(self, start_pose: tuple[float, float, float], *speed_and_limits: object) -> Trajectory:
         raise TrajectoryError("radius: expected a number > 0, got -1")
 
 
 class _BrokenSource:
-    def build(self, start_pose: tuple[float, float, float]) -> Trajectory:
+    def build(self, start_pose: tuple[float, float, float], *speed_and_limits: object) -> Trajectory:
         raise ZeroDivisionError("float division by zero")
 
 

@@ -32,7 +32,7 @@ CSV_COLUMNS = (
     "t_s", "x_m", "y_m", "theta_rad", "x_ref_m", "y_ref_m", "theta_ref_rad",
     "along_track_m", "cross_track_m", "distance_m", "heading_err_rad",
     "right_cmd_rad_s", "left_cmd_rad_s", "right_rad_s", "left_rad_s",
-    "true_x_m", "true_y_m", "true_theta_rad", "state",
+    "true_x_m", "true_y_m", "true_theta_rad", "state", "v_ref_m_s", "omega_ref_rad_s",
 )
 
 
@@ -73,6 +73,7 @@ def core_params_from(cfg: Config) -> CoreParams:
         wheel_accel_limit_rad_s2=lim.wheel_accel_rad_s2,
         linear_speed_limit_m_s=lim.linear_speed_m_s,
         angular_speed_limit_rad_s=lim.angular_speed_rad_s,
+        linear_accel_limit_m_s2=lim.linear_accel_m_s2,
         feedback_timeout_s=s.feedback_timeout_s,
         heartbeat_timeout_s=s.heartbeat_timeout_s,
         cmd_vel_timeout_s=s.cmd_vel_timeout_s,
@@ -158,8 +159,12 @@ def simulate(
         except CommandError as exc:
             raise ConfigError(f"--trajectory: {exc}") from None
 
-        writer = None
-        if log_path:
+        writer = mcap_log = None
+        if log_path and log_path.lower().endswith(".mcap"):
+            from wmr_drive.cli.telemetry_build import open_simulation_log
+
+            mcap_log = open_simulation_log(log_path, cfg, core, stack)
+        elif log_path:
             fh = stack.enter_context(open(log_path, "w", newline="", encoding="utf-8"))
             writer = csv.writer(fh)
             writer.writerow(CSV_COLUMNS)
@@ -176,8 +181,10 @@ def simulate(
                     f"{t_s:.4f}", s.x_m, s.y_m, s.theta_rad, s.x_ref_m, s.y_ref_m, s.theta_ref_rad,
                     s.along_track_m, s.cross_track_m, s.distance_m, s.heading_rad,
                     s.right_cmd_rad_s, s.left_cmd_rad_s, s.right_rad_s, s.left_rad_s,
-                    tx, ty, tth, s.state,
+                    tx, ty, tth, s.state, s.v_ref_m_s, s.omega_ref_rad_s,
                 ))
+            if mcap_log is not None and s is not None:
+                mcap_log.write_cycle(t_s, s, (tx, ty, tth))
             if on_cycle is not None:
                 on_cycle(t_s, core, robot)
 
@@ -256,15 +263,16 @@ def _start_telemetry(cfg: Config, core: ControlCore, stack: ExitStack) -> Any:
         raise ConfigError(f"telemetry.zenoh: cannot open the Zenoh session: {exc}") from None
     stack.callback(close_session, session)
     prefix = t.prefix(cfg.robot.id)
-    from wmr_drive.telemetry.ros2 import Ros2Unavailable
+    from wmr_drive.cli.telemetry_build import ros2_settings_from, start_foxglove
 
+    commands = CoreCommands(core)
     try:
-        server = TelemetryServer(CoreCommands(core), session, prefix, t.rate_hz, t.status_rate_hz,
-                                 ros2_odom=t.ros2_odom, ros2_prefix=t.ros2_prefix)
-    except Ros2Unavailable as exc:
-        raise ConfigError(f"telemetry.ros2_odom: {exc} (pip install 'wmr-drive[ros2]')") from None
+        server = TelemetryServer(commands, session, prefix, t.rate_hz, t.status_rate_hz, ros2=ros2_settings_from(t))
+    except ValueError as exc:
+        raise ConfigError(f"telemetry.ros2: {exc}") from None
     server.start()
     stack.callback(server.stop)
+    start_foxglove(cfg, commands, stack)
     return prefix
 
 
