@@ -58,6 +58,7 @@ def check(hook: Soak, duration_s: float) -> None:
     assert v.fds is not None and v.fds[1] <= v.fds[0]
 
 
+@pytest.mark.timeout(600)  # about a minute; far more on a loaded machine
 def test_ten_minutes_of_random_faults_and_resets_on_the_odrive_robot() -> None:
     hook = soak("sim.yaml", 600.0, seed=15)
     check(hook, 600.0)
