@@ -7,7 +7,9 @@
 # TPDO1 = statusword 0x6041 + mode display 0x6061, TPDO2 = position 0x6064 + velocity 0x606C
 # (both sent on every SYNC); other PDOs off; modes of operation 0x6060; quick stop option 0x605A = 2;
 # producer heartbeat 0x1017; consumer heartbeat 0x1016:1 = the daemon's heartbeat (node 127, 250 ms);
-# NMT start; then the 402 state machine, one controlword per cycle, to OPERATION ENABLED.
+# NMT start; abort connection option 0x6007 = 3 (quick stop when the daemon's heartbeat is lost; only
+# if the EDS lists 0x6007); then the 402 state machine, one controlword per cycle, to OPERATION ENABLED.
+# A step the drive refuses (SDO abort) fails start-up at once (exit 3) naming node, object and code.
 # Every cycle the daemon writes RPDO1 and sends SYNC (0x080) itself, and its own heartbeat (0x77F)
 # every 50 ms: if the daemon hangs, SYNC and heartbeat stop and the drives fault by themselves.
 # Units: set the drive's velocity unit so that 0x60FF / 0x606C are in position units (encoder
