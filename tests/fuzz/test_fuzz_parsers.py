@@ -22,7 +22,7 @@ from hypothesis import strategies as st
 from sim_bus.socketcand import Garbage, Message, parse_send, split_messages
 from tests.fuzz.helpers import FUZZ_DEPTHS, fuzz
 from wmr_drive.config import ConfigError, apply_overrides, from_mapping, load
-from wmr_drive.core.trajectories import KINDS, TrajectoryError, parse_trajectory
+from wmr_drive.runtime.trajectory_specs import KINDS, TrajectoryError, parse_trajectory
 from wmr_drive.telemetry.schema import CmdVel, Empty, PoseCommand, RejectedCommand, decode_command, decode_trajectory
 
 REPO = Path(__file__).resolve().parents[2]

@@ -29,7 +29,7 @@ from wmr_drive.core.state_machine import (
     Stop,
 )
 from wmr_drive.core.state_machine_types import Reset
-from wmr_drive.core.trajectories import parse_trajectory
+from wmr_drive.runtime.trajectory_specs import parse_trajectory
 
 LIMIT_RAD_S = 20.0
 ANY_FLOAT = st.floats(allow_nan=True, allow_infinity=True)
