@@ -21,6 +21,9 @@ class RoboclawDriveConfig(DriveSection, frozen=True, tag="roboclaw", tag_field="
     gear_ratio: GearRatio = 1.0
     direction: Direction = 1
     serial_timeout_s: Annotated[float, msgspec.Meta(ge=0.1, le=25.5)] = 0.5  # controller stops by itself
+    # Checked after every (re)open, before anything moves: a part of the controller's Read Version
+    # (command 21) text, case-insensitive; "" accepts any controller answering at `address`.
+    expect_version: Annotated[str, msgspec.Meta(max_length=48)] = "Roboclaw"
 
     def check_pair(self, left: RoboclawDriveConfig, bus: Mapping[str, object]) -> None:
         """Two channels of one controller, or two controllers; the `bus` section is not used."""

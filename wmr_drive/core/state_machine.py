@@ -27,7 +27,7 @@ from wmr_drive.core.kinematics import DiffDriveGeometry
 from wmr_drive.core.limits import Limiter
 from wmr_drive.core.localization import Localizer
 from wmr_drive.core.odometry import Odometry
-from wmr_drive.core.safety import SafetyLimits, drive_fault, feedback_fault, wheel_fault
+from wmr_drive.core.safety import SafetyLimits, arming_failure, refusal, wheel_fault
 from wmr_drive.core.samples import CycleSample
 from wmr_drive.core.state_machine_commands import apply_command
 from wmr_drive.core.state_machine_types import (
@@ -283,6 +283,11 @@ class StateMachine:
             return  # this step's statuses were read before the request: a drive drops `armed` on it
         fb_r, fb_l = inputs.right_feedback, inputs.left_feedback
         st_r, st_l = inputs.right_status, inputs.left_status
+        # A drive that definitively refused its bring-up fails arming now, not at the timeout.
+        refused = refusal("right", st_r) or refusal("left", st_l)
+        if refused is not None:
+            self.enter_fault(f"arming failed: {refused}")
+            return
         ready = (
             st_r.armed and st_l.armed
             and wheel_fault("right", now_s, fb_r, st_r, self.safety) is None
@@ -294,14 +299,9 @@ class StateMachine:
             return
         if now_s - self.arming_since_s > self.params.arm_timeout_s:
             self.arming_since_s = None
-            # A drive's own error or state explains more than a late frame: report those first.
-            why = (
-                drive_fault("right", now_s, st_r, self.safety, armed_expected=True)
-                or drive_fault("left", now_s, st_l, self.safety, armed_expected=True)
-                or feedback_fault("right", now_s, fb_r, self.safety)
-                or feedback_fault("left", now_s, fb_l, self.safety)
-                or "drives did not confirm closed loop"
-            )
+            # Root cause first: a drive's refusal or error explains a missing heartbeat or feedback.
+            wheels = (("right", fb_r, st_r), ("left", fb_l, st_l))
+            why = arming_failure(now_s, wheels, self.safety) or "drives did not confirm closed loop"
             self.enter_fault(f"arming timed out after {self.params.arm_timeout_s:.1f} s: {why}")
 
     def _armed(self, now_s: float, fb_r: WheelFeedback, fb_l: WheelFeedback) -> None:
