@@ -36,7 +36,7 @@ safety:
   stop_timeout_s: 0.2           # shutdown: zero velocity and IDLE sent within this
 
 bus:                            # passed as keyword arguments to python-can's can.Bus
-  interface: socketcan          # also: slcan (channel: /dev/ttyACM0, bitrate: 500000), socketcand, pcan, ...
+  interface: socketcan          # also: slcan (channel: /dev/serial/by-id/usb-..., bitrate: 500000), socketcand, pcan, ...
   channel: can0                 # bring can0 up with systemd/80-can0.network (500 kbit/s)
 
 drives:
@@ -45,11 +45,15 @@ drives:
     node_id: 0                  # the axis' <odrv>.axis0.config.can.node_id
     gear_ratio: 1.0             # motor turns per wheel turn (hub motors: 1)
     direction: 1                # +1: positive motor turns drive this wheel forward
+    firmware: "0.5"             # quoted; "auto" (the default) detects 0.5 or 0.6 while arming
+    current_limit_a: 10.0       # sent with Set_Limits at every arming (motor.config.current_lim) [A]
   left:
     type: odrive
     node_id: 1
     gear_ratio: 1.0
     direction: -1               # the left motor is mounted mirrored
+    firmware: "0.5"
+    current_limit_a: 10.0
 
 telemetry:
   enabled: true
