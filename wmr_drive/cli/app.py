@@ -19,6 +19,7 @@ from typing import Any
 
 from wmr_drive.backends import LockstepRobot, SimLink, backend_for
 from wmr_drive.cli import localization_setup as loc_setup
+from wmr_drive.cli.sim_fixes import LockstepFixFeed, start_fix_publisher
 from wmr_drive.config import Config, ConfigError, to_builtins
 from wmr_drive.core.kinematics import DiffDriveGeometry
 from wmr_drive.core.localization import Prior
@@ -179,9 +180,12 @@ def simulate(
             writer = csv.writer(fh)
             writer.writerow(CSV_COLUMNS + (loc_setup.LOCALIZATION_CSV_COLUMNS if loc_on else ()))
 
+        fixes = LockstepFixFeed(robot, core)  # sim.pose_fixes: into the fix queue, as a real source's
+
         def advance(t_s: float) -> None:
             clock.t_s = t_s
             robot.advance_to(t_s)
+            fixes.deliver()
 
         def after_cycle(t_s: float) -> None:
             s = core.latest_sample()
@@ -263,7 +267,8 @@ def _loop_health(core: ControlCore) -> Callable[[], bool]:
     return healthy
 
 
-def _start_telemetry(cfg: Config, core: ControlCore, stack: ExitStack) -> Any:
+def _start_telemetry(cfg: Config, core: ControlCore, stack: ExitStack,
+                     sim_fixes: Callable[[], list[Any]] | None = None) -> Any:
     from wmr_drive.runtime.commands import CoreCommands
     from wmr_drive.telemetry.server import TelemetryServer
     from wmr_drive.telemetry.session import close_session, open_session
@@ -285,6 +290,7 @@ def _start_telemetry(cfg: Config, core: ControlCore, stack: ExitStack) -> Any:
     server.start()
     stack.callback(server.stop)
     start_foxglove(cfg, commands, stack)
+    start_fix_publisher(session, prefix, sim_fixes, stack)  # the embedded simulator's sim.pose_fixes
     return prefix
 
 
@@ -357,7 +363,7 @@ def _run_guarded(cfg: Config, guard: ProcessGuard, trajectory: Mapping[str, Any]
 
         install_test_hooks(guard, stall)
         if telemetry:
-            prefix = _start_telemetry(cfg, core, stack)
+            prefix = _start_telemetry(cfg, core, stack, embedded.take_fixes if embedded is not None else None)
             endpoints = cfg.telemetry.zenoh.get("listen/endpoints", [])
             hint = f" --connect {endpoints[0]}" if endpoints and not cfg.telemetry.zenoh_config_file else ""
             log.info("telemetry on Zenoh under %s/**; watch it from another terminal with: "

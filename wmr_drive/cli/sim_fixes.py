@@ -14,13 +14,16 @@ receives it.
 
 from __future__ import annotations
 
-import importlib
 import json
 import logging
 import threading
 import time
 from collections.abc import Callable
+from contextlib import ExitStack
 from typing import Any, Protocol
+
+from wmr_drive.core.localization import PoseFix
+from wmr_drive.runtime.control import ControlCore
 
 log = logging.getLogger(__name__)
 
@@ -43,20 +46,23 @@ class FixRobot(Protocol):
         ...
 
 
-def to_pose_fix(fix: SimFixLike, t_capture_s: float) -> Any:
+def to_pose_fix(fix: SimFixLike, t_capture_s: float) -> PoseFix:
     """The estimator's PoseFix for a simulated fix captured at t_capture_s [s, the control loop's clock]."""
-    module = importlib.import_module("wmr_drive.core.localization.fix")
-    return module.PoseFix(x_m=fix.x_m, y_m=fix.y_m, theta_rad=fix.theta_rad, t_capture_s=t_capture_s,
-                          std_xy_m=fix.std_xy_m, std_theta_rad=fix.std_theta_rad, source=fix.source)
+    return PoseFix(x_m=fix.x_m, y_m=fix.y_m, theta_rad=fix.theta_rad, t_capture_s=t_capture_s,
+                   std_xy_m=fix.std_xy_m, std_theta_rad=fix.std_theta_rad, source=fix.source)
 
 
 class LockstepFixFeed:
-    """Hands the robot's arrived fixes to the core's fix queue (lock-step: call before each cycle)."""
+    """Hands the robot's arrived fixes to the core's fix queue (lock-step: call before each cycle).
 
-    def __init__(self, robot: Any, core: Any) -> None:
+    A robot without take_fixes (or without a fix source) delivers nothing; with localization off
+    the state machine ignores the fixes, as it ignores a real source's.
+    """
+
+    def __init__(self, robot: object, core: ControlCore) -> None:
         take = getattr(robot, "take_fixes", None)
         self._take: Callable[[], list[Any]] | None = take if callable(take) else None
-        self._submit: Callable[[Any], object] | None = getattr(core, "submit_fix", None)
+        self._core = core
         self.delivered = 0
 
     def deliver(self) -> int:
@@ -64,14 +70,8 @@ class LockstepFixFeed:
         if self._take is None:
             return 0
         fixes = self._take()
-        if not fixes:
-            return 0
-        if self._submit is None:
-            from wmr_drive.config import ConfigError
-
-            raise ConfigError("sim.pose_fixes: this daemon has no fix input (localization) to receive them")
         for fix in fixes:
-            self._submit(to_pose_fix(fix, fix.t_capture_s))
+            self._core.submit_fix(to_pose_fix(fix, fix.t_capture_s))
         self.delivered += len(fixes)
         return len(fixes)
 
@@ -120,3 +120,13 @@ class FixPublisher:
             for fix in self._take():
                 self._publisher.put(fix_json(fix, fix.t_capture_s + self._unix_minus_monotonic_s))
                 self.published += 1
+
+
+def start_fix_publisher(session: Any, prefix: str, take_fixes: Callable[[], list[Any]] | None,
+                        stack: ExitStack) -> None:
+    """`run`: publish the embedded simulator's fixes on `<prefix>/fix` (nothing without a fix source)."""
+    if take_fixes is None:
+        return
+    publisher = FixPublisher(session, f"{prefix}/fix", take_fixes).start()
+    stack.callback(publisher.stop)
+    log.info("simulated pose fixes (sim.pose_fixes) published on %s/fix", prefix)

@@ -61,7 +61,7 @@ def record_run(cfg: Config, trajectory: dict[str, Any]) -> Trace:
             if sample is None:
                 return
             x, y, _ = session.truth
-            loc: Any = getattr(sample, "localization", None)
+            loc = sample.localization
             est = configured if loc is None else (loc.right_radius_multiplier, loc.left_radius_multiplier,
                                                   loc.track_half_width_m, loc.track_half_width_sigma_m)
             progress = core.trajectory_progress()
@@ -181,11 +181,39 @@ def summarise(results: dict[str, list[dict[str, float]]]) -> dict[str, Any]:
     return out
 
 
+def cost_figures(repeats: int = 300) -> dict[str, Any]:
+    """The estimator's cost on this machine (wmr_drive.tools.estimator_cost) and its budget checks."""
+    from wmr_drive.tools.estimator_cost import estimator_cost
+
+    cost = estimator_cost(repeats=repeats)
+    figures = {"predict_us": cost["predict_us_median"], "predict_us_p99": cost["predict_us_p99"],
+               "fix_200ms_us": 1000.0 * cost["fix_ms_median"], "fix_200ms_us_p99": 1000.0 * cost["fix_ms_p99"]}
+    stats = {k: {"median": v, "p90": v, "max": v, "rms": v} for k, v in figures.items()}
+    checks = [{"text": "predict <= 50 µs per cycle (median)", "metric": "predict_us", "aggregate": "median",
+               "value": figures["predict_us"], "limit": 50.0, "relative_to": None,
+               "passed": figures["predict_us"] <= 50.0},
+              {"text": "a 200 ms-old fix <= 1 ms (median)", "metric": "fix_200ms_us", "aggregate": "median",
+               "value": figures["fix_200ms_us"], "limit": 1000.0, "relative_to": None,
+               "passed": figures["fix_200ms_us"] <= 1000.0}]
+    return {"text": "the estimator alone, timed on this machine (tools/estimator_cost.py)", "seeds": 1,
+            "stats": stats, "checks": checks}
+
+
 def run_benchmark(seeds: Sequence[int], names: Sequence[str] | None = None,
-                  progress: Progress | None = None) -> dict[str, Any]:
+                  progress: Progress | None = None, *, cost: bool = True) -> dict[str, Any]:
+    """Every scenario (or those named) over `seeds`, then the estimator's cost; the summary and raw runs."""
+    known = {s.name for s in SCENARIOS} | {"cost"}
+    unknown = sorted(set(names or ()) - known)
+    if unknown:
+        raise KeyError(f"unknown scenario {', '.join(unknown)}; expected some of {', '.join(sorted(known))}")
     chosen = [s for s in SCENARIOS if names is None or s.name in names]
     # A relative check needs its reference scenario: run it too.
     needed = {c.relative_to for s in chosen for c in s.checks if c.relative_to}
     chosen = [s for s in SCENARIOS if s in chosen or s.name in needed]
     results = {s.name: run_scenario(s, seeds, progress) for s in chosen}
-    return {"seeds": list(seeds), "scenarios": summarise(results), "runs": results}
+    summary = summarise(results)
+    if cost and (names is None or "cost" in names):
+        if progress is not None:
+            progress("cost: the estimator alone")
+        summary["cost"] = cost_figures()
+    return {"seeds": list(seeds), "scenarios": summary, "runs": results}

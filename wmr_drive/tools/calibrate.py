@@ -3,11 +3,16 @@
   wmr-drive calibrate --config robot.yaml umbmark [--from-truth | --measurements FILE] [...]
       without fixes: straight runs then UMBmark CW/CCW squares on odometry, iterated until
       alpha and beta are small; Borenstein's E_max before and after; prints a config snippet.
+  wmr-drive calibrate --config robot.yaml fixes [--yes] [--state-file PATH] [...]
+      with fixes: a straight leg, then figure-8s until the estimator's sigmas are below the
+      acceptance thresholds; prints the result with its sigmas and NIS; writes the state file
+      (the daemon's prior at its next start) on --yes or confirmation.
 
 The runs are simulated in lock-step from the config's `sim` section (the truth as configured
-there: worn wheels, track, slip noise); `--from-truth` takes the measurements from ground truth,
-otherwise the operator types each run's measured end (or gives them all in `--measurements`).
-Exit codes: 0 done, 1 not converged, 2 usage or config error.
+there: worn wheels, track, slip noise; the fixes from `sim.pose_fixes`); `--from-truth` takes
+UMBmark's measurements from ground truth, otherwise the operator types each run's measured end
+(or gives them all in `--measurements`). Exit codes: 0 done (accepted), 1 not converged (not
+accepted), 2 usage or config error.
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ from dataclasses import asdict
 from typing import Any
 
 from wmr_drive.config import ConfigError, load
+from wmr_drive.tools.calibrate_guided import add_fixes_arguments, run_fixes
 from wmr_drive.tools.calibrate_runs import (
     FileMeasurer,
     SimRunner,
@@ -56,6 +62,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--no-baseline", action="store_true", help="skip the E_max-before pass with the starting values")
     p.add_argument("--seed", type=int, default=None, help="simulation: seed of the first run (default sim.seed)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
+    add_fixes_arguments(sub.add_parser("fixes", help="with fixes: a guided straight + figure-8 run (the estimator)"))
 
 
 def _options(args: argparse.Namespace) -> UmbmarkOptions:
@@ -97,6 +104,8 @@ def run(args: argparse.Namespace) -> int:
     if cfg.sim is None:
         raise ConfigError(f"{args.config}: calibrate drives the simulated robot of the `sim` section; this config "
                           "has none (on a real robot: run the same sequence and type the measured ends)")
+    if args.calibrate_method == "fixes":
+        return run_fixes(args, cfg)
     opts = _options(args)
     truth_measurer = TruthMeasurer() if args.from_truth else None
     measurer: Any = truth_measurer or (FileMeasurer(args.measurements, prompt_measurement) if args.measurements

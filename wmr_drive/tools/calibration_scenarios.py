@@ -90,10 +90,15 @@ SCENARIOS: tuple[Scenario, ...] = (
     Scenario("slip", "worn right, the right wheel slips 30 % for 2 s at 60 s", _worn_right(
         "sim.faults.slip_events=[{wheel: right, start_s: 60, duration_s: 2, fraction: 0.3}]"),
         checks=_within_twice_clean(("c_r", "c_l", "l_a"))),
-    Scenario("noise-x4", "worn right, the truth's wheel noise 4x the filter's", _worn_right(
-        "sim.slip_noise_m=1.0e-4"), checks=_within_twice_clean()),
-    Scenario("noise-x0.25", "worn right, the filter's wheel noise 4x the truth's", _worn_right(
-        "sim.slip_noise_m=6.25e-6"), checks=_within_twice_clean()),
+    # The filter mis-tuned against the same truth as the clean case: its k_w 4x and 1/4 the truth's.
+    Scenario("filter-noise-x4", "worn right, the filter's wheel noise 4x the truth's", _worn_right(
+        "localization.wheel_noise_m=1.0e-4"), checks=_within_twice_clean()),
+    Scenario("filter-noise-x0.25", "worn right, the filter's wheel noise 1/4 of the truth's", _worn_right(
+        "localization.wheel_noise_m=6.25e-6"), checks=_within_twice_clean()),
+    # A noisier floor than the filter assumes (the note's scenario J): for information, the
+    # estimates' own noise doubles with the truth's sigma whatever the filter does.
+    Scenario("truth-noise-x4", "worn right, the truth's wheel noise 4x the filter's", _worn_right(
+        "sim.slip_noise_m=1.0e-4")),
     Scenario("outage", "worn right, fixes stop at 60 s (dead reckoning for 8 m)", _worn_right(
         "sim.pose_fixes.stop_s=60"), outage_from_s=60.0,
         checks=(Check("true cross-track RMS over the next 8 m <= 0.2 m", "outage_cross_rms_m", 0.2),)),
