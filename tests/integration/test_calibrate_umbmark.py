@@ -110,3 +110,24 @@ def test_the_simulated_truth_stays_put_while_the_runs_change_the_belief() -> Non
     # Believed track 1 % short: every turn is 1 % short of pi/2 (alpha > 0), and UMBmark says so.
     assert math.degrees(result.alpha_rad) == pytest.approx(90.0 * (1.0 - 0.99), abs=0.02)
     assert result.corrected.track_half_width_m == pytest.approx(0.32, rel=2e-4)
+
+
+def test_live_runs_drive_the_robot_in_real_time_and_take_the_operator_s_measurements(tmp_path: Path) -> None:
+    # The config's robot in real time (here the embedded simulator on a virtual bus: the same path
+    # as real drives), the operator confirming each placement and typing each measured end.
+    import uuid
+
+    from wmr_drive.tools.calibrate_live import LiveRunner
+
+    cfg = load(CONFIG, [f"bus.channel=wmr-live-{uuid.uuid4().hex[:8]}", "telemetry.enabled=false",
+                        "sim.right_wheel_radius_m=0.09"])
+    placed: list[str] = []
+    runner = LiveRunner(cfg, placed.append, settle_s=0.3)
+    spec = {"kind": "line", "start": [0.0, 0.0], "end": [0.3, 0.0], "speed": 0.3}
+    end = runner.drive(spec, Odometry(1.0, 1.0, 0.32), "pass 1 straight 1/1")
+    assert placed == ["pass 1 straight 1/1"]
+    assert end.truth is None  # a real robot's truth is the tape measure's
+    assert end.odometry == pytest.approx((0.3, 0.0), abs=0.01)  # it drove the line on odometry
+    # The operator's measured end, typed at the prompt.
+    measured = prompt_measurement("pass 1 straight 1/1", end, ask=lambda _q: "0.2728 -0.0311")
+    assert measured == (0.2728, -0.0311)

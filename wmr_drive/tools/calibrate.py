@@ -11,7 +11,9 @@
 The runs are simulated in lock-step from the config's `sim` section (the truth as configured
 there: worn wheels, track, slip noise; the fixes from `sim.pose_fixes`); `--from-truth` takes
 UMBmark's measurements from ground truth, otherwise the operator types each run's measured end
-(or gives them all in `--measurements`). Exit codes: 0 done (accepted), 1 not converged (not
+(or gives them all in `--measurements`). `umbmark --live` drives the robot of the config (real
+drives, or the embedded simulator) in real time instead, the operator putting it on the mark
+before each run (tools/calibrate_live.py). Exit codes: 0 done (accepted), 1 not converged (not
 accepted), 2 usage or config error.
 """
 
@@ -47,6 +49,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p = sub.add_parser("umbmark", help="without fixes: straight runs and UMBmark squares (docs/calibration.md)")
     source = p.add_mutually_exclusive_group()
     source.add_argument("--from-truth", action="store_true", help="simulator: measure each run from ground truth")
+    p.add_argument("--live", action="store_true",
+                   help="drive the config's robot in real time (the daemon must not be running); measure by hand")
     source.add_argument("--measurements", metavar="FILE",
                         help="the measured ends in run order (YAML/JSON list of [x_m, y_m]); then the prompt")
     p.add_argument("--record", metavar="FILE", help="with --from-truth: write the measurements taken (replayable)")
@@ -101,16 +105,26 @@ def report_json(report: UmbmarkReport) -> dict[str, Any]:
 
 def run(args: argparse.Namespace) -> int:
     cfg = load(args.config, args.overrides)
-    if cfg.sim is None:
+    live = getattr(args, "live", False)
+    if live and args.from_truth:
+        raise ConfigError("--live: the robot's truth is measured by hand (--measurements FILE or the prompt)")
+    if cfg.sim is None and not live:
         raise ConfigError(f"{args.config}: calibrate drives the simulated robot of the `sim` section; this config "
-                          "has none (on a real robot: run the same sequence and type the measured ends)")
+                          "has none (on a real robot: `umbmark --live`)")
     if args.calibrate_method == "fixes":
         return run_fixes(args, cfg)
     opts = _options(args)
     truth_measurer = TruthMeasurer() if args.from_truth else None
     measurer: Any = truth_measurer or (FileMeasurer(args.measurements, prompt_measurement) if args.measurements
                                        else _Prompt())
-    runner = SimRunner(cfg, seed=cfg.sim.seed if args.seed is None else args.seed)
+    runner: Any
+    if live:
+        from wmr_drive.tools.calibrate_live import LiveRunner, press_enter
+
+        runner = LiveRunner(cfg, press_enter)
+    else:
+        assert cfg.sim is not None
+        runner = SimRunner(cfg, seed=cfg.sim.seed if args.seed is None else args.seed)
 
     def progress(text: str) -> None:
         if not args.json:
@@ -122,7 +136,9 @@ def run(args: argparse.Namespace) -> int:
     truth = simulated_truth(cfg) if args.from_truth else None
     if args.json:
         out = report_json(report)
-        out["runs"], out["sim_time_s"] = runner.runs, round(runner.sim_time_s, 3)
+        out["runs"] = runner.runs
+        if not live:
+            out["sim_time_s"] = round(runner.sim_time_s, 3)
         if truth is not None and report.result is not None:
             out["truth"] = asdict(truth)
             out["error_fraction"] = dict(zip(("right", "left", "track"), report.result.relative_to(truth), strict=True))
