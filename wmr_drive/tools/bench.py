@@ -12,6 +12,10 @@ loopback port, a fake $NOTIFY_SOCKET to time start -> READY), measured for N sec
 
 Then the transport's own latency (a bare publisher process to the same subscriber probe) and
 `wmr-drive simulate` of the diagonal (141.4 s of robot time) as a factor of real time.
+
+`wmr-drive bench --calibration [--seeds N] [--scenario NAME ...] [--json]` runs the issue-14
+calibration acceptance benchmark instead (wmr_drive/tools/bench_calibration.py): every scenario
+over N seeds in lock-step, judged on ground truth; exit 1 if a check fails.
 """
 
 from __future__ import annotations
@@ -89,7 +93,9 @@ def run(args: argparse.Namespace) -> int:
 
 def _run_calibration(args: argparse.Namespace) -> int:
     from wmr_drive.tools import bench_calibration, bench_calibration_report
+    from wmr_drive.tools.calibrate import quiet_drivers
 
+    quiet_drivers(args)
     if args.seeds < 1:
         print("bench: --seeds must be >= 1", file=sys.stderr)
         return 2

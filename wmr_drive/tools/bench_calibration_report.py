@@ -73,3 +73,14 @@ def render(result: dict[str, Any]) -> str:
     lines.append(f"{len(verdicts) - len(failed)} of {len(verdicts)} checks passed"
                  + (f"; failed in: {', '.join(sorted(set(failed)))}" if failed else ""))
     return "\n".join(lines)
+
+
+def render_checks(result: dict[str, Any]) -> str:
+    """Markdown: one row per acceptance check (scenario, check, the seeds' figure, verdict)."""
+    lines = ["| scenario | check | measured | met? |", "| --- | --- | --- | --- |"]
+    for name, sc in result["scenarios"].items():
+        for check in sc["checks"]:
+            agg = {"max": "worst seed", "rms": "RMS over seeds", "median": "median"}[check["aggregate"]]
+            lines.append(f"| {name} | {check['text']} | {agg} {_check_value(check)} | "
+                         f"{'yes' if check['passed'] else 'no'} |")
+    return "\n".join(lines)

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import math
 import sys
 from dataclasses import asdict
@@ -103,7 +104,14 @@ def report_json(report: UmbmarkReport) -> dict[str, Any]:
     }
 
 
+def quiet_drivers(args: argparse.Namespace) -> None:
+    """Every run builds the drives afresh: their start-up banner once per run is noise unless -v."""
+    if not getattr(args, "verbose", False):
+        logging.getLogger("drivers").setLevel(logging.WARNING)
+
+
 def run(args: argparse.Namespace) -> int:
+    quiet_drivers(args)
     cfg = load(args.config, args.overrides)
     live = getattr(args, "live", False)
     if live and args.from_truth:
