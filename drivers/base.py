@@ -8,12 +8,21 @@ non-blocking; blocking bring-up waits are done by the caller, outside the loop, 
 Units: wheel angles in rad (continuous, unwrapped, mounting direction and gear applied),
 wheel speeds in rad/s, times in s on the clock the caller passes in (`now_s`), which is the
 daemon's monotonic clock in real time and the simulated clock in lock-step.
+
+A link that fails (an unplugged adapter, a dropped socketcand connection, a bus-off, a vanished
+serial port) never raises into the loop: the port reports it in `link_status()` and rebuilds
+itself; the loop's supervisor turns a link that is not connected into a fault.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import Final, Literal, Protocol, runtime_checkable
+
+LinkState = Literal["connected", "lost", "reconnecting"]
+LINK_CONNECTED: Final = "connected"  # frames go out and come in
+LINK_LOST: Final = "lost"  # failed; the first rebuild is not due yet
+LINK_RECONNECTING: Final = "reconnecting"  # rebuilding (with backoff), not back yet
 
 
 class DriveError(Exception):
@@ -38,6 +47,31 @@ class DriveStatus:
     error_code: int  # protocol error bits, 0 when none
     error_text: str  # human-readable error names, "" when none
     alive_stamp_s: float | None  # last heartbeat (or other proof of life) received, None if never
+    # Why the drive is known to have restarted since it was last asked to enable ("boot-up
+    # frame", "encoder counts restarted at 0", ...), "" if it has not: its configuration and
+    # position origin are gone, so it is fully brought up again by the next request_enable.
+    rebooted: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class LinkStatus:
+    """The state of one physical link (a CAN bus, a serial port), as its port reports it.
+
+    Event counts only grow, so a reader that keeps the last value sees every event even when
+    the link came back between two reads.
+    """
+
+    name: str  # what the link is, e.g. "CAN socketcand can0@127.0.0.1:29536", "serial /dev/ttyACM0"
+    state: LinkState
+    error: str = ""  # what broke it last ("send: BrokenPipeError: [Errno 32] Broken pipe"), "" if never
+    losses: int = 0  # times the link was lost since the port was built
+    bus_offs: int = 0  # CAN bus-off events (error frames) since the port was built
+    restarts: int = 0  # CAN controller restarts after a bus-off (error frames) since the port was built
+    reconnects: int = 0  # times the link was rebuilt and is back
+
+
+LINK_OK: Final = LinkStatus(name="link", state="connected")
+"""A link with nothing to report (ports that cannot fail, test fakes)."""
 
 
 @runtime_checkable
@@ -58,6 +92,10 @@ class Port(Protocol):
 
     def counters(self) -> dict[str, int]:
         """Error counters of the link, e.g. {"bad_frames": 0, "ignored_frames": 3, "send_errors": 0}."""
+        ...
+
+    def link_status(self) -> LinkStatus:
+        """Whether the link works now, what broke it last, and its loss and bus-off counts."""
         ...
 
     def close(self) -> None:

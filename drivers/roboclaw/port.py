@@ -16,6 +16,7 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING, Final, TypeVar
 
 from drivers.roboclaw.controller import ENCODER_COMMANDS, Controller, Sample, Snapshot
+from drivers.roboclaw.link import LinkReporting, SerialLink
 from drivers.roboclaw.protocol import (
     CMD_READ_ISPEEDS,
     CMD_READ_STATUS,
@@ -53,7 +54,7 @@ class _Lost(Exception):
     """Internal: the port vanished during this exchange."""
 
 
-class RoboclawPort:
+class RoboclawPort(LinkReporting):
     """One serial connection to one or more RoboClaws; implements `drivers.base.Port`.
 
     Build it, create the `RoboclawMotor`s on it, then use it; the I/O thread (threaded mode)
@@ -83,7 +84,7 @@ class RoboclawPort:
         reply_margin_s: added to each exchange's wire time to make its reply timeout [s].
         max_attempts: tries per transaction within the budget.
         status_every: read the status (90) once every this many cycles.
-        reopen_interval_s: how often a vanished port is retried [s].
+        reopen_interval_s: when a vanished port is first retried [s]; then doubling to 2 s.
         """
         if not (math.isfinite(period_s) and period_s > 0.0):
             raise ValueError(f"period_s must be > 0, got {period_s!r}")
@@ -101,12 +102,11 @@ class RoboclawPort:
         self._margin_s = reply_margin_s
         self._max_attempts = max_attempts
         self._status_every = status_every
-        self._reopen_interval_s = reopen_interval_s
+        self._link = SerialLink(reopen_interval_s, open_now=transport.is_open)
         self._controllers: dict[int, Controller] = {}
         self._lock = threading.Lock()
         self._epoch = 0  # increments on every port loss: commands of older epochs are never sent
         self._lost = not transport.is_open
-        self._last_reopen_s = -math.inf
         self._reads = 0
         self._sync_now_s = 0.0
         self._closed = False
@@ -299,12 +299,12 @@ class RoboclawPort:
 
     def _try_reopen(self) -> bool:
         now = self._now()
-        if now - self._last_reopen_s < self._reopen_interval_s:
+        if not self._link.due(now):
             return False
-        self._last_reopen_s = now
         if not self._transport.reopen():
-            return False
+            return self._link.failed(now)
         self._lost = False
+        self._link.back()
         self.reopens += 1
         with self._lock:
             for ctl in self._controllers.values():
@@ -314,7 +314,7 @@ class RoboclawPort:
 
     def _on_lost(self, why: str) -> None:
         self._lost = True
-        self._last_reopen_s = self._now()
+        delay_s = self._link.lost(why, self._now())
         self.port_lost_events += 1
         with self._lock:
             self._epoch += 1  # nothing queued before the loss may go out after the reopen
@@ -323,8 +323,8 @@ class RoboclawPort:
                 ctl.bringup_done = ctl.bringup_requested  # a pending bring-up is cancelled, not replayed
                 ctl.port_lost = True
                 ctl.loss_count += 1
-        _LOG.error("%s: serial port lost (%s): fault; reopening every %.1f s", self.name, why,
-                   self._reopen_interval_s)
+        _LOG.error("%s: serial port lost (%s): fault; reopening in %.1f s (then backing off)", self.name, why,
+                   delay_s)
 
     def _transact(
         self, ctl: Controller, request: bytes, reply_len: int, decode: Callable[[int, bytes], _T],
@@ -423,7 +423,7 @@ class RoboclawPort:
             stamp = self._now()
             samples: dict[str, Sample] = {}
             for channel, (raw, enc_status) in encoders.items():
-                count = ctl.unwrappers[channel].update(raw, enc_status)  # every good reading counts toward unwrapping
+                count = ctl.take_encoder(channel, raw, enc_status, speeds, stamp, self._lock, self.name)
                 if speeds is not None:
                     speed = speeds[0] if channel == "M1" else speeds[1]
                     samples[channel] = Sample(count, speed, stamp)
