@@ -130,7 +130,7 @@ class CounterUnwrapper:
     it only decides where a wrap is counted: the count itself is the same either way.
     """
 
-    __slots__ = ("_half", "_last_raw", "_low", "_mask", "_total", "last_wrap", "wraps")
+    __slots__ = ("_half", "_last_raw", "_low", "_mask", "_rebase", "_total", "last_wrap", "wraps")
 
     def __init__(self, bits: int = 32, *, signed: bool = False) -> None:
         if bits < 2:
@@ -140,6 +140,7 @@ class CounterUnwrapper:
         self._low = -self._half if signed else 0
         self._last_raw: int | None = None
         self._total = 0
+        self._rebase = False
         self.wraps = 0  # register wraps crossed, either direction
         self.last_wrap = 0  # the latest step's wrap: +1 past the top, -1 past the bottom, 0 none
 
@@ -148,9 +149,22 @@ class CounterUnwrapper:
         """True once a first reading was taken."""
         return self._last_raw is not None
 
+    @property
+    def last_raw(self) -> int | None:
+        """The last reading, reduced to the register's range (None before the first)."""
+        return self._last_raw
+
+    def rebase_next(self) -> None:
+        """The register restarted (its device rebooted): the next reading continues the count
+        where it was instead of jumping to the restarted value (no effect before the first)."""
+        self._rebase = self._last_raw is not None
+
     def update(self, raw: int) -> int:
         """Take one register reading (any int: reduced to the register's range); the continuous count."""
         raw = ((raw - self._low) & self._mask) + self._low
+        if self._rebase:
+            self._rebase = False
+            self._last_raw = raw
         last = self._last_raw
         self._last_raw = raw
         if last is None:

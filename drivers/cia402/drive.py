@@ -15,6 +15,7 @@ ENABLED.
 In the loop: `set_wheel_speed` writes RPDO1 (controlword + target); the per-port end-of-cycle
 hook (`drivers.cia402.link`) sends the daemon's heartbeat and SYNC.
 
+A reboot (boot-up frame, NMT state no longer OPERATIONAL) shows in `status().rebooted`.
 Faults: an EMCY frame, a statusword in FAULT or a missing heartbeat show in `status()`
 (error_code = the EMCY code, error_text names the node, state = the 402 state) and the core's
 supervisor takes its fault path. A fault reset (one rising edge of controlword bit 7) is only
@@ -165,6 +166,7 @@ class Cia402Drive:
         self._feedback: WheelFeedback | None = None
         self._status: DriveStatus = STATUS_BEFORE_CONTACT
         self._target_counts_s = 0
+        self._rebooted = ""  # what showed a reboot since the last request_enable (brought up again then)
 
     def _register(self, port: CanPort) -> None:
         """Register this node's receive ids on `port`; none stays registered if one is taken."""
@@ -199,7 +201,7 @@ class Cia402Drive:
         self._enable.request()
         self._reset_edge_pending = True
         self._clear_errors_on_ok = True
-        self._target_counts_s = 0
+        self._target_counts_s, self._rebooted = 0, ""
         if self._bring_up.phase is not Phase.RUNNING and self._bring_up.phase is not Phase.CONFIGURING:
             self._start_bring_up(now_s)
         self._refresh_status()
@@ -369,6 +371,9 @@ class Cia402Drive:
                 self._nmt_confirmed = True
             elif nmt_state == NMT_STATE_BOOT_UP or self._nmt_confirmed:
                 # Rebooted or stopped by someone else: the mapping is gone; bring up again on reset.
+                self._rebooted = ("boot-up frame" if nmt_state == NMT_STATE_BOOT_UP
+                                  else f"heartbeat {nmt_state_name(nmt_state)} after OPERATIONAL")
+                self._position.rebase_next()  # 0x6064 restarted: the angle goes on, no jump
                 self._bring_up.lost()
                 self._goal = Goal.DISABLED
                 self._statusword = None
@@ -442,4 +447,4 @@ class Cia402Drive:
         code, text = self._error()
         armed = self._enable.armed and code == 0
         self._status = DriveStatus(armed=armed, state=self._state_name(), error_code=code, error_text=text,
-                                   alive_stamp_s=self._alive_stamp_s)
+                                   alive_stamp_s=self._alive_stamp_s, rebooted=self._rebooted)

@@ -35,6 +35,9 @@ from drivers.odrive.frames import (
 
 __all__ = ["OdriveAxis"]
 
+_RESTART_WINDOW_REV = 1.0  # a rebooted axis reports pos_estimate within this of 0 [motor rev] ...
+_RESTART_MARGIN_REV = 0.25  # ... after a step this much beyond what its velocity explains
+
 
 class OdriveAxis:
     """One ODrive axis driving one wheel over CANSimple; implements `drivers.base.WheelDrive`.
@@ -47,7 +50,12 @@ class OdriveAxis:
     which is exact, so no precision is lost here; what is left is the drive's own float32
     resolution, one unit in the last place of |pos|: 2**(floor(log2|pos|) - 23) rev, e.g.
     2**-7 = 0.0078 rev (0.049 rad) per step for |pos| in [65536, 131072) rev (1e5 rev), and
-    1.2e-7 rev near 1 rev. A drive reboot restarts pos_estimate, which shows as a jump here.
+    1.2e-7 rev near 1 rev.
+
+    Reboot: a heartbeat that shows the axis out of closed loop with no error bits while it was
+    armed (or another node set it IDLE), or a pos_estimate back near 0 by a step its velocity
+    cannot explain, is a reboot: `status().rebooted` says which until the next `request_enable`,
+    and the angle goes on from where it was instead of jumping with the restarted pos_estimate.
     """
 
     def __init__(
@@ -86,6 +94,10 @@ class OdriveAxis:
         self._axis_error = 0
         self._error_text = ""
         self._enable = EnableLatch()
+        self._rebooted = ""
+        self._rebase = False  # the next encoder frame continues the angle from the last one
+        self._last_rel_rev = 0.0  # pos - origin of the last encoder frame [motor rev]
+        self._last_vel_rev_s = 0.0
 
         self.bad_frames = 0
         self.heartbeats = 0
@@ -106,6 +118,7 @@ class OdriveAxis:
         in after this call reports CLOSED_LOOP_CONTROL and no error.
         """
         self._enable.request()
+        self._rebooted = ""
         self._refresh_status()
         node = self.node_id
         self._send(encode_set_controller_mode(node, ControlMode.VELOCITY_CONTROL, InputMode.PASSTHROUGH))
@@ -177,7 +190,10 @@ class OdriveAxis:
         self._axis_error = axis_error
         self._axis_state = axis_state
         # Falling out of closed loop (watchdog, fault, e-stop) drops the enable: re-arm deliberately only.
-        self._enable.update(axis_state == AxisState.CLOSED_LOOP_CONTROL and axis_error == 0)
+        dropped = self._enable.update(axis_state == AxisState.CLOSED_LOOP_CONTROL and axis_error == 0)
+        if dropped and axis_error == 0:
+            self._rebooted = f"heartbeat {axis_state_name(axis_state)} with no error while armed"
+            self._rebase = self._origin_rev is not None
         self._refresh_status(now_s)
 
     def _on_encoder_estimates(self, msg: can.Message, now_s: float) -> None:
@@ -190,12 +206,28 @@ class OdriveAxis:
         origin_rev = self._origin_rev
         if origin_rev is None:
             origin_rev = self._origin_rev = pos_rev
-        # Both are exact float32 values held in float64: their difference is exact.
+        elif self._rebase or self._restarted(pos_rev - origin_rev, pos_rev, vel_rev_s, now_s):
+            self._rebase = False  # pos_estimate restarted: the angle goes on from the last one
+            origin_rev = self._origin_rev = pos_rev - self._last_rel_rev
+        # Both are exact float32 values held in float64: their difference is exact (until a re-base).
+        self._last_rel_rev, self._last_vel_rev_s = pos_rev - origin_rev, vel_rev_s
         self._feedback = WheelFeedback(
-            angle_rad=self._scaling.to_wheel(pos_rev - origin_rev),
+            angle_rad=self._scaling.to_wheel(self._last_rel_rev),
             speed_rad_s=self._scaling.to_wheel(vel_rev_s),
             stamp_s=now_s,
         )
+
+    def _restarted(self, rel_rev: float, pos_rev: float, vel_rev_s: float, now_s: float) -> bool:
+        """pos_estimate back near 0 by a step the velocity cannot explain: the axis rebooted."""
+        last = self._feedback
+        if last is None or abs(pos_rev) > _RESTART_WINDOW_REV:
+            return False
+        speed_rev_s = max(abs(vel_rev_s), abs(self._last_vel_rev_s))
+        if abs(rel_rev - self._last_rel_rev) <= 2.0 * speed_rev_s * (now_s - last.stamp_s) + _RESTART_MARGIN_REV:
+            return False
+        self._rebooted = "pos_estimate restarted at 0"
+        self._drop_enable()
+        return True
 
     # --- internals ---------------------------------------------------------------------------
     def _send(self, msg: can.Message) -> None:
@@ -219,4 +251,5 @@ class OdriveAxis:
             error_code=self._axis_error,
             error_text=self._error_text,
             alive_stamp_s=stamp,
+            rebooted=self._rebooted,
         )

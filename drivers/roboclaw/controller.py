@@ -6,7 +6,9 @@ commands and bring-up requests go one way, samples, status bits and proofs of li
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import logging
+import threading
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Final, Literal
 
 from drivers.roboclaw.protocol import CMD_READ_ENCODER_M1, CMD_READ_ENCODER_M2, EncoderUnwrapper
@@ -14,7 +16,14 @@ from drivers.roboclaw.protocol import CMD_READ_ENCODER_M1, CMD_READ_ENCODER_M2, 
 if TYPE_CHECKING:
     from drivers.roboclaw.motor import RoboclawMotor
 
-__all__ = ["ENCODER_COMMANDS", "Channel", "Controller", "Sample", "Snapshot"]
+__all__ = ["ENCODER_COMMANDS", "RESTART_MARGIN_COUNTS", "RESTART_WINDOW_COUNTS", "Channel", "Controller", "Sample",
+           "Snapshot", "counts_restarted"]
+
+_LOG = logging.getLogger("drivers.roboclaw.port")
+
+RESTART_WINDOW_COUNTS: Final = 1024  # a controller that just reset reads its encoders within this of 0
+RESTART_MARGIN_COUNTS: Final = 1024  # a step this much beyond what the speed explains is no motion
+_U32: Final = 0xFFFF_FFFF
 
 Channel = Literal["M1", "M2"]
 ENCODER_COMMANDS: Final[dict[str, int]] = {"M1": CMD_READ_ENCODER_M1, "M2": CMD_READ_ENCODER_M2}
@@ -48,6 +57,23 @@ class Controller:
         self.alive_stamp_s: float | None = None  # (L) last good reply
         self.port_lost = False  # (L)
         self.loss_count = 0  # (L)
+        self.restarts = 0  # (L) encoder counts seen restarting at 0 (a controller reset)
+        self.last_read_s: dict[str, float] = {}  # I/O side only: each channel's last encoder read [s]
+
+    def take_encoder(self, channel: str, raw: int, status: int, speeds: tuple[int, int] | None, stamp_s: float,
+                     lock: threading.Lock, port_name: str) -> int:
+        """I/O side: one good encoder reading -> the continuous count (every one counts toward
+        unwrapping); a counter that restarted at 0 is counted in `restarts` and continued, no jump."""
+        unwrapper = self.unwrappers[channel]
+        speed = None if speeds is None else speeds[0] if channel == "M1" else speeds[1]
+        if counts_restarted(self, channel, raw, speed, stamp_s):
+            unwrapper.rebase_next()
+            with lock:
+                self.restarts += 1
+            _LOG.error("%s: address 0x%02X %s: encoder counts restarted at 0 (the controller reset)", port_name,
+                       self.address, channel)
+        self.last_read_s[channel] = stamp_s
+        return unwrapper.update(raw, status)
 
 
 @dataclass(frozen=True, slots=True)
@@ -60,9 +86,28 @@ class Snapshot:
     bringup_done: int
     port_lost: bool
     loss_count: int
+    restarts: int = field(default=0)
 
     @staticmethod
     def of(ctl: Controller) -> Snapshot:
         """Copy `ctl`'s shared fields; the caller holds the port lock."""
         return Snapshot(dict(ctl.samples), ctl.status_bits, ctl.alive_stamp_s, ctl.bringup_done,
-                         ctl.port_lost, ctl.loss_count)
+                         ctl.port_lost, ctl.loss_count, ctl.restarts)
+
+
+def counts_restarted(ctl: Controller, channel: str, raw: int, speed_counts_s: int | None, stamp_s: float) -> bool:
+    """True if this u32 encoder reading is a restarted counter: (about) 0, after a reading that
+    four times the wheel's speed [counts/s] over the time since [s], plus a margin, cannot bridge.
+
+    A RoboClaw that reset (brown-out, logic supply) counts from 0 again (field-faults #11, #18).
+    """
+    last_raw = ctl.unwrappers[channel].last_raw
+    last_s = ctl.last_read_s.get(channel)
+    if last_raw is None or last_s is None:
+        return False
+    raw &= _U32
+    if min(raw, -raw & _U32) > RESTART_WINDOW_COUNTS:
+        return False
+    step = ((raw - last_raw + (1 << 31)) & _U32) - (1 << 31)
+    explained = 4.0 * abs(speed_counts_s or 0) * max(0.0, stamp_s - last_s) + RESTART_MARGIN_COUNTS
+    return abs(step) > explained

@@ -74,6 +74,7 @@ class RoboclawMotor:
         self._enable = EnableLatch()
         self._enable_gen = 0  # the bring-up this arming waits for
         self._enable_loss_count = 0  # port losses seen when it was requested: a newer one drops it
+        self._enable_restarts = 0  # controller resets seen when it was requested: a newer one is a reboot
 
     # --- WheelDrive ----------------------------------------------------------------------------
     def request_enable(self, now_s: float) -> None:
@@ -81,6 +82,7 @@ class RoboclawMotor:
         self._enable_gen = self._port._request_bringup(self._ctl)
         self._enable.request()
         self._enable_loss_count = self._ctl.loss_count
+        self._enable_restarts = self._ctl.restarts
         self._cmd_counts_s = 0
 
     def set_wheel_speed(self, wheel_speed_rad_s: float, now_s: float) -> None:
@@ -130,9 +132,10 @@ class RoboclawMotor:
                 stamp_s=sample.stamp_s,
             )
         errors = (snap.status_bits or 0) & self._error_mask
+        rebooted = "encoder counts restarted at 0" if snap.restarts != self._enable_restarts else ""
         if self._enable.requested:
-            if snap.loss_count != self._enable_loss_count:
-                self._enable.drop()  # the port was lost since the request: re-arm deliberately only
+            if snap.loss_count != self._enable_loss_count or rebooted:
+                self._enable.drop()  # port lost or controller reset since the request: re-arm deliberately only
             else:
                 self._enable.update(not errors, may_arm=snap.bringup_done >= self._enable_gen)
         if snap.alive_stamp_s is None and not snap.port_lost:
@@ -141,13 +144,15 @@ class RoboclawMotor:
         armed = self._enable.armed
         state = self._state_name(snap, errors)
         st = self._status
-        if (st.armed, st.state, st.error_code, st.alive_stamp_s) != (armed, state, errors, snap.alive_stamp_s):
+        if (st.armed, st.state, st.error_code, st.alive_stamp_s, st.rebooted) != (
+                armed, state, errors, snap.alive_stamp_s, rebooted):
             self._status = DriveStatus(
                 armed=armed,
                 state=state,
                 error_code=errors,
                 error_text=describe_status(errors) if errors else ("serial port lost" if snap.port_lost else ""),
                 alive_stamp_s=snap.alive_stamp_s,
+                rebooted=rebooted,
             )
 
     def _state_name(self, snap: Snapshot, errors: int) -> str:
