@@ -14,7 +14,7 @@ import dataclasses
 from collections.abc import Sequence
 from typing import Any
 
-from drivers.base import DriveStatus, WheelFeedback
+from drivers.base import LINK_OK, DriveStatus, LinkStatus, WheelFeedback
 
 Call = tuple[str, str, tuple[Any, ...]]
 
@@ -90,6 +90,7 @@ class FakePort:
         self.drives = list(drives)
         self.calls: list[Call] = calls if calls is not None else []
         self.counter_values: dict[str, int] = {"bad_frames": 0, "ignored_frames": 0}
+        self.link = LINK_OK  # what link_status() reports (scripted)
         self._last_poll_s: float | None = None
 
     def poll(self, now_s: float) -> None:
@@ -105,6 +106,9 @@ class FakePort:
 
     def counters(self) -> dict[str, int]:
         return dict(self.counter_values)
+
+    def link_status(self) -> LinkStatus:
+        return self.link
 
     def close(self) -> None:
         self.calls.append((self.name, "close", ()))

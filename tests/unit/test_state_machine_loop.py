@@ -293,7 +293,8 @@ def test_the_status_snapshot_names_the_state_drives_and_counters() -> None:
     loop.cycle()
     snap = loop.core.status()
     assert snap.state == "IDLE" and type(snap.state) is str and snap.fault is None
-    assert snap.drives["right"] == {"state": "CLOSED_LOOP", "error": 0, "error_text": "", "armed": True}
+    assert snap.drives["right"] == {"state": "CLOSED_LOOP", "error": 0, "error_text": "", "armed": True,
+                                    "rebooted": ""}
     assert snap.counters == {"faults": 0, "commands": 1, "overruns": 0, "bad_frames": 2, "ignored_frames": 5}
     assert snap.loop["rate_hz"] == 100.0 and snap.trajectory is None
 

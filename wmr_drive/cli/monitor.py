@@ -148,8 +148,13 @@ def render(robots: list[dict[str, Any]], now_wall_s: float | None = None) -> str
         age = f"{now - pose['t']:.2f} s" if isinstance(pose.get("t"), int | float) else "-"
         lines.append(
             f"{r['id']}  [{'alive' if r['alive'] else 'GONE'}]  state {status.get('state', '-')}"
-            f"  controller {status.get('controller', '-')}  fault {status.get('fault') or '-'}"
+            f"  controller {status.get('controller', '-')}  link {status.get('link', '-')}"
+            f"  fault {status.get('fault') or '-'}"
         )
+        for link in status.get("links") or []:
+            if link.get("state") != "connected" or link.get("losses"):
+                lines.append(f"  link    {link.get('name', '?')}: {link.get('state', '?')}, {link.get('losses', 0)} "
+                             f"lost, {link.get('reconnects', 0)} back; last error: {link.get('error') or '-'}")
         lines.append(
             f"  pose    x {_num(pose.get('x_m'), '8.3f')} m  y {_num(pose.get('y_m'), '8.3f')} m"
             f"  θ {_num(pose.get('theta_rad'), '7.3f')} rad  v {_num(pose.get('v_m_s'), '6.3f')} m/s"

@@ -34,6 +34,8 @@ def drive_fault(
     name: str, now_s: float, status: DriveStatus, limits: SafetyLimits, *, armed_expected: bool
 ) -> str | None:
     """Why this drive is not fit to move the robot now, or None."""
+    if status.rebooted:
+        return f"{name} drive rebooted ({status.rebooted})"
     if status.alive_stamp_s is None:
         return f"{name} drive: no heartbeat received"
     age_s = now_s - status.alive_stamp_s

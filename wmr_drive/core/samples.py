@@ -59,3 +59,7 @@ class StatusSnapshot:
     loop: dict[str, float]  # rate_hz, lateness_p99_us, cycle_p99_us, overruns
     drives: dict[str, dict[str, Any]]  # {"right": {"state": "CLOSED_LOOP_CONTROL", "error": 0, ...}}
     counters: dict[str, int] = field(default_factory=dict)  # bad_frames, ... (telemetry adds its own)
+    link: str = "connected"  # the worst link state: "connected", "reconnecting" or "lost"
+    # Each link: {"name": "CAN ...", "state": "lost", "error": "send of 0x02D: BrokenPipeError: ...",
+    # "losses": 1, "reconnects": 0, "bus_offs": 0}
+    links: list[dict[str, Any]] = field(default_factory=list)

@@ -13,6 +13,10 @@ states, then the controller and the limiter (armed) or zero (not armed). Any los
 lost heartbeat, drive error, non-finite value, loop stall or e-stop zeroes both wheels in
 the same step, then disables both drives; the machine re-arms only on a reset once the
 cause is gone, and forgets every command, trajectory and setpoint it held.
+
+A link not connected (core/link_watch.py) faults in the step it is seen; once it is back the
+drives get zero and disable again and a reset waits until both reported. A reported reboot
+faults and re-seeds the odometry, as does an impossible wheel angle step (core/wheel_jumps.py).
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ from drivers.base import WheelFeedback
 from wmr_drive.core.controllers import make_controller
 from wmr_drive.core.kinematics import DiffDriveGeometry
 from wmr_drive.core.limits import Limiter
+from wmr_drive.core.link_watch import LinkWatch
 from wmr_drive.core.odometry import Odometry
 from wmr_drive.core.safety import SafetyLimits, drive_fault, feedback_fault, wheel_fault
 from wmr_drive.core.samples import CycleSample
@@ -54,6 +59,7 @@ from wmr_drive.core.state_machine_types import (
 )
 from wmr_drive.core.tracking import TrackingErrors, tracking_errors
 from wmr_drive.core.trajectories import Reference, Trajectory
+from wmr_drive.core.wheel_jumps import angle_jump
 
 # The typed values are defined in state_machine_types; importing them from here is the usual way.
 __all__ = [
@@ -127,6 +133,10 @@ class StateMachine:
         self._left_cmd_rad_s = 0.0
         self._out = CycleOutputs()  # the step being built
         self._enable_requested = False  # in this step: its statuses predate the request
+        self.links = LinkWatch()
+        self._rebooted = ("", "")  # the drives' reboot reports of the last step
+        self._odo_angles: tuple[float, float] | None = None  # wheel angles of the last odometry step [rad]
+        self._jump: str | None = None  # this step's wheel angle jump, when one was seen
 
     # ------------------------------------------------------------------ the step
     def step(self, inputs: CycleInputs, commands: Sequence[QueuedCommand] = ()) -> CycleOutputs:
@@ -143,6 +153,7 @@ class StateMachine:
             self._fill_sample(out.sample, inputs, None)
             return out
 
+        self._watch_links_and_reboots(inputs)
         self._update_odometry(inputs.right_feedback, inputs.left_feedback)
         for queued in commands:
             out.replies.append((queued.ticket, apply_command(self, queued, inputs)))
@@ -176,15 +187,42 @@ class StateMachine:
         self.set_state(State.STOPPING)
         self._out.stopped = True
 
+    def _watch_links_and_reboots(self, inputs: CycleInputs) -> None:
+        """Faults, re-synchronisation and odometry re-seeding for links and rebooted drives."""
+        rebooted = (inputs.right_status.rebooted, inputs.left_status.rebooted)
+        if any(now and not before for now, before in zip(rebooted, self._rebooted, strict=True)):
+            self.odometry.reseed()  # its position counter restarted: the next readings seed, no jump
+        self._rebooted = rebooted
+        events = self.links.update(inputs.links, inputs.now_s)
+        if events.came_back:
+            self.stop_drives()  # re-synchronise: zero and disable go out over the rebuilt link
+        if events.cause is not None and (
+            self.state in ARMED_STATES or self.state == State.STARTING or self.arming_since_s is not None
+        ):
+            self.enter_fault(events.cause)
+        self.links.note_drives(inputs.right_status, inputs.left_status)
+
     def _update_odometry(self, fb_r: WheelFeedback | None, fb_l: WheelFeedback | None) -> None:
         """Integrate only when both wheels have reported since the last step, so both increments
         span the same time: a silent wheel must never count as a wheel standing still. A missed
-        frame then folds two periods into one step."""
+        frame then folds two periods into one step. A wheel angle step no wheel can turn
+        (core/wheel_jumps.py) re-seeds instead."""
+        self._jump = None
         if fb_r is None or fb_l is None or not finite_feedback(fb_r) or not finite_feedback(fb_l):
             return
-        if fb_r.stamp_s <= self._odo_stamps[0] or fb_l.stamp_s <= self._odo_stamps[1]:
+        last_r_s, last_l_s = self._odo_stamps
+        if fb_r.stamp_s <= last_r_s or fb_l.stamp_s <= last_l_s:
             return
         self._odo_stamps = (fb_r.stamp_s, fb_l.stamp_s)
+        angles = self._odo_angles
+        self._odo_angles = (fb_r.angle_rad, fb_l.angle_rad)
+        if angles is not None and self.odometry.seeded:
+            limit = self.params.wheel_speed_limit_rad_s
+            self._jump = angle_jump("right", fb_r.angle_rad, angles[0], fb_r.stamp_s - last_r_s, limit) or angle_jump(
+                "left", fb_l.angle_rad, angles[1], fb_l.stamp_s - last_l_s, limit)
+            if self._jump is not None:
+                self.counters["encoder_jumps"] = self.counters.get("encoder_jumps", 0) + 1
+                self.odometry.reseed()
         self.odometry.update(fb_r.angle_rad, fb_l.angle_rad)
 
     def _armed_fault(self, inputs: CycleInputs) -> str | None:
@@ -196,7 +234,7 @@ class StateMachine:
         now_s = inputs.now_s
         return wheel_fault("right", now_s, inputs.right_feedback, inputs.right_status, self.safety) or wheel_fault(
             "left", now_s, inputs.left_feedback, inputs.left_status, self.safety
-        )
+        ) or self._jump  # a drive that says it rebooted explains a jump better
 
     def _update_armed(self, inputs: CycleInputs, dt_s: float) -> Reference | None:
         fb_r, fb_l = inputs.right_feedback, inputs.left_feedback
@@ -342,12 +380,20 @@ class StateMachine:
         return f"robot is {self.state}, not armed"
 
     def live_fault_cause(self, inputs: CycleInputs) -> str | None:
-        """A cause that is still present (errors are cleared by re-arming, so only liveness counts)."""
+        """A cause that is still present (errors are cleared by re-arming, so only liveness counts).
+
+        A link that is down, latched or not re-synchronised yet blocks a reset; a rebooted drive
+        needs no heartbeat or feedback yet (the reset configures it again, then arming checks both)."""
+        blocker = self.links.reset_blocker()
+        if blocker is not None:
+            return blocker
         now_s = inputs.now_s
         for name, fb, st in (
             ("right", inputs.right_feedback, inputs.right_status),
             ("left", inputs.left_feedback, inputs.left_status),
         ):
+            if st.rebooted:
+                continue  # it may not even send heartbeats until the reset's bring-up configures them
             if st.alive_stamp_s is None or now_s - st.alive_stamp_s > self.safety.heartbeat_timeout_s:
                 return f"{name} drive: heartbeat missing"
             if fb is None or now_s - fb.stamp_s > self.safety.feedback_timeout_s:

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Any, ClassVar, Protocol
 
-from drivers.base import DriveStatus, WheelFeedback
+from drivers.base import DriveStatus, LinkStatus, WheelFeedback
 from wmr_drive.core.samples import CycleSample
 from wmr_drive.core.trajectories import Trajectory
 
@@ -217,6 +217,7 @@ class CycleInputs:
     right_status: DriveStatus
     left_status: DriveStatus
     shutdown: bool = False
+    links: tuple[LinkStatus, ...] = ()  # every port's link, in the loop's port order
 
 
 @dataclass(slots=True)

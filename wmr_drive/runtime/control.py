@@ -126,7 +126,8 @@ class ControlCore:
         self._last_now_s = now_s
         shutdown = self._shutdown.is_set()
         commands, futures = self._take_commands(count=not shutdown)
-        inputs = CycleInputs(now_s, gap_s, fb_r, fb_l, self.right.status(), self.left.status(), shutdown)
+        links = tuple(port.link_status() for port in self.ports)
+        inputs = CycleInputs(now_s, gap_s, fb_r, fb_l, self.right.status(), self.left.status(), shutdown, links)
         out = self.machine.step(inputs, commands)
         late_replies = self._carry_out(out, now_s)
         for port in self.ports:
@@ -282,12 +283,17 @@ class ControlCore:
         for name, drive in (("right", self.right), ("left", self.left)):
             st = drive.status()
             drives[name] = {"state": st.state, "error": st.error_code, "error_text": st.error_text,
-                            "armed": st.armed}
+                            "armed": st.armed, "rebooted": st.rebooted}
         counters = dict(self.counters)
         counters["overruns"] = self.stats.overruns
+        links: list[dict[str, Any]] = []
         for port in self.ports:
             for key, value in port.counters().items():
                 counters[key] = counters.get(key, 0) + value
+            link = port.link_status()
+            links.append({"name": link.name, "state": link.state, "error": link.error, "losses": link.losses,
+                          "reconnects": link.reconnects, "bus_offs": link.bus_offs})
+        worst = next((s for s in ("lost", "reconnecting") if any(li["state"] == s for li in links)), "connected")
         return StatusSnapshot(
             state=self.state.value,
             fault=self.fault,
@@ -305,6 +311,8 @@ class ControlCore:
             },
             drives=drives,
             counters=counters,
+            link=worst,
+            links=links,
         )
 
     def running_config(self) -> dict[str, Any]:

@@ -100,6 +100,8 @@ class Status(_Payload, frozen=True):
     loop: dict[str, float]  # rate_hz, lateness_p99_us, cycle_p99_us, overruns
     drives: dict[str, dict[str, Any]]
     counters: dict[str, int]  # the daemon's plus rejected_commands, telemetry_dropped, commands_handled
+    link: str = "connected"  # the worst link state: "connected", "reconnecting" or "lost"
+    links: list[dict[str, Any]] = msgspec.field(default_factory=list)  # each: name, state, error, losses, ...
 
 
 def pose_of(s: CycleSample) -> Pose:
@@ -131,6 +133,7 @@ def status_of(snap: StatusSnapshot, t: float, seq: int, extra_counters: dict[str
     return Status(
         t=t, seq=seq, state=snap.state, fault=snap.fault, controller=snap.controller,
         trajectory=snap.trajectory, loop=dict(snap.loop), drives=snap.drives, counters=counters,
+        link=snap.link, links=snap.links,
     )
 
 
