@@ -13,6 +13,10 @@ module never imports the config: it takes plain values (`FaultParams`) and is sw
 - corrupt_fraction / corrupt_mode: share of device frames sent broken; "length" sends a wrong
   DLC (any device frame), "nan" puts NaN into encoder estimates (only those frames are eligible).
 
+Reboots are events, not levels: `request_reboot(wheel)` (the hub's ``< wmrsim reboot WHEEL >``)
+makes that wheel's emulated drive restart at the simulator's next step (`take_reboots`), as after
+a brown-out: its configuration is lost and its position counter starts again from 0.
+
 Thread safety: every attribute is replaced as a whole (sets are frozensets) so readers on other
 threads see either the old or the new value; the random draws are serialised by a lock. The RNG
 is seeded, so the same inputs give the same losses.
@@ -108,6 +112,8 @@ class FaultInjector:
         self.error = p.error
         self.corrupt_fraction = p.corrupt_fraction
         self.corrupt_mode = p.corrupt_mode
+        self._reboots: frozenset[str] = frozenset()
+        self._reboot_lock = threading.Lock()
 
     # --- validated attributes -------------------------------------------------------------
     @property
@@ -243,6 +249,20 @@ class FaultInjector:
         if corruptible and self.should_corrupt():
             return "corrupted"
         return "send"
+
+    def request_reboot(self, wheel: Iterable[str] | str) -> None:
+        """The drive(s) of these wheels reboot at the simulator's next step; ValueError for an unknown wheel."""
+        wheels = _wheels("reboot", _parse_wheels_text(wheel) if isinstance(wheel, str) else wheel)
+        with self._reboot_lock:
+            self._reboots |= wheels
+
+    def take_reboots(self) -> frozenset[str]:
+        """The wheels whose drives must reboot now (each request is handed out once)."""
+        if not self._reboots:
+            return frozenset()
+        with self._reboot_lock:
+            wheels, self._reboots = self._reboots, frozenset()
+        return wheels
 
     def is_silenced(self, wheel: str) -> bool:
         return wheel in self._silence

@@ -28,6 +28,9 @@ from other processes (see sim_bus.faults for names and values)::
                                   ``< wmrsim fault bus_stopped true >``
     < wmrsim faults >             → ``< ok {"drop_fraction": 0.0, ...} >`` (JSON of the faults)
     < wmrsim clear >              removes every fault
+    < wmrsim reboot WHEEL >       that wheel's emulated drive reboots now (sim_bus.faults)
+    < wmrsim drop SECONDS >       every client is disconnected and connections are refused for
+                                  SECONDS, then the hub listens again on the same port (sim_bus.listener)
 Replies are ``< ok >`` or ``< error TEXT >``. `fault_command()` is a small client for it.
 
 Robustness: bad input (garbage outside brackets, malformed or unknown commands, wrong lengths,
@@ -51,6 +54,7 @@ from typing import Any
 import can
 
 from sim_bus.faults import FaultInjector
+from sim_bus.listener import Listener
 from sim_bus.socketcand import Garbage, clean_text, format_frame, parse_send, split_messages
 
 log = logging.getLogger(__name__)
@@ -275,8 +279,8 @@ class Hub:
             "fault_commands": 0,
         }
         self._stop = threading.Event()
-        self._listener = socket.create_server((host, port))
-        self.host, self.port = self._listener.getsockname()[:2]
+        self._listener = Listener(host, port)
+        self.host, self.port = self._listener.host, self._listener.port
         self._accept_thread = threading.Thread(target=self._run_accept, name="hub-accept", daemon=True)
         self._started = False
 
@@ -310,8 +314,7 @@ class Hub:
     def close(self, timeout_s: float = 2.0) -> None:
         """Stop accepting, end every session, join every thread."""
         self._stop.set()
-        with contextlib.suppress(OSError):
-            self._listener.close()
+        self._listener.close()
         if self._started:
             self._accept_thread.join(timeout_s)
         with self._lock:
@@ -364,17 +367,29 @@ class Hub:
             if args == ["clear"]:
                 self.faults.clear()
                 return "< ok >"
+            if len(args) == 2 and args[0] == "reboot":
+                self.faults.request_reboot(args[1])
+                return "< ok >"
+            if len(args) == 2 and args[0] == "drop":
+                self._listener.request_drop(float(args[1]))
+                return "< ok >"
         except ValueError as exc:
             return f"< error {clean_text(str(exc))} >"
-        return "< error usage: wmrsim fault NAME VALUE | wmrsim faults | wmrsim clear >"
+        return "< error usage: wmrsim fault NAME VALUE | faults | clear | reboot WHEEL | drop SECONDS >"
 
     def _run_accept(self) -> None:
         while not self._stop.is_set():
             try:
-                ready, _, _ = select.select([self._listener], [], [], _POLL_S)
-                if not ready:
+                if self._listener.take_drop() is not None:
+                    with self._lock:
+                        sessions = list(self._sessions)
+                    log.info("hub: dropping %d client(s) and refusing connections for a while", len(sessions))
+                    for s in sessions:
+                        s.shutdown()
+                got = self._listener.accept(_POLL_S)
+                if got is None:
                     continue
-                sock, addr = self._listener.accept()
+                sock, addr = got
             except (OSError, ValueError):
                 if self._stop.is_set():
                     return

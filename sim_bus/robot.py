@@ -222,6 +222,10 @@ class SimRobot:
         return min(nxt, self._pending.next_due_s())
 
     def _sync_faults(self) -> None:
+        for name in self.faults.take_reboots():
+            axis = self.axes[name]
+            axis.reboot(*self._samplers[name]())  # its position counter restarts where the wheel stands
+            log.info("sim robot: %s drive rebooted at t = %.3f s", name, self._t_s)
         for name, axis in self.axes.items():
             active = self.faults.is_errored(name)
             if active or axis.fault_active:

@@ -31,6 +31,8 @@ Behaviour (simplifications of a real drive, chosen and documented here):
   continuous over current) and 0x603F set; a fault reset while it is in force is refused and
   the EMCY is sent again; once it is gone a reset goes to SWITCH ON DISABLED and sends the
   EMCY "error reset" (code 0x0000).
+- `reboot()` (a brown-out): the power-on boot above, with the position counter 0x6064 counting
+  from 0 again at the wheel's position then.
 """
 
 from __future__ import annotations
@@ -119,6 +121,7 @@ class Cia402DriveSim:
         self.error_code = 0  # 0x603F
         self.error_register = 0  # 0x1001
         self._fault_active = False
+        self._pos_origin_counts = 0  # where 0x6064 reads 0 [counts] (moved by a reboot)
         self._frames: list[tuple[int, bytes, bool]] = []  # (can id, data, carries feedback)
         self._pdos = PdoConfig(self.node, self._on_rpdo)
         self._sync_count = 0
@@ -281,7 +284,7 @@ class Cia402DriveSim:
         if index == OD_POSITION_ACTUAL:
             motor_rev, _ = self._sample()
             position_rev = mounting.motor_position_rev(self.mount, motor_rev)
-            counts = math.floor(position_rev * self.mount.counts_per_rev + 1e-6)
+            counts = math.floor(position_rev * self.mount.counts_per_rev + 1e-6) - self._pos_origin_counts
             return ((counts + (1 << 31)) & 0xFFFF_FFFF) - (1 << 31)  # i32 wraps
         if index == OD_VELOCITY_ACTUAL:
             _, wheel_rad_s = self._sample()
@@ -360,6 +363,16 @@ class Cia402DriveSim:
         self.counters["emcy_sent"] += 1
         self.node.emcy.send(code, register)
         self._collect()
+
+    def reboot(self, motor_position_rev: float, wheel_speed_rad_s: float = 0.0) -> None:
+        """Restart as after a power cycle (boot-up frame, EDS defaults), 0x6064 counting from 0 here.
+
+        motor_position_rev: the plant's motor position now (gear applied, direction not).
+        """
+        position_rev = mounting.motor_position_rev(self.mount, motor_position_rev)
+        self._pos_origin_counts = math.floor(position_rev * self.mount.counts_per_rev + 1e-6)
+        self.counters["reboots"] = self.counters.get("reboots", 0) + 1
+        self._boot(reset_all=True)
 
     # --- NMT ------------------------------------------------------------------------
     def _nmt_code(self) -> int:

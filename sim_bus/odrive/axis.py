@@ -30,6 +30,8 @@ Behaviour (simplifications of the firmware, chosen and documented here):
 - An injected error (`set_fault(True)`) latches MOTOR_FAILED and the heartbeat's motor-error
   flag and forces IDLE; the host clears it with Clear_Errors once the fault is gone.
 - The trajectory-done flag of the heartbeat is always 1, as the firmware's initial value.
+- `reboot()` (a brown-out): IDLE, no error, every setting back to its power-up value, and
+  pos_estimate counting from 0 again at the wheel's position then.
 
 Mounting: motor rev = direction * gear_ratio * wheel rev (`sim_bus.mounting`).
 """
@@ -126,6 +128,7 @@ class OdriveAxisSim:
         self.last_feed_s = 0.0
         self.t_s = 0.0
         self._fault_active = False
+        self._pos_origin_rev = 0.0  # motor position [rev] where pos_estimate reads 0 (moved by a reboot)
         self.counters: dict[str, int] = {
             "frames": 0,  # well-formed frames addressed to this axis
             "bad_length": 0,
@@ -331,9 +334,27 @@ class OdriveAxisSim:
     def encoder_estimates(self, wheel_motor_position_rev: float, wheel_speed_rad_s: float) -> tuple[float, float]:
         """(pos [motor rev], vel [motor rev/s]) from the plant's motor position (gear applied,
         direction not) and wheel speed [rad/s]."""
-        pos = mounting.motor_position_rev(self.mount, wheel_motor_position_rev)
+        pos = mounting.motor_position_rev(self.mount, wheel_motor_position_rev) - self._pos_origin_rev
         vel = mounting.motor_speed_rev_s(self.mount, wheel_speed_rad_s)
         return pos, vel
+
+    def reboot(self, wheel_motor_position_rev: float, wheel_speed_rad_s: float = 0.0) -> None:
+        """Restart as after a power cycle: IDLE, no error, power-up settings, pos_estimate 0 here.
+
+        wheel_motor_position_rev: the plant's motor position now (gear applied, direction not).
+        """
+        self.axis_state = STATE_IDLE
+        self.axis_error = 0
+        self.motor_error = False
+        self.control_mode = CONTROL_MODE_VELOCITY
+        self.input_mode = INPUT_MODE_PASSTHROUGH
+        self.input_vel_rev_s = self.input_torque_ff_nm = self.vel_setpoint_rev_s = 0.0
+        self.vel_limit_rev_s = self.settings.vel_limit_rev_s
+        self.current_limit_a = self.settings.current_limit_a
+        self.counters["reboots"] = self.counters.get("reboots", 0) + 1
+        if self._fault_active:
+            self.set_fault(True)  # the injected error is still there after the restart
+        self._pos_origin_rev = mounting.motor_position_rev(self.mount, wheel_motor_position_rev)
 
     @staticmethod
     def encoder_payload(pos_rev: float, vel_rev_s: float) -> bytes:

@@ -141,6 +141,16 @@ class RoboclawControllerSim:
     def status_bits(self) -> int:
         return self.fault_bits
 
+    def reboot(self) -> None:
+        """Restart as after a brown-out: both encoders count from 0, motors stopped, serial timeout
+        back to its power-up value (disabled: it was not saved to EEPROM)."""
+        for ch in self.channels.values():
+            ch.reset_encoder()
+            ch.target_counts_s = 0
+        self.serial_timeout_s = 0.0
+        self.last_packet_s = None
+        self.counters["reboots"] = self.counters.get("reboots", 0) + 1
+
     def next_timeout_s(self) -> float:
         """When the serial timeout will stop the motors [s], inf if it cannot."""
         if self.serial_timeout_s <= 0.0 or self.last_packet_s is None:

@@ -170,6 +170,8 @@ class RoboclawSimRobot:
         self.plant.set_wheel_command(cmd["right"], cmd["left"])
 
     def _sync_faults(self) -> None:
+        for wheel in self.faults.take_reboots():  # one controller serves both channels: both restart
+            self.controllers[self._wheel_channels[wheel][0]].reboot()
         for wheel, (address, channel) in self._wheel_channels.items():
             self.controllers[address].set_fault(channel, self.faults.is_errored(wheel))
 
