@@ -1,6 +1,7 @@
 """What the CAN drive backends (odrive, cia402) share: one python-can bus, one CanPort, one simulator.
 
-Real: the `bus` section opened with python-can, both wheels' drives on one CanPort.
+Real: the `bus` section opened with python-can, both wheels' drives on one CanPort, which
+rebuilds the bus with the same section after a loss (can_links.py).
 Lock-step (`simulate`): sim_bus's SimRobot on a fresh in-process python-can `virtual` channel.
 Real time (`run` with a `sim` section and a virtual bus): the SimRobot in this process, advanced
 by the control thread. `wmr-drive sim`: the SimRobot behind a socketcand hub.
@@ -16,7 +17,8 @@ import uuid
 from abc import abstractmethod
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import partial
 from typing import TYPE_CHECKING, Any
 
 import can
@@ -24,6 +26,7 @@ import can
 from drivers.base import WheelDrive
 from drivers.can_port import CanPort
 from wmr_drive.backends.base import WHEELS, Backend, EmbeddedSim, Hardware, LockstepSim, SimLink, sim_of
+from wmr_drive.backends.can_links import link_name, rebuild_plan
 from wmr_drive.backends.sim_params import sim_fault_params, sim_wheel_params
 from wmr_drive.config import Config, ConfigError
 from wmr_drive.config_base import WheelName
@@ -36,9 +39,14 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True)
 class VirtualCanLink(SimLink):
-    """The lock-step simulator's in-process python-can `virtual` channel."""
+    """The lock-step simulator's in-process python-can `virtual` channel.
+
+    open_bus(channel): opens the daemon's end (and every rebuild of it after a loss); None:
+    sim_bus.virtual_fast.open_virtual. Tests put an adapter with faults here.
+    """
 
     channel: str
+    open_bus: Callable[[str], can.BusABC] | None = field(default=None, compare=False)
 
 
 def open_bus(bus_kwargs: Mapping[str, Any], source: str = "bus") -> can.BusABC:
@@ -81,10 +89,15 @@ class CanBackend(Backend):
                 raise TypeError(f"{type(self).__name__}: cannot reach the drives through {sim_link!r}")
             from sim_bus.virtual_fast import open_virtual
 
-            bus = open_virtual(sim_link.channel)  # lock-step: python-can's virtual bus, cheaper copies
+            open_one = sim_link.open_bus or open_virtual  # lock-step: python-can's virtual bus, cheaper copies
+            bus = open_one(sim_link.channel)
+            port = CanPort(bus, frame_logger=open_frame_logger(can_log), name=f"CAN virtual {sim_link.channel}",
+                           bus_factory=partial(open_one, sim_link.channel), threaded_rebuild=False)
         else:
             bus = open_bus(self._cfg.bus)
-        port = CanPort(bus, frame_logger=open_frame_logger(can_log))
+            factory, silence_s = rebuild_plan(self._cfg.bus)
+            port = CanPort(bus, frame_logger=open_frame_logger(can_log), bus_factory=factory,
+                           silence_timeout_s=silence_s, name=link_name(self._cfg.bus))
         try:
             drives = [self._open_drive(wheel, port) for wheel in WHEELS]
         except BaseException:
