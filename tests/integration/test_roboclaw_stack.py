@@ -139,7 +139,7 @@ FAULTS = [
     ("drop_fraction", 1.0, "feedback lost", 0.111),
     ("delay_s", 0.2, "feedback lost", 0.111),
     ("corrupt_fraction", 1.0, "feedback lost", 0.111),
-    ("bus_stopped", True, "state PORT_LOST", 0.011),  # the next cycle finds the port gone
+    ("bus_stopped", True, "link serial roboclaw-sim lost: in-process port: gone", 0.011),  # found gone next cycle
 ]
 
 
@@ -246,17 +246,22 @@ def test_the_realtime_daemon_keeps_100_hz_over_a_pty_at_115200_baud_and_survives
         assert core.state == "TRACKING", core.fault
         assert stats["mean_s"] < 0.009  # inside the 9 ms budget on average
 
-        robot.faults.bus_stopped = True  # the adapter is unplugged
+        robot.faults.bus_stopped = True  # the adapter is unplugged: the pty closes, its link goes away
         assert wait_until(lambda: core.state == "FAULT", 1.0)
-        assert "PORT_LOST" in (core.fault or "")
+        assert (core.fault or "").startswith(f"link serial roboclaw {link} lost: "), core.fault
+        assert core.status().link in ("lost", "reconnecting")
         time.sleep(0.3)
-        robot.faults.bus_stopped = False  # plugged back in
+        robot.faults.bus_stopped = False  # plugged back in: a new pty linked at the same path
         assert wait_until(lambda: port.counters()["serial_reopens"] >= 1, 2.0)
+        assert wait_until(lambda: core.status().link == "connected", 1.0), core.status().links
         time.sleep(0.3)
         assert core.state == "FAULT"  # reopened, fresh feedback again, but no re-arm without reset
         assert robot.wheel_command_counts_s("right") == 0 and robot.wheel_command_counts_s("left") == 0
         reply = core.submit(Reset()).result(3.0)
         assert reply["ok"] and core.state == "IDLE"
+        core.submit(StartTrajectory(core.validate_trajectory(DIAGONAL))).result(1.0)
+        assert wait_until(lambda: robot.wheel_command_counts_s("right") != 0, 2.0)  # it drives again
+        assert core.state == "TRACKING" and core.status().links[0]["losses"] == 1
     finally:
         if daemon is not None:
             daemon.core.request_shutdown()
