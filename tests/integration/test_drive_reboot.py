@@ -45,12 +45,17 @@ def test_a_drive_rebooting_mid_run_faults_naming_it_keeps_the_pose_and_is_config
         assert sample is not None and (sample.right_cmd_rad_s, sample.left_cmd_rad_s) == (0.0, 0.0)
         assert rig.core.status().drives["right"]["rebooted"] == sign
         rig.run_until(t_reboot + 1.0)
-        # No jump: the estimate moved as far as the robot did (it stops within a few cm), not by
-        # the distance the restarted position counter would put between two readings.
+        # No jump: the estimate moved no further than the robot did while it stopped (a few cm),
+        # not by what the restarted position counter would put between two readings. A rebooted
+        # CiA 402 drive sends no feedback until it is configured again: that wheel's last
+        # centimetres are not seen; the others' feedback goes on and the estimate follows the truth.
         odo1, truth1 = rig.core.odometry.pose, rig.robot.truth_pose
         assert _distance(truth0, truth1) < 0.05
-        assert abs(_distance(odo0, odo1) - _distance(truth0, truth1)) < 0.005
-        assert abs((odo1[2] - odo0[2]) - (truth1[2] - truth0[2])) < 0.01
+        assert _distance(odo0, odo1) < _distance(truth0, truth1) + 0.005
+        assert abs(odo1[2] - odo0[2]) < abs(truth1[2] - truth0[2]) + 0.01
+        if family != "sim-cia402":
+            assert abs(_distance(odo0, odo1) - _distance(truth0, truth1)) < 0.005
+            assert abs((odo1[2] - odo0[2]) - (truth1[2] - truth0[2])) < 0.01
 
         assert rig.reset(3.0) == {"ok": True, "state": "IDLE"}
         assert rig.core.status().drives["right"]["rebooted"] == ""

@@ -11,12 +11,13 @@ import dataclasses
 import pytest
 
 from drivers.base import LinkStatus
+from drivers.common import STATUS_BEFORE_CONTACT
 from tests.fakes import calls_of
 from tests.unit.test_state_machine_loop import STOP_SEQUENCE, Loop, speeds
 from wmr_drive.core.link_watch import LinkWatch
-from wmr_drive.core.state_machine import PrebuiltTrajectory, Reset, StartTrajectory, State
-from wmr_drive.core.trajectories import parse_trajectory
+from wmr_drive.core.state_machine import Reset, StartTrajectory, State
 from wmr_drive.runtime.api import CommandError
+from wmr_drive.runtime.trajectory_specs import parse_trajectory
 
 LINE = {"kind": "line", "start": [0, 0], "end": [10, 0], "speed": 0.5}
 
@@ -28,7 +29,7 @@ def link(state: str = "connected", **kw: object) -> LinkStatus:
 def tracking_loop() -> Loop:
     loop = Loop()
     loop.arm()
-    loop.core.submit(StartTrajectory(PrebuiltTrajectory(parse_trajectory(LINE).build((0.0, 0.0, 0.0)))))
+    loop.core.submit(StartTrajectory(parse_trajectory(LINE)))
     for _ in range(20):
         loop.cycle()
     assert loop.core.state == State.TRACKING
@@ -91,15 +92,16 @@ def test_a_restart_while_connected_faults_and_never_resumes() -> None:
 
 def test_bus_offs_latch_only_when_three_fall_within_60_s() -> None:
     watch = LinkWatch()
-    watch.update([link()], 0.0)
-    watch.update([link(bus_offs=1)], 1.0)
-    watch.update([link(bus_offs=2)], 30.0)
-    watch.update([link(bus_offs=3)], 61.5)  # the first is 60.5 s old: two within the window
+    st = STATUS_BEFORE_CONTACT
+    watch.update([link()], 0.0, st, st)
+    watch.update([link(bus_offs=1)], 1.0, st, st)
+    watch.update([link(bus_offs=2)], 30.0, st, st)
+    watch.update([link(bus_offs=3)], 61.5, st, st)  # the first is 60.5 s old: two within the window
     assert watch.latched is None
-    watch.update([link(bus_offs=4)], 70.0)
+    watch.update([link(bus_offs=4)], 70.0, st, st)
     assert watch.latched is not None and "3 bus-offs within 60 s" in watch.latched
     assert watch.reset_blocker() == watch.latched
-    watch.update([link(bus_offs=4)], 500.0)
+    watch.update([link(bus_offs=4)], 500.0, st, st)
     assert watch.reset_blocker() == watch.latched  # only a restart clears it
 
 

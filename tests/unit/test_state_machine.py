@@ -39,7 +39,7 @@ from wmr_drive.core.state_machine import (
     StateMachine,
     Stop,
 )
-from wmr_drive.core.trajectories import parse_trajectory
+from wmr_drive.runtime.trajectory_specs import parse_trajectory
 
 REPO = Path(__file__).resolve().parents[2]
 GEOMETRY = DiffDriveGeometry(wheel_radius_m=0.1, track_half_width_m=0.25)
@@ -257,8 +257,9 @@ def test_idle_tracking_and_back_to_idle_on_stop() -> None:
     rig = Rig()
     rig.arm()
     out = rig.step(line())
+    # 1 m at 0.2 m/s with 0.5 m/s² ramps at both ends: 1 / 0.2 + 0.2 / 0.5 = 5.4 s.
     assert reply(out, rig.tickets[0]) == Accepted({"ok": True, "state": "TRACKING", "kind": "line",
-                                                   "duration_s": pytest.approx(5.0)})
+                                                   "duration_s": pytest.approx(5.4)})
     assert out.state_changed and rig.state() == State.TRACKING
     for _ in range(20):
         out = rig.step()
@@ -267,9 +268,18 @@ def test_idle_tracking_and_back_to_idle_on_stop() -> None:
     progress = rig.machine.trajectory_progress()
     assert progress is not None and progress[0] == "line" and 0.0 < progress[1] < 1.0
     out = rig.step(Stop())
-    assert reply(out, rig.tickets[0]) == Accepted({"ok": True, "state": "IDLE"})
-    assert rig.state() == State.IDLE and rig.machine.trajectory is None
+    # A stop decelerates along the path at 0.5 m/s² (0.2 s into the ramp the reference moves at
+    # 0.1 m/s: 0.2 s to rest), still TRACKING, then IDLE.
+    stop = reply(out, rig.tickets[0])
+    assert isinstance(stop, Accepted) and stop.data["state"] == "TRACKING"
+    assert 0.0 < stop.data["stop_s"] <= 0.2 / 0.5 + 1e-9
     assert out.wheel_speeds_rad_s is not None and min(out.wheel_speeds_rad_s) > 0.0  # decelerating within limits
+    steps = 0
+    while rig.state() == State.TRACKING and steps < 100:
+        out = rig.step()
+        steps += 1
+    assert rig.state() == State.IDLE and rig.machine.trajectory is None
+    assert steps * 0.01 <= stop.data["stop_s"] + 0.02  # IDLE once the reference is at rest
     for _ in range(100):
         out = rig.step()
     assert out.wheel_speeds_rad_s == (0.0, 0.0)
@@ -306,7 +316,9 @@ def test_cmd_vel_takes_over_from_a_trajectory_and_a_trajectory_from_cmd_vel() ->
     assert rig.state() == State.TELEOP and rig.machine.trajectory is None
     rig.step(line())
     assert rig.state() == State.TRACKING and rig.machine.cmd_vel is None
-    rig.step(Stop())
+    rig.step(Stop())  # decelerates along the path, then IDLE
+    for _ in range(100):
+        rig.step()
     assert rig.state() == State.IDLE
 
 

@@ -8,7 +8,8 @@ the previous cycle's and says what the machine must do in this step:
   disable written over the rebuilt link, then each drive must report again before a reset may
   re-arm; `resync_waiting`);
 - a bus-off count that reaches `bus_off_limit` within `bus_off_window_s` latches a fault that no
-  reset clears (`latched`): a bus that keeps going bus-off is worse than a dead one.
+  reset clears (`latched`): a bus that keeps going bus-off is worse than a dead one;
+- `rebooted`: a drive behind them newly reports a reboot (its position counter restarted).
 
 Times are the loop's clock [s]. No I/O, no clock, no threads.
 """
@@ -39,6 +40,7 @@ class LinkEvents:
 
     cause: str | None = None  # fault now, for this reason
     came_back: bool = False  # a link is connected again: re-synchronise the drives
+    rebooted: bool = False  # a drive newly reports a reboot: re-seed the odometry
 
 
 @dataclass(slots=True)
@@ -61,9 +63,18 @@ class LinkWatch:
         self.latched: str | None = None  # a fault no reset clears
         self.current: tuple[LinkStatus, ...] = ()
         self._seen: list[_Seen] = []
+        self._rebooted = ("", "")  # the drives' reboot reports of the last step
 
-    def update(self, links: Sequence[LinkStatus], now_s: float) -> LinkEvents:
-        """Take this step's link states; what the machine must do about them."""
+    def update(self, links: Sequence[LinkStatus], now_s: float, right: DriveStatus, left: DriveStatus) -> LinkEvents:
+        """Take this step's link states and drive statuses; what the machine must do about them."""
+        events = self._update_links(links, now_s)
+        rebooted = (right.rebooted, left.rebooted)
+        events.rebooted = any(now and not before for now, before in zip(rebooted, self._rebooted, strict=True))
+        self._rebooted = rebooted
+        self._note_drives(right, left)
+        return events
+
+    def _update_links(self, links: Sequence[LinkStatus], now_s: float) -> LinkEvents:
         events = LinkEvents()
         self.current = tuple(links)
         for i, status in enumerate(links):
@@ -101,7 +112,7 @@ class LinkWatch:
             self.latched = (f"link {status.name}: {len(times)} bus-offs within {self.bus_off_window_s:.0f} s; "
                             "latched until the daemon is restarted (check wiring, termination, bitrate)")
 
-    def note_drives(self, right: DriveStatus, left: DriveStatus) -> None:
+    def _note_drives(self, right: DriveStatus, left: DriveStatus) -> None:
         """A link's re-synchronisation is done once both drives reported after it came back."""
         for seen in self._seen:
             since = seen.resync_since_s

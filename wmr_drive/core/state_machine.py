@@ -58,8 +58,8 @@ from wmr_drive.core.state_machine_types import (
     Stop,
 )
 from wmr_drive.core.tracking import TrackingErrors, tracking_errors
-from wmr_drive.core.trajectories import Reference, Trajectory
-from wmr_drive.core.wheel_jumps import angle_jump
+from wmr_drive.core.trajectories import MotionLimits, Reference, Trajectory
+from wmr_drive.core.wheel_jumps import JumpGuard
 
 # The typed values are defined in state_machine_types; importing them from here is the usual way.
 __all__ = [
@@ -116,6 +116,11 @@ class StateMachine:
             params.linear_speed_limit_m_s,
             params.angular_speed_limit_rad_s,
         )
+        # How hard references move; turning on the spot at accel / l_a moves each rim at accel too.
+        accel_m_s2 = params.linear_accel_limit_m_s2
+        self.motion = MotionLimits(accel_m_s2, params.angular_speed_limit_rad_s,
+                                   accel_m_s2 / geometry.track_half_width_m)
+        self.stopping = False  # TRACKING a deceleration to rest (cmd/stop): IDLE once at rest
         self.state = State.STARTING
         self.fault: str | None = None
         self.startup_failure: str | None = None  # set when arming at start-up failed (not by an e-stop)
@@ -134,8 +139,7 @@ class StateMachine:
         self._out = CycleOutputs()  # the step being built
         self._enable_requested = False  # in this step: its statuses predate the request
         self.links = LinkWatch()
-        self._rebooted = ("", "")  # the drives' reboot reports of the last step
-        self._odo_angles: tuple[float, float] | None = None  # wheel angles of the last odometry step [rad]
+        self.jumps = JumpGuard(params.wheel_speed_limit_rad_s)
         self._jump: str | None = None  # this step's wheel angle jump, when one was seen
 
     # ------------------------------------------------------------------ the step
@@ -189,18 +193,15 @@ class StateMachine:
 
     def _watch_links_and_reboots(self, inputs: CycleInputs) -> None:
         """Faults, re-synchronisation and odometry re-seeding for links and rebooted drives."""
-        rebooted = (inputs.right_status.rebooted, inputs.left_status.rebooted)
-        if any(now and not before for now, before in zip(rebooted, self._rebooted, strict=True)):
+        events = self.links.update(inputs.links, inputs.now_s, inputs.right_status, inputs.left_status)
+        if events.rebooted:
             self.odometry.reseed()  # its position counter restarted: the next readings seed, no jump
-        self._rebooted = rebooted
-        events = self.links.update(inputs.links, inputs.now_s)
         if events.came_back:
             self.stop_drives()  # re-synchronise: zero and disable go out over the rebuilt link
         if events.cause is not None and (
             self.state in ARMED_STATES or self.state == State.STARTING or self.arming_since_s is not None
         ):
             self.enter_fault(events.cause)
-        self.links.note_drives(inputs.right_status, inputs.left_status)
 
     def _update_odometry(self, fb_r: WheelFeedback | None, fb_l: WheelFeedback | None) -> None:
         """Integrate only when both wheels have reported since the last step, so both increments
@@ -210,19 +211,13 @@ class StateMachine:
         self._jump = None
         if fb_r is None or fb_l is None or not finite_feedback(fb_r) or not finite_feedback(fb_l):
             return
-        last_r_s, last_l_s = self._odo_stamps
-        if fb_r.stamp_s <= last_r_s or fb_l.stamp_s <= last_l_s:
+        if fb_r.stamp_s <= self._odo_stamps[0] or fb_l.stamp_s <= self._odo_stamps[1]:
             return
         self._odo_stamps = (fb_r.stamp_s, fb_l.stamp_s)
-        angles = self._odo_angles
-        self._odo_angles = (fb_r.angle_rad, fb_l.angle_rad)
-        if angles is not None and self.odometry.seeded:
-            limit = self.params.wheel_speed_limit_rad_s
-            self._jump = angle_jump("right", fb_r.angle_rad, angles[0], fb_r.stamp_s - last_r_s, limit) or angle_jump(
-                "left", fb_l.angle_rad, angles[1], fb_l.stamp_s - last_l_s, limit)
-            if self._jump is not None:
-                self.counters["encoder_jumps"] = self.counters.get("encoder_jumps", 0) + 1
-                self.odometry.reseed()
+        self._jump = self.jumps.check(fb_r, fb_l, seeded=self.odometry.seeded)
+        if self._jump is not None:
+            self.counters["encoder_jumps"] = self.counters.get("encoder_jumps", 0) + 1
+            self.odometry.reseed()
         self.odometry.update(fb_r.angle_rad, fb_l.angle_rad)
 
     def _armed_fault(self, inputs: CycleInputs) -> str | None:
@@ -252,7 +247,14 @@ class StateMachine:
             else:
                 want_r, want_l = self.geometry.inverse(cmd.v_m_s, cmd.omega_rad_s)
         elif self.state == State.TRACKING and self.trajectory is not None:
-            ref = self.trajectory.sample(now_s - self.trajectory_t0_s)
+            t_s = now_s - self.trajectory_t0_s
+            if self.stopping and t_s >= self.trajectory.duration_s:
+                self.stopping = False  # at rest: the stop is done
+                self.trajectory = None
+                self.set_state(State.IDLE)
+                return self._update_armed(inputs, dt_s)
+            # period_s: the feed-forward gets the mean acceleration over the next period.
+            ref = self.trajectory.sample(t_s, period_s=self.period_s)
             err = tracking_errors(x, y, th, ref)
             self._errors = err  # published this step: computed once
             want_r, want_l = self.controller.update(
@@ -359,6 +361,7 @@ class StateMachine:
     # ------------------------------------------------------------------ helpers for the commands
     def begin_trajectory(self, traj: Trajectory, now_s: float, fb_r: WheelFeedback, fb_l: WheelFeedback) -> None:
         self.controller.start(traj, self.pose, fb_r.angle_rad, fb_l.angle_rad)
+        self.stopping = False
         self.trajectory = traj
         self.trajectory_t0_s = now_s
         self.cmd_vel = None
@@ -426,6 +429,7 @@ class StateMachine:
         if ref is not None:
             err = self._errors if self._errors is not None else tracking_errors(odo.x_m, odo.y_m, odo.theta_rad, ref)
             s.x_ref_m, s.y_ref_m, s.theta_ref_rad = ref.x_m, ref.y_m, ref.theta_rad
+            s.v_ref_m_s, s.omega_ref_rad_s = ref.v_m_s, ref.omega_rad_s
             s.along_track_m, s.cross_track_m = err.along_track_m, err.cross_track_m
             s.distance_m, s.heading_rad = err.distance_m, err.heading_rad
         else:

@@ -27,7 +27,7 @@ from wmr_drive.core.state_machine_types import (
     State,
     Stop,
 )
-from wmr_drive.core.trajectories import TrajectoryError
+from wmr_drive.core.trajectories import TrajectoryError, decelerate
 
 if TYPE_CHECKING:
     from wmr_drive.core.state_machine import StateMachine
@@ -57,11 +57,7 @@ def _dispatch(machine: StateMachine, queued: QueuedCommand, inputs: CycleInputs)
         return _start_trajectory(machine, command, inputs)
     if isinstance(command, Stop):
         machine.pending_trajectory = None  # a trajectory queued during start-up must not start
-        if machine.state in ARMED_STATES:
-            machine.trajectory = None
-            machine.cmd_vel = None
-            machine.set_state(State.IDLE)  # zero target: the limiter decelerates within its limits
-        return _ok(machine)
+        return _stop(machine, inputs)
     if isinstance(command, EStop):
         machine.enter_fault("e-stop requested", State.ESTOP)
         return _ok(machine)
@@ -93,7 +89,10 @@ def _start_trajectory(machine: StateMachine, command: StartTrajectory, inputs: C
     if not starting and (machine.state not in ARMED_STATES or fb_r is None or fb_l is None):
         raise CommandError(machine.not_armed_reason())
     try:
-        traj = command.source.build(machine.pose)  # from the current pose (a circle starts tangent to it)
+        # From the current pose (a circle starts tangent to it) and speed (no speed step).
+        v_m_s, omega_rad_s = (0.0, 0.0) if fb_r is None or fb_l is None else \
+            machine.geometry.forward(fb_r.speed_rad_s, fb_l.speed_rad_s)
+        traj = command.source.build(machine.pose, machine.motion, v_m_s, omega_rad_s)
     except TrajectoryError as exc:
         raise CommandError(f"trajectory: {exc}") from None
     if starting:
@@ -102,6 +101,30 @@ def _start_trajectory(machine: StateMachine, command: StartTrajectory, inputs: C
     assert fb_r is not None and fb_l is not None
     machine.begin_trajectory(traj, inputs.now_s, fb_r, fb_l)
     return Accepted({"ok": True, "state": machine.state.value, "kind": traj.kind, "duration_s": traj.duration_s})
+
+
+def _stop(machine: StateMachine, inputs: CycleInputs) -> Reply:
+    """Decelerate to rest at the motion limits along the path being followed (or, in TELEOP, along
+    the current arc), then IDLE; the reply says how long the deceleration takes."""
+    if machine.state not in ARMED_STATES:
+        return _ok(machine)
+    fb_r, fb_l = inputs.right_feedback, inputs.left_feedback
+    traj, t_s = machine.trajectory, inputs.now_s - machine.trajectory_t0_s
+    if machine.state == State.TRACKING and traj is not None and t_s < traj.duration_s:
+        machine.trajectory = traj.stopping(t_s, machine.motion)  # same time base: no controller restart
+        machine.stopping = True
+        return Accepted({"ok": True, "state": machine.state.value, "stop_s": machine.trajectory.duration_s - t_s})
+    if machine.state == State.TELEOP and fb_r is not None and fb_l is not None:
+        v_m_s, omega_rad_s = machine.geometry.forward(fb_r.speed_rad_s, fb_l.speed_rad_s)
+        stop = decelerate(machine.pose, v_m_s, omega_rad_s, machine.motion)
+        machine.begin_trajectory(stop, inputs.now_s, fb_r, fb_l)
+        machine.stopping = True
+        return Accepted({"ok": True, "state": machine.state.value, "stop_s": stop.duration_s})
+    machine.trajectory = None
+    machine.cmd_vel = None
+    machine.stopping = False
+    machine.set_state(State.IDLE)  # at rest (or holding a pose): nothing to decelerate
+    return _ok(machine)
 
 
 def _reset(machine: StateMachine, ticket: int, inputs: CycleInputs) -> Reply:

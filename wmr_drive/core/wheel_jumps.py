@@ -10,7 +10,9 @@ from __future__ import annotations
 
 from typing import Final
 
-__all__ = ["JUMP_MARGIN_RAD", "angle_jump"]
+from drivers.base import WheelFeedback
+
+__all__ = ["JUMP_MARGIN_RAD", "JumpGuard", "angle_jump"]
 
 JUMP_MARGIN_RAD: Final = 0.5  # [rad] beyond twice the speed limit: quantisation, one late frame
 
@@ -23,3 +25,23 @@ def angle_jump(name: str, angle_rad: float, last_rad: float, dt_s: float, speed_
         return None
     return (f"{name} wheel: angle jumped by {step_rad:+.2f} rad in {dt_s * 1e3:.0f} ms (limit {limit_rad:.2f} rad): "
             "its drive restarted its position counter")
+
+
+class JumpGuard:
+    """The wheel angles of the last odometry step; `check` names an impossible step since then."""
+
+    __slots__ = ("_last", "speed_limit_rad_s")
+
+    def __init__(self, speed_limit_rad_s: float) -> None:
+        self.speed_limit_rad_s = speed_limit_rad_s
+        self._last: tuple[WheelFeedback, WheelFeedback] | None = None
+
+    def check(self, right: WheelFeedback, left: WheelFeedback, *, seeded: bool) -> str | None:
+        """The cause if either wheel's angle step since the last call is impossible (only once the
+        odometry is seeded: the first readings after a re-seed are taken as they are)."""
+        last, self._last = self._last, (right, left)
+        if last is None or not seeded:
+            return None
+        limit = self.speed_limit_rad_s
+        return angle_jump("right", right.angle_rad, last[0].angle_rad, right.stamp_s - last[0].stamp_s, limit) or \
+            angle_jump("left", left.angle_rad, last[1].angle_rad, left.stamp_s - last[1].stamp_s, limit)
