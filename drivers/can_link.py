@@ -178,7 +178,7 @@ class Rebuild:
         return self._bus, self._error
 
     def abandon(self, join_s: float = 0.5) -> None:
-        """The port closes: a bus the attempt still returns is shut down, not handed over."""
+        """The port closes or gives up on it: a bus the attempt still returns is shut down, not handed over."""
         with self._lock:
             self._abandoned = True
             bus, self._bus = self._bus, None

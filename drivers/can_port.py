@@ -33,6 +33,10 @@ __all__ = ["DEFAULT_MAX_FRAMES_PER_POLL", "BadFrame", "CanPort", "FrameHandler"]
 
 _LOG = logging.getLogger(__name__)
 
+# A rebuild attempt still running after this long (a gateway that accepted the connection but
+# never answers the handshake) is given up and a new one started [s].
+REBUILD_ATTEMPT_LIMIT_S = 10.0
+
 # A 1 Mbit/s bus carries at most ~8 000 standard frames/s, i.e. ~80 per 10 ms cycle: 1000 per
 # poll leaves ample room for bursts while a flood (a babbling node) cannot starve the loop.
 DEFAULT_MAX_FRAMES_PER_POLL = 1000
@@ -92,6 +96,7 @@ class CanPort:
         self._bus_ok = True  # False from a failure until the bus (or its replacement) is tried again
         self._retry_at_s = 0.0  # when the next rebuild attempt is due [s, caller's clock]
         self._rebuild: Rebuild | None = None
+        self._rebuild_started_s = 0.0
         self._now_s: float | None = None  # the latest poll's now_s (send has no clock of its own)
         self._last_rx_s: float | None = None
         self._logger = frame_logger
@@ -245,9 +250,13 @@ class CanPort:
                 self._take_bus(self._bus, now_s)  # the same bus again (an interface that came back up)
                 return
             self._rebuild = Rebuild(self._factory, threaded=self._threaded_rebuild, name=f"{self.name} rebuild")
+            self._rebuild_started_s = now_s
         result = self._rebuild.result()
         if result is None:
-            return  # still connecting on the helper thread: the loop goes on
+            if now_s - self._rebuild_started_s < REBUILD_ATTEMPT_LIMIT_S:
+                return  # still connecting on the helper thread: the loop goes on
+            self._rebuild.abandon(join_s=0.0)  # wedged: a bus it still returns is shut down
+            result = (None, TimeoutError(f"no bus after {REBUILD_ATTEMPT_LIMIT_S:.0f} s"))
         self._rebuild = None
         bus, error = result
         if bus is not None:

@@ -211,3 +211,38 @@ def test_closing_while_a_rebuild_runs_shuts_the_late_bus_down() -> None:
     release.set()
     port.close()
     assert late.closed
+
+
+def test_a_wedged_rebuild_is_given_up_after_10_s_and_its_late_bus_shut_down() -> None:
+    release = threading.Event()
+    late, fresh = RaisingBus(), RaisingBus()
+    buses = [late, fresh]
+
+    def factory() -> can.BusABC:
+        bus = buses.pop(0)
+        if bus is late:
+            release.wait(5.0)  # a gateway that accepted the connection but never answers
+        return bus
+
+    port = CanPort(RaisingBus(can.CanOperationError("x"), "recv"), bus_factory=factory, threaded_rebuild=True)
+    port.poll(0.0)
+    port.poll(0.2)  # the first attempt starts and hangs
+    port.poll(10.1)
+    assert port.link_status().error == "receive: CanOperationError: x"  # 9.9 s: still waiting for it
+    port.poll(10.3)
+    st = port.link_status()
+    assert st.state == "reconnecting" and st.error == "rebuild: TimeoutError: no bus after 10 s"
+    release.set()
+    for _ in range(200):
+        if late.closed:
+            break
+        threading.Event().wait(0.01)
+    assert late.closed  # returned after it was given up: shut down, never used
+    port.poll(10.8)  # the next attempt, 0.4 s later
+    for _ in range(200):
+        port.poll(10.8)
+        if port.bus is fresh:
+            break
+        threading.Event().wait(0.01)
+    assert port.bus is fresh
+    port.close()
