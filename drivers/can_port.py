@@ -14,8 +14,11 @@ long makes the link "lost" at once: the bus is shut down (nothing queued in it g
 later) and every send is dropped until it is back. It is rebuilt by the injected
 `bus_factory` with backoff (0.2 s doubling to 2 s; `drivers.can_link`), on a helper thread
 in real time so that a blocking connect never holds up the loop; without a factory the same
-bus is tried again. A rebuilt bus is "reconnecting" until its first frame arrives, then
-"connected". The port never re-arms anything: what to do about a lost link is the caller's.
+bus is tried again. The link is "reconnecting" while attempts fail and until the rebuilt bus
+carries its first frame (or, with a silence timeout, has stayed quiet without failing for that
+long: drives that talk only once configured, such as rebooted CiA 402 drives, must not keep it
+down), then "connected". The port never re-arms anything: what to do about a lost link is the
+caller's.
 """
 
 from __future__ import annotations
@@ -161,7 +164,12 @@ class CanPort:
         if not self._drain(now_s):
             return
         silence_s = self._silence_timeout_s
-        if silence_s is not None and self._last_rx_s is not None and now_s - self._last_rx_s > silence_s:
+        if silence_s is None:
+            return
+        if self._last_rx_s is None:  # a rebuilt bus that is quiet but has not failed for that long
+            if self._state != LINK_CONNECTED and now_s - self._retry_at_s > silence_s:
+                self._connected()
+        elif now_s - self._last_rx_s > silence_s:
             self._fail(f"receive: no frame for {now_s - self._last_rx_s:.2f} s (limit {silence_s:.2f} s)", now_s)
 
     def _drain(self, now_s: float) -> bool:
@@ -269,10 +277,11 @@ class CanPort:
         _LOG.info("%s: link reconnecting (%s); next attempt in %.1f s", self.name, self._error, delay_s)
 
     def _take_bus(self, bus: can.BusABC, now_s: float) -> None:
-        """A bus to try: frames go out again; it counts as connected at its first frame in."""
+        """A bus to try: frames go out again; connected at its first frame (silence is timed from it)."""
         self._bus = bus
         self._bus_ok = True
-        self._last_rx_s = now_s  # silence is timed from here
+        self._last_rx_s = None
+        self._retry_at_s = now_s  # when the bus was taken: its quiet time counts from here
 
     def _connected(self) -> None:
         if self.link_losses:

@@ -84,7 +84,7 @@ def test_every_field_error_is_a_lost_link_named_and_never_raised(error: BaseExce
     port.poll(1.1)
     assert port.link_status().state == "lost"  # the first attempt is due 0.2 s after the loss
     port.poll(1.2)
-    assert port.link_status().state == "reconnecting" and port.bus is fresh
+    assert port.link_status().state == "reconnecting" and port.bus is fresh  # nothing heard on it yet
     assert port.send(_msg()) is True and fresh.sent == 1  # zero and disable may go out again
     port.close()
 
@@ -123,7 +123,7 @@ def peer(channel: str) -> Iterator[can.BusABC]:
     bus.shutdown()
 
 
-def test_a_rebuilt_bus_is_reconnecting_until_its_first_frame_then_connected(channel: str, peer: can.BusABC) -> None:
+def test_the_link_is_reconnecting_until_the_rebuilt_bus_carries_a_frame(channel: str, peer: can.BusABC) -> None:
     adapter = FaultyAdapter(channel)
     port = CanPort(adapter.open(), bus_factory=adapter.open, threaded_rebuild=False)
     adapter.unplug()
@@ -155,15 +155,29 @@ def test_bus_off_and_restart_are_counted_and_only_bus_off_fails_the_link(channel
     port.close()
 
 
-def test_silence_longer_than_the_timeout_is_a_lost_link(channel: str, peer: can.BusABC) -> None:
-    port = CanPort(can.Bus(interface="virtual", channel=channel), silence_timeout_s=1.0)
-    peer.send(_msg(0x001))
+def test_silence_longer_than_the_timeout_is_a_lost_link_timed_from_the_first_frame(
+    channel: str, peer: can.BusABC
+) -> None:
+    adapter = FaultyAdapter(channel)
+    port = CanPort(adapter.open(), bus_factory=adapter.open, threaded_rebuild=False, silence_timeout_s=1.0)
     port.poll(0.0)
-    port.poll(0.9)
+    port.poll(5.0)
+    assert port.link_status().state == "connected"  # nothing heard yet: nothing to miss
+    peer.send(_msg(0x001))
+    port.poll(5.0)
+    port.poll(5.9)
     assert port.link_status().state == "connected"
-    port.poll(1.01)
+    port.poll(6.01)
     st = port.link_status()
     assert st.state == "lost" and st.error == "receive: no frame for 1.01 s (limit 1.00 s)"
+    port.poll(6.21)  # rebuilt, nothing heard
+    port.poll(7.0)
+    assert port.link_status().state == "reconnecting"
+    port.poll(7.3)  # quiet for 1 s without failing (drives that talk only once configured): connected
+    st = port.link_status()
+    assert (st.state, st.reconnects) == ("connected", 1)
+    port.poll(20.0)  # and its silence is timed from its first frame
+    assert port.link_status().state == "connected"
     port.close()
 
 

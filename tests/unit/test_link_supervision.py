@@ -125,3 +125,13 @@ def test_an_impossible_wheel_angle_step_reseeds_instead_of_moving_the_pose() -> 
     assert loop.core.counters["encoder_jumps"] == 1
     after = loop.core.odometry.pose
     assert abs(after[0] - before[0]) < 0.02 and abs(after[2] - before[2]) < 1e-3
+
+
+def test_a_rebooted_drive_need_not_report_for_the_re_synchronisation() -> None:
+    watch = LinkWatch()
+    quiet = dataclasses.replace(STATUS_BEFORE_CONTACT, rebooted="boot-up frame")  # sends nothing yet
+    alive = dataclasses.replace(STATUS_BEFORE_CONTACT, alive_stamp_s=2.5)
+    watch.update([link()], 0.0, alive, quiet)
+    watch.update([link("lost", error="x", losses=1)], 1.0, alive, quiet)
+    watch.update([link(error="x", losses=1, reconnects=1)], 2.0, alive, quiet)
+    assert watch.reset_blocker() is None  # the other one reported (2.5 s); the reset configures the rebooted one

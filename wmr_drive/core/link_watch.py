@@ -113,12 +113,13 @@ class LinkWatch:
                             "latched until the daemon is restarted (check wiring, termination, bitrate)")
 
     def _note_drives(self, right: DriveStatus, left: DriveStatus) -> None:
-        """A link's re-synchronisation is done once both drives reported after it came back."""
+        """A link's re-synchronisation is done once both drives reported after it came back (a
+        rebooted drive need not: it may send nothing until the reset configures it again)."""
         for seen in self._seen:
             since = seen.resync_since_s
             if since is None:
                 continue
-            if all(st.alive_stamp_s is not None and st.alive_stamp_s > since for st in (right, left)):
+            if all(st.rebooted or (st.alive_stamp_s is not None and st.alive_stamp_s > since) for st in (right, left)):
                 seen.resync_since_s = None
 
     def reset_blocker(self) -> str | None:
