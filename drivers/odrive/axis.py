@@ -35,6 +35,7 @@ from drivers.odrive.frames import (
     ControlMode,
     InputMode,
     arbitration_id,
+    axis_state_name,
     decode_encoder_estimates,
     decode_heartbeat,
     encode_estop,
@@ -50,6 +51,8 @@ __all__ = ["OdriveAxis"]
 _LOG = logging.getLogger(__name__)
 _COUNTERS = ("bad_frames", "heartbeats", "encoder_frames", "send_failures", "version_replies", "error_replies",
              "tx_sdo_frames", "ignored_frames", "refused_before_detection")
+_RESTART_WINDOW_REV = 1.0  # a rebooted axis reports pos_estimate within this of 0 [motor rev] ...
+_RESTART_MARGIN_REV = 0.25  # ... after a step this much beyond what its velocity explains
 
 
 class OdriveAxis:
@@ -64,7 +67,12 @@ class OdriveAxis:
     which is exact, so no precision is lost here; what is left is the drive's own float32
     resolution, one unit in the last place of |pos|: 2**(floor(log2|pos|) - 23) rev, e.g.
     2**-7 = 0.0078 rev (0.049 rad) per step for |pos| in [65536, 131072) rev (1e5 rev), and
-    1.2e-7 rev near 1 rev. A drive reboot restarts pos_estimate, which shows as a jump here.
+    1.2e-7 rev near 1 rev.
+
+    Reboot: a heartbeat that shows the axis out of closed loop with no error bits while it was
+    armed (or another node set it IDLE), or a pos_estimate back near 0 by a step its velocity
+    cannot explain, is a reboot: `status().rebooted` says which until the next `request_enable`,
+    and the angle goes on from where it was instead of jumping with the restarted pos_estimate.
     """
 
     def __init__(
@@ -127,6 +135,10 @@ class OdriveAxis:
         self._last_heartbeat: tuple[bytes, float] | None = None
         self._enable = EnableLatch()
         self._counters = dict.fromkeys(_COUNTERS, 0)
+        self._rebooted = ""  # why the axis is known to have restarted since the last request_enable
+        self._rebase = False  # the next encoder frame continues the angle from the last one
+        self._last_rel_rev = 0.0  # pos - origin of the last encoder frame [motor rev]
+        self._last_vel_rev_s = 0.0
 
         self.heartbeat_id = arbitration_id(node_id, CMD_HEARTBEAT)
         self.encoder_id = arbitration_id(node_id, CMD_GET_ENCODER_ESTIMATES)
@@ -175,6 +187,7 @@ class OdriveAxis:
         """
         self._enable.request()
         self._last_heartbeat = None  # only heartbeats taken in from now on may arm
+        self._rebooted = ""
         node = self.node_id
         self._send(encode_set_controller_mode(node, ControlMode.VELOCITY_CONTROL, InputMode.PASSTHROUGH))
         self._send(self._bring_up.clear_errors_frame())
@@ -258,9 +271,13 @@ class OdriveAxis:
         origin_rev = self._origin_rev
         if origin_rev is None:
             origin_rev = self._origin_rev = pos_rev
-        # Both are exact float32 values held in float64: their difference is exact.
+        elif self._rebase or self._restarted(pos_rev - origin_rev, pos_rev, vel_rev_s, now_s):
+            self._rebase = False  # pos_estimate restarted: the angle goes on from the last one
+            origin_rev = self._origin_rev = pos_rev - self._last_rel_rev
+        # Both are exact float32 values held in float64: their difference is exact (until a re-base).
+        self._last_rel_rev, self._last_vel_rev_s = pos_rev - origin_rev, vel_rev_s
         self._feedback = WheelFeedback(
-            angle_rad=self._scaling.to_wheel(pos_rev - origin_rev),
+            angle_rad=self._scaling.to_wheel(self._last_rel_rev),
             speed_rad_s=self._scaling.to_wheel(vel_rev_s),
             stamp_s=now_s,
         )
@@ -308,6 +325,18 @@ class OdriveAxis:
         if not self._bring_up.settled:
             self._advance(now_s)
 
+    def _restarted(self, rel_rev: float, pos_rev: float, vel_rev_s: float, now_s: float) -> bool:
+        """pos_estimate back near 0 by a step the velocity cannot explain: the axis rebooted."""
+        last = self._feedback
+        if last is None or abs(pos_rev) > _RESTART_WINDOW_REV:
+            return False
+        speed_rev_s = max(abs(vel_rev_s), abs(self._last_vel_rev_s))
+        if abs(rel_rev - self._last_rel_rev) <= 2.0 * speed_rev_s * (now_s - last.stamp_s) + _RESTART_MARGIN_REV:
+            return False
+        self._rebooted = "pos_estimate restarted at 0"
+        self._drop_enable()
+        return True
+
     # --- internals ---------------------------------------------------------------------------
     def _advance(self, now_s: float, *, reread: bool = True) -> None:
         """Step the bring-up; send what it asks for; re-read the latest heartbeat when it changed."""
@@ -331,7 +360,11 @@ class OdriveAxis:
             data, recv_s = last
             ok, may_arm = self._bring_up.judge_heartbeat(data, recv_s)
             # Falling out of closed loop (watchdog, fault, e-stop) drops the enable: re-arm deliberately only.
-            self._enable.update(ok, may_arm=may_arm)
+            dropped = self._enable.update(ok, may_arm=may_arm)
+            if dropped and self._axis_error == 0 and self._axis_state != AxisState.CLOSED_LOOP_CONTROL:
+                # Out of closed loop with no error while armed: the axis restarted (power, brown-out).
+                self._rebooted = f"heartbeat {axis_state_name(self._axis_state or 0)} with no error while armed"
+                self._rebase = self._origin_rev is not None
             self._refresh_status(recv_s)
         else:
             self._refresh_status()
@@ -364,4 +397,5 @@ class OdriveAxis:
             error_text=text,
             alive_stamp_s=stamp,
             info=self._bring_up.describe(),
+            rebooted=self._rebooted,
         )
