@@ -15,6 +15,7 @@ ENABLED.
 In the loop: `set_wheel_speed` writes RPDO1 (controlword + target); the per-port end-of-cycle
 hook (`drivers.cia402.link`) sends the daemon's heartbeat and SYNC.
 
+A reboot (boot-up frame, NMT state no longer OPERATIONAL) shows in `status().rebooted`.
 Faults: an EMCY frame, a statusword in FAULT or a missing heartbeat show in `status()`
 (error_code = the EMCY code, error_text names the node, state = the 402 state) and the core's
 supervisor takes its fault path. A fault reset (one rising edge of controlword bit 7) is only
@@ -35,6 +36,7 @@ import can
 
 from drivers.base import DriveStatus, WheelFeedback
 from drivers.can_port import BadFrame, CanPort, FrameHandler
+from drivers.cia402.arguments import check_arguments
 from drivers.cia402.bring_up import (
     DEFAULT_EDS_PATH,
     MASTER_NODE_ID,
@@ -71,7 +73,7 @@ from drivers.cia402.state import (
     decode_state,
     next_controlword,
 )
-from drivers.common import STATUS_BEFORE_CONTACT, CounterUnwrapper, EnableLatch, WheelScaling
+from drivers.common import STATUS_BEFORE_CONTACT, CounterUnwrapper, EnableLatch
 
 __all__ = ["DEFAULT_EDS_PATH", "ERROR_GENERIC", "Cia402Drive"]
 
@@ -79,21 +81,6 @@ ERROR_GENERIC: Final = 0x1000  # EMCY "generic error": FAULT seen without any EM
 _INT32_MIN, _INT32_MAX = -(1 << 31), (1 << 31) - 1
 _COUNTER_NAMES: Final = ("bad_frames", "heartbeats", "status_frames", "feedback_frames", "emcy_frames",
                          "sdo_answers", "sdo_retries", "sdo_unexpected", "send_failures", "bring_ups")
-
-
-def _check_arguments(name: str, node_id: int, mode: str, counts_per_rev: int, gear_ratio: float, direction: int,
-                     heartbeat_ms: int, master_node_id: int) -> WheelScaling:
-    """ValueError for the first bad argument; the counts <-> wheel rad scaling otherwise."""
-    if not 1 <= node_id <= 127 or node_id == master_node_id:
-        raise ValueError(f"{name}: CiA 402 node id must be 1..127 and not {master_node_id} "
-                         f"(the daemon's heartbeat id), got {node_id}")
-    if mode not in MODE_CODES:
-        raise ValueError(f"{name}: mode must be one of {sorted(MODE_CODES)}, got {mode!r}")
-    # counts per wheel rad is 1 / wheel rad per count (the order this driver has always used)
-    scaling = WheelScaling(name, gear_ratio, direction, counts_per_rev=counts_per_rev, reciprocal="to_motor")
-    if not 1 <= heartbeat_ms <= 0xFFFF:
-        raise ValueError(f"{name}: heartbeat_ms must be 1..65535, got {heartbeat_ms}")
-    return scaling
 
 
 class Cia402Drive:
@@ -126,7 +113,7 @@ class Cia402Drive:
         Raises ValueError for bad arguments and DriveError for an unusable EDS.
         """
         # wheel rad per count, and counts per wheel rad (direction included)
-        self._scaling = _check_arguments(name, node_id, mode, counts_per_rev, gear_ratio, direction, heartbeat_ms,
+        self._scaling = check_arguments(name, node_id, mode, counts_per_rev, gear_ratio, direction, heartbeat_ms,
                                          master_node_id)
         self.eds_path, self.object_dictionary, self.steps = load_bring_up(name, node_id, eds, mode, heartbeat_ms,
                                                                            master_node_id)
@@ -167,6 +154,7 @@ class Cia402Drive:
         self._feedback: WheelFeedback | None = None
         self._status: DriveStatus = STATUS_BEFORE_CONTACT
         self._target_counts_s = 0
+        self._rebooted = ""  # what showed a reboot since the last request_enable (brought up again then)
 
     def _register(self, port: CanPort) -> None:
         """Register this node's receive ids on `port`; none stays registered if one is taken."""
@@ -201,7 +189,7 @@ class Cia402Drive:
         self._enable.request()
         self._reset_edge_pending = True
         self._clear_errors_on_ok = True
-        self._target_counts_s = 0
+        self._target_counts_s, self._rebooted = 0, ""
         if self._bring_up.phase is not Phase.RUNNING and self._bring_up.phase is not Phase.CONFIGURING:
             self._start_bring_up(now_s)
         self._refresh_status()
@@ -373,6 +361,9 @@ class Cia402Drive:
                 self._nmt_confirmed = True
             elif nmt_state == NMT_STATE_BOOT_UP or self._nmt_confirmed:
                 # Rebooted or stopped by someone else: the mapping is gone; bring up again on reset.
+                self._rebooted = ("boot-up frame" if nmt_state == NMT_STATE_BOOT_UP
+                                  else f"heartbeat {nmt_state_name(nmt_state)} after OPERATIONAL")
+                self._position.rebase_next()  # 0x6064 restarted: the angle goes on, no jump
                 self._bring_up.lost()
                 self._goal = Goal.DISABLED
                 self._statusword = None
@@ -446,4 +437,5 @@ class Cia402Drive:
         code, text = self._error()
         armed = self._enable.armed and code == 0
         self._status = DriveStatus(armed=armed, state=self._state_name(), error_code=code, error_text=text,
-                                   alive_stamp_s=self._alive_stamp_s, refused=self._bring_up.failure is not None)
+                                   alive_stamp_s=self._alive_stamp_s, refused=self._bring_up.failure is not None,
+                                   rebooted=self._rebooted)

@@ -80,6 +80,7 @@ class RoboclawMotor:
         self._enable = EnableLatch()
         self._enable_gen = 0  # the bring-up this arming waits for
         self._enable_loss_count = 0  # port losses seen when it was requested: a newer one drops it
+        self._enable_restarts = 0  # controller resets seen when it was requested: a newer one is a reboot
 
     # --- WheelDrive ----------------------------------------------------------------------------
     def request_enable(self, now_s: float) -> None:
@@ -87,6 +88,7 @@ class RoboclawMotor:
         self._enable_gen = self._port._request_bringup(self._ctl)
         self._enable.request()
         self._enable_loss_count = self._ctl.loss_count
+        self._enable_restarts = self._ctl.restarts
         self._cmd_counts_s = 0
 
     def set_wheel_speed(self, wheel_speed_rad_s: float, now_s: float) -> None:
@@ -136,9 +138,10 @@ class RoboclawMotor:
                 stamp_s=sample.stamp_s,
             )
         errors = (snap.status_bits or 0) & self._error_mask
+        rebooted = "encoder counts restarted at 0" if snap.restarts != self._enable_restarts else ""
         if self._enable.requested:
-            if snap.loss_count != self._enable_loss_count:
-                self._enable.drop()  # the port was lost since the request: re-arm deliberately only
+            if snap.loss_count != self._enable_loss_count or rebooted:
+                self._enable.drop()  # port lost or controller reset since the request: re-arm deliberately only
             else:
                 ok = not errors and snap.identity_error is None
                 self._enable.update(ok, may_arm=snap.bringup_done >= self._enable_gen)
@@ -149,7 +152,8 @@ class RoboclawMotor:
         state = self._state_name(snap, errors)
         code = ERROR_IDENTITY if snap.identity_error is not None else errors
         st = self._status
-        if (st.armed, st.state, st.error_code, st.alive_stamp_s) != (armed, state, code, snap.alive_stamp_s):
+        if (st.armed, st.state, st.error_code, st.alive_stamp_s, st.rebooted) != (
+                armed, state, code, snap.alive_stamp_s, rebooted):
             text = describe_status(errors) if errors else ("serial port lost" if snap.port_lost else "")
             self._status = DriveStatus(
                 armed=armed,
@@ -158,6 +162,7 @@ class RoboclawMotor:
                 error_text=snap.identity_error or text,
                 alive_stamp_s=snap.alive_stamp_s,
                 refused=snap.identity_error is not None,
+                rebooted=rebooted,
             )
 
     def _state_name(self, snap: Snapshot, errors: int) -> str:

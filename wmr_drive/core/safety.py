@@ -49,9 +49,12 @@ def drive_fault(
 ) -> str | None:
     """Why this drive is not fit to move the robot now, or None.
 
-    An error the drive reported comes before a missing heartbeat: it is the root cause more
-    often than the consequence (a drive that refused its bring-up never starts its heartbeat).
+    A reboot the drive showed comes first (its configuration and position origin are gone), then an
+    error it reported, before a missing heartbeat: it is the root cause more often than the
+    consequence (a drive that refused its bring-up never starts its heartbeat).
     """
+    if status.rebooted:
+        return f"{name} drive rebooted ({status.rebooted})"
     if status.error_code or status.refused:
         return _error_cause(name, status)
     if status.alive_stamp_s is None:

@@ -13,6 +13,10 @@ states, then the controller and the limiter (armed) or zero (not armed). Any los
 lost heartbeat, drive error, non-finite value, loop stall or e-stop zeroes both wheels in
 the same step, then disables both drives; the machine re-arms only on a reset once the
 cause is gone, and forgets every command, trajectory and setpoint it held.
+
+A link not connected (core/link_watch.py) faults in the step it is seen; once it is back the
+drives get zero and disable again and a reset waits until both reported. A reported reboot
+faults and re-seeds the odometry, as does an impossible wheel angle step (core/wheel_jumps.py).
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ from wmr_drive.core import state_machine_localization as sm_loc
 from wmr_drive.core.controllers import make_controller
 from wmr_drive.core.kinematics import DiffDriveGeometry
 from wmr_drive.core.limits import Limiter
+from wmr_drive.core.link_watch import LinkWatch
 from wmr_drive.core.localization import Localizer
 from wmr_drive.core.odometry import Odometry
 from wmr_drive.core.safety import SafetyLimits, arming_failure, refusal, wheel_fault
@@ -56,32 +61,14 @@ from wmr_drive.core.state_machine_types import (
 )
 from wmr_drive.core.tracking import TrackingErrors, tracking_errors
 from wmr_drive.core.trajectories import MotionLimits, Reference, Trajectory
+from wmr_drive.core.wheel_jumps import JumpGuard
 
 # The typed values are defined in state_machine_types; importing them from here is the usual way.
-__all__ = [
-    "ARMED_STATES",
-    "STATES",
-    "Accepted",
-    "CmdVel",
-    "Command",
-    "CommandError",
-    "CoreParams",
-    "CycleInputs",
-    "CycleOutputs",
-    "DriveAction",
-    "DriveCall",
-    "EStop",
-    "Pending",
-    "PrebuiltTrajectory",
-    "QueuedCommand",
-    "Rejected",
-    "Reply",
-    "Reset",
-    "SetPose",
-    "StartTrajectory",
-    "State",
-    "StateMachine",
-    "Stop",
+__all__ = [  # noqa: RUF022 (grouped: constants, commands and replies, step values, the machine)
+    "ARMED_STATES", "STATES", "State",
+    "CmdVel", "Command", "CommandError", "EStop", "PrebuiltTrajectory", "Reset", "SetPose", "StartTrajectory", "Stop",
+    "Accepted", "Pending", "QueuedCommand", "Rejected", "Reply",
+    "CoreParams", "CycleInputs", "CycleOutputs", "DriveAction", "DriveCall", "StateMachine",
 ]
 
 _STOP_CALLS = (
@@ -139,6 +126,9 @@ class StateMachine:
             params.localization, geometry, params.start_pose)
         self.lost_since_s: float | None = None  # TRACKING held since then: the filter is lost
         self.trajectory_start: tuple[float, float, float] | None = None  # wheel angles, heading at start
+        self.links = LinkWatch()
+        self.jumps = JumpGuard(params.wheel_speed_limit_rad_s)
+        self._jump: str | None = None  # this step's wheel angle jump, when one was seen
 
     # ------------------------------------------------------------------ the step
     def step(self, inputs: CycleInputs, commands: Sequence[QueuedCommand] = ()) -> CycleOutputs:
@@ -155,6 +145,7 @@ class StateMachine:
             self._fill_sample(out.sample, inputs, None)
             return out
 
+        self._watch_links_and_reboots(inputs)
         self._update_odometry(inputs.right_feedback, inputs.left_feedback)
         if self.localizer is not None:
             sm_loc.localize(self, self.localizer, inputs, dt_s)
@@ -190,15 +181,33 @@ class StateMachine:
         self.set_state(State.STOPPING)
         self._out.stopped = True
 
+    def _watch_links_and_reboots(self, inputs: CycleInputs) -> None:
+        """Faults, re-synchronisation and odometry re-seeding for links and rebooted drives."""
+        events = self.links.update(inputs.links, inputs.now_s, inputs.right_status, inputs.left_status)
+        if events.rebooted:
+            self.odometry.reseed()  # its position counter restarted: the next readings seed, no jump
+        if events.came_back:
+            self.stop_drives()  # re-synchronise: zero and disable go out over the rebuilt link
+        if events.cause is not None and (
+            self.state in ARMED_STATES or self.state == State.STARTING or self.arming_since_s is not None
+        ):
+            self.enter_fault(events.cause)
+
     def _update_odometry(self, fb_r: WheelFeedback | None, fb_l: WheelFeedback | None) -> None:
         """Integrate only when both wheels have reported since the last step, so both increments
         span the same time: a silent wheel must never count as a wheel standing still. A missed
-        frame then folds two periods into one step."""
+        frame then folds two periods into one step. A wheel angle step no wheel can turn
+        (core/wheel_jumps.py) re-seeds instead."""
+        self._jump = None
         if fb_r is None or fb_l is None or not finite_feedback(fb_r) or not finite_feedback(fb_l):
             return
         if fb_r.stamp_s <= self._odo_stamps[0] or fb_l.stamp_s <= self._odo_stamps[1]:
             return
         self._odo_stamps = (fb_r.stamp_s, fb_l.stamp_s)
+        self._jump = self.jumps.check(fb_r, fb_l, seeded=self.odometry.seeded)
+        if self._jump is not None:
+            self.counters["encoder_jumps"] = self.counters.get("encoder_jumps", 0) + 1
+            self.odometry.reseed()
         self.odometry.update(fb_r.angle_rad, fb_l.angle_rad)
         if self.localizer is not None and self.now_s is not None:
             self.localizer.on_wheels(self.now_s, fb_r.angle_rad, fb_l.angle_rad)
@@ -212,7 +221,7 @@ class StateMachine:
         now_s = inputs.now_s
         return wheel_fault("right", now_s, inputs.right_feedback, inputs.right_status, self.safety) or wheel_fault(
             "left", now_s, inputs.left_feedback, inputs.left_status, self.safety
-        )
+        ) or self._jump  # a drive that says it rebooted explains a jump better
 
     def _update_armed(self, inputs: CycleInputs, dt_s: float) -> Reference | None:
         fb_r, fb_l = inputs.right_feedback, inputs.left_feedback
@@ -380,12 +389,20 @@ class StateMachine:
         return f"robot is {self.state}, not armed"
 
     def live_fault_cause(self, inputs: CycleInputs) -> str | None:
-        """A cause that is still present (errors are cleared by re-arming, so only liveness counts)."""
+        """A cause that is still present (errors are cleared by re-arming, so only liveness counts).
+
+        A link that is down, latched or not re-synchronised yet blocks a reset; a rebooted drive
+        needs no heartbeat or feedback yet (the reset configures it again, then arming checks both)."""
+        blocker = self.links.reset_blocker()
+        if blocker is not None:
+            return blocker
         now_s = inputs.now_s
         for name, fb, st in (
             ("right", inputs.right_feedback, inputs.right_status),
             ("left", inputs.left_feedback, inputs.left_status),
         ):
+            if st.rebooted:
+                continue  # it may not even send heartbeats until the reset's bring-up configures them
             if st.alive_stamp_s is None or now_s - st.alive_stamp_s > self.safety.heartbeat_timeout_s:
                 return f"{name} drive: heartbeat missing"
             if fb is None or now_s - fb.stamp_s > self.safety.feedback_timeout_s:

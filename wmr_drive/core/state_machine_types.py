@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Any, ClassVar, Protocol
 
-from drivers.base import DriveStatus, WheelFeedback
+from drivers.base import DriveStatus, LinkStatus, WheelFeedback
 from wmr_drive.core.localization.fix import PoseFix
 from wmr_drive.core.localization.params import LocalizationParams
 from wmr_drive.core.samples import CycleSample
@@ -227,6 +227,7 @@ class CycleInputs:
     left_status: DriveStatus
     shutdown: bool = False
     fixes: tuple[PoseFix, ...] = ()  # pose fixes taken from the queue this cycle (localization)
+    links: tuple[LinkStatus, ...] = ()  # every port's link, in the loop's port order
 
 
 @dataclass(slots=True)
