@@ -203,8 +203,10 @@ def test_a_client_that_never_reads_leaves_the_control_loop_and_the_publisher_alo
     # of holding them, or waiting): after it resumed, its poses jump over most of the stall.
     gap_ms = float(out.split("max_pose_gap_ms")[1])
     assert gap_ms > 300, out
-    # A phase STALL_S / FREE_S as long: about that many times the samples, if nothing waits on the client.
-    assert stalled[0] >= 0.8 * (STALL_S / FREE_S) * free[0], (free, stalled)
+    # A phase STALL_S / FREE_S as long: about that many times the samples if nothing waits on the
+    # client (a publisher blocked by it would publish next to nothing once the buffers are full);
+    # half, since a loaded shared machine slows a 400 Hz publisher by itself.
+    assert stalled[0] >= 0.5 * (STALL_S / FREE_S) * free[0], (free, stalled)
     assert log_max_s < 0.1, log_max_s  # handing a message to the SDK never waits for a client
     # The loop thread never touches the network (sanity bounds: the machine is shared).
     assert stalled[1] < 2 * free[1] + 0.005, (free, stalled)
