@@ -57,34 +57,35 @@ def test_phase_statistics_read_the_ring_in_time_order_after_it_wraps() -> None:
     assert s["lateness_max_us"] == pytest.approx(6_000.0)
 
 
-def _fake_results(cpu_pct: float, cycle_p99_us: float) -> dict[str, Any]:
+def _fake_results(cpu_pp: float, cycle_p50_us: float) -> dict[str, Any]:
     return {
         "machine": {"cpu_model": "test", "cores": 2, "python": "3.11", "implementation": "CPython",
                     "kernel": "x", "date": "today", "load_avg_1m_at_start": 0.0},
         "seconds": 1.0,
-        "loop": {"cycle_p99_us": cycle_p99_us, "lateness_p99_minus_baseline_us": 100.0},
-        "cpu": {"daemon_pct_of_one_core": cpu_pct},
+        "loop": {"cycle_p50_us": cycle_p50_us, "lateness_p99_minus_baseline_us": 200.0},
+        "cpu": {"daemon_minus_baseline_pp": cpu_pp},
         "telemetry": {"pose_age_p50_us": 2000.0},
-        "simulate": {"real_time_factor": 200.0},
+        "simulate": {"process_real_time_factor": 250.0},
         "startup": {"start_to_ready_s": 1.0},
     }
 
 
 def test_a_value_equal_to_its_target_meets_it_and_a_worse_one_does_not() -> None:
-    verdicts = {t["key"]: t["met"] for t in evaluate_targets(_fake_results(cpu_pct=3.0, cycle_p99_us=301.0))}
-    assert verdicts["daemon_pct_of_one_core"] is True  # 3.0 <= 3
-    assert verdicts["cycle_p99_us"] is False  # 301 > 300
-    assert verdicts["real_time_factor"] is True  # 200 >= 200
+    verdicts = {t["key"]: t["met"] for t in evaluate_targets(_fake_results(cpu_pp=1.5, cycle_p50_us=151.0))}
+    assert verdicts["daemon_minus_baseline_pp"] is True  # 1.5 <= 1.5
+    assert verdicts["cycle_p50_us"] is False  # 151 > 150
+    assert verdicts["lateness_p99_minus_baseline_us"] is True  # 200 <= 200
+    assert verdicts["process_real_time_factor"] is True  # 250 >= 250
     assert verdicts["pose_age_p50_us"] is False  # 2000 > 1000
 
 
 def test_repeats_are_reduced_to_per_number_medians() -> None:
-    repeats = [_fake_results(2.0, 100.0), _fake_results(9.0, 500.0), _fake_results(4.0, 200.0)]
+    repeats = [_fake_results(2.0, 100.0), _fake_results(9.0, 500.0), _fake_results(4.0, 140.0)]
     merged = median_results(repeats)
-    assert merged["cpu"]["daemon_pct_of_one_core"] == 4.0  # median of 2, 9, 4
-    assert merged["loop"]["cycle_p99_us"] == 200.0  # median of 100, 500, 200
-    assert merged["cpu"]["per_repeat"]["daemon_pct_of_one_core"] == [2.0, 9.0, 4.0]
-    assert {t["key"]: t["met"] for t in merged["targets"]}["cycle_p99_us"] is True  # 200 <= 300
+    assert merged["cpu"]["daemon_minus_baseline_pp"] == 4.0  # median of 2, 9, 4
+    assert merged["loop"]["cycle_p50_us"] == 140.0  # median of 100, 500, 140
+    assert merged["cpu"]["per_repeat"]["daemon_minus_baseline_pp"] == [2.0, 9.0, 4.0]
+    assert {t["key"]: t["met"] for t in merged["targets"]}["cycle_p50_us"] is True  # 140 <= 150
 
 
 def test_bench_json_has_every_section_with_finite_numbers() -> None:
@@ -100,15 +101,21 @@ def test_bench_json_has_every_section_with_finite_numbers() -> None:
         bad = {k: v for k, v in numbers.items() if not math.isfinite(v)}
         assert not bad, f"section {name}: non-finite {bad}"
     assert results["machine"]["cores"] >= 1 and results["machine"]["python"].startswith("3.")
-    # floor(141.42 s / 0.01 s) + 1 = 14143 cycles from t = 0: 141.43 s of robot time, the whole diagonal.
-    assert results["simulate"]["robot_time_s"] == pytest.approx(141.43, abs=0.011)
+    # floor(1000 s / 0.01 s) + 1 = 100001 cycles from t = 0: 1000.01 s of robot time.
+    assert results["simulate"]["robot_time_s"] == pytest.approx(1000.01, abs=0.011)
     # 2 s at 100 Hz is 200 cycles; a generous floor only proves the loop ran through the phase.
     assert results["loop"]["cycles"] >= 50
     assert results["telemetry"]["pose_samples"] >= 10  # 2 s at 50 Hz is 100 samples
     assert results["startup"]["samples"] == 3  # one start -> READY per real-time run
     assert [t["key"] for t in results["targets"]] == [
-        "daemon_pct_of_one_core", "cycle_p99_us", "lateness_p99_minus_baseline_us",
-        "pose_age_p50_us", "real_time_factor", "start_to_ready_s",
+        "daemon_minus_baseline_pp", "cycle_p50_us", "lateness_p99_minus_baseline_us",
+        "pose_age_p50_us", "process_real_time_factor", "start_to_ready_s",
     ]
+    # The cycle split covers the phase's cycles; its parts' p50s add up to less than a cycle's p99.
+    loop = results["loop"]
+    assert loop["phase_cycles"] >= 50
+    parts_p50_us = sum(loop[f"{name}_p50_us"] for name in ("read", "update", "write", "publish"))
+    assert 0.0 < parts_p50_us <= loop["cycle_p99_us"]
+    assert loop["python_can_p50_us"] > 0.0 and 0.0 < loop["python_can_share_pct"] < 100.0
     assert all(isinstance(t["met"], bool) for t in results["targets"])
     assert "[targets]" in render_table(results)

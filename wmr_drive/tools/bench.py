@@ -11,7 +11,8 @@ loopback port, a fake $NOTIFY_SOCKET to time start -> READY), measured for N sec
 - ``frozen``: a subscriber to everything, SIGSTOPped: the loop's lateness with a stuck reader.
 
 Then the transport's own latency (a bare publisher process to the same subscriber probe) and
-`wmr-drive simulate` of the diagonal (141.4 s of robot time) as a factor of real time.
+`wmr-drive simulate` of the diagonal (1000 s of robot time: the 141.4 s line, then holding its
+end) as a factor of real time, of the loop and of the whole process.
 """
 
 from __future__ import annotations
@@ -48,12 +49,16 @@ from wmr_drive.tools.bench_procs import (
 HUB_CONFIG = REPO / "config" / "sim-hub.yaml"
 SIM_CONFIG = REPO / "config" / "sim.yaml"
 DIAGONAL = {"kind": "line", "start": [0.0, 0.0], "end": [10.0, 10.0], "speed": 0.1}
-DIAGONAL_DURATION_S = 10.0 * math.sqrt(2.0) / 0.1  # 14.14 m at 0.1 m/s = 141.4 s
 LOOP_RATE_HZ = 100.0
 TELEMETRY_RATE_HZ = 50.0
 WARMUP_S = 1.0  # after READY, before the phase: routes set up, caches warm
 READY_TIMEOUT_S = 30.0
 RUN_KINDS = ("live", "none", "frozen")
+SIMULATE_S = 1000.0  # robot time of the simulate run: the diagonal (141.4 s), then holding its end
+PHASE_KEYS = tuple(
+    [f"{name}_{q}_us" for name in ("read", "update", "write", "publish", "python_can") for q in ("p50", "p99")]
+    + ["python_can_share_pct", "without_python_can_p50_us", "phase_cycles"]
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -88,7 +93,7 @@ def measure(seconds: float, progress: Any = None) -> dict[str, Any]:
     """Every section's numbers (see the module docstring); times carry their unit in the key."""
     say = progress or (lambda text: None)
     results: dict[str, Any] = {"machine": bench_report.machine_info(), "seconds": seconds}
-    say("simulate: the diagonal, 141.4 s of robot time")
+    say(f"simulate: the diagonal, {SIMULATE_S:g} s of robot time")
     results["simulate"] = simulate_speed()
     runs: dict[str, dict[str, Any]] = {}
     for kind in RUN_KINDS:
@@ -126,12 +131,18 @@ def sections(runs: dict[str, dict[str, Any]], transport: dict[str, float]) -> di
         "lateness_p99_ratio_to_baseline": _ratio(loop["lateness_p99_us"], base["lateness_p99_us"]),
         "status_lateness_p99_us": live["status_loop"].get("lateness_p99_us", math.nan),
         "status_cycle_p99_us": live["status_loop"].get("cycle_p99_us", math.nan),
+        # The cycle split (bench_phases): read / update / write / publish and python-can's own time.
+        **{key: loop.get(key, math.nan) for key in PHASE_KEYS},
     }
     cpu_section = {
         "daemon_pct_of_one_core": live["cpu"]["daemon_pct"],
         "daemon_system_pct_of_one_core": live["cpu"]["daemon_system_pct"],
         "daemon_no_subscriber_pct_of_one_core": none["cpu"]["daemon_pct"],
         "baseline_loop_pct_of_one_core": live["baseline"]["cpu_pct"],
+        # Against the bare loop of the same run: what the daemon costs beyond waking at its rate.
+        "daemon_minus_baseline_pp": live["cpu"]["daemon_pct"] - live["baseline"]["cpu_pct"],
+        "daemon_no_subscriber_minus_baseline_pp": none["cpu"]["daemon_pct"] - none["baseline"]["cpu_pct"],
+        "daemon_to_baseline_ratio": _ratio(live["cpu"]["daemon_pct"], live["baseline"]["cpu_pct"]),
         "sim_pct_of_one_core": live["cpu"]["sim_pct"],
         "machine_busy_pct_of_all_cores": live["cpu"]["machine_busy_pct"],
         "daemon_threads_pct": live["cpu"]["threads_pct"],
@@ -168,10 +179,11 @@ def _ratio(a: float, b: float) -> float:
 # --- simulate ----------------------------------------------------------------------------------
 
 
-def simulate_speed() -> dict[str, float]:
-    """`wmr-drive simulate` of the diagonal in a fresh process: wall time and real-time factor."""
+def simulate_speed(duration_s: float = SIMULATE_S) -> dict[str, float]:
+    """`wmr-drive simulate` of the diagonal in a fresh process: wall time and real-time factor,
+    of the loop alone and of the whole process (interpreter start, imports, build, loop, exit)."""
     argv = [sys.executable, "-m", "wmr_drive.cli", "simulate", "--config", str(SIM_CONFIG),
-            "--trajectory", json.dumps(DIAGONAL), "--duration", f"{DIAGONAL_DURATION_S:.2f}", "--json"]
+            "--trajectory", json.dumps(DIAGONAL), "--duration", f"{duration_s:.2f}", "--json"]
     t0_s = time.monotonic()
     done = subprocess.run(argv, capture_output=True, text=True, cwd=REPO, timeout=600)
     process_s = time.monotonic() - t0_s
@@ -183,6 +195,7 @@ def simulate_speed() -> dict[str, float]:
         "wall_time_s": float(summary["wall_time_s"]),
         "real_time_factor": float(summary["robot_time_s"]) / float(summary["wall_time_s"]),
         "process_wall_time_s": process_s,  # with interpreter start and imports
+        "process_real_time_factor": float(summary["robot_time_s"]) / process_s,
         "cycles": float(summary["cycles"]),
     }
 

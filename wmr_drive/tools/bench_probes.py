@@ -8,8 +8,10 @@
 - ``publish --listen E --key K --rate-hz R``: a bare Zenoh peer putting pose-shaped payloads
   stamped just before each put: with ``subscribe`` it gives the transport's own latency.
 - ``daemon --stats-out FILE -- <wmr-drive args>``: `wmr-drive run` itself, with the control
-  core's `LoopStats` swapped for `PhasedLoopStats` (same `record`, so the same hot path): SIGUSR2
-  marks the start of the measured phase and at exit the phase's loop statistics go to FILE.
+  core's `LoopStats` swapped for `PhasedLoopStats` (same `record`, so the same hot path) and a
+  `bench_phases.PhaseTimer` splitting each cycle into read / update / write / publish and
+  python-can's own time: SIGUSR2 marks the start of the measured phase and at exit the phase's
+  loop statistics go to FILE.
 
 Results are one line `BENCH-RESULT {json}` on stdout; times in the JSON carry their unit.
 """
@@ -31,6 +33,7 @@ import numpy as np
 
 from wmr_drive.runtime.loop_stats import LoopStats
 from wmr_drive.runtime.process import ProcessGuard
+from wmr_drive.tools.bench_phases import PhaseTimer
 from wmr_drive.tools.bench_procs import RESULT_TAG
 
 SMALL_RCVBUF_BYTES = 4096  # the frozen subscriber's socket buffer: its backlog fills within seconds
@@ -248,20 +251,27 @@ def _daemon(argv: Sequence[str]) -> int:
     args = p.parse_args(argv)
     cli_args = args.cli_args[1:] if args.cli_args[:1] == ["--"] else args.cli_args
     stats: list[PhasedLoopStats] = []
+    phases = PhaseTimer()
 
     class PhasedRunner(RealtimeRunner):
         def __init__(self, core: Any, **kwargs: Any) -> None:
             # Swapped before the thread starts: the loop binds core.stats once, at its start.
             core.stats = PhasedLoopStats(core.stats.rate_hz)
             stats.append(core.stats)
+            phases.install(core)
             super().__init__(core, **kwargs)
 
+    def mark(*_: Any) -> None:
+        if stats:
+            stats[-1].mark()
+            phases.mark()
+
     app.RealtimeRunner = PhasedRunner  # type: ignore[attr-defined]  # run_daemon looks it up per call
-    signal.signal(signal.SIGUSR2, lambda *_: stats[-1].mark() if stats else None)
+    signal.signal(signal.SIGUSR2, mark)
     try:
         rc = cli.main(cli_args)
     finally:
-        result = stats[-1].phase_summary() if stats else {}
+        result = {**stats[-1].phase_summary(), **phases.phase_summary()} if stats else {}
         with open(args.stats_out, "w", encoding="utf-8") as fh:
             json.dump(result, fh)
     return rc

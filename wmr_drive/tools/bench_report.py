@@ -12,13 +12,15 @@ from typing import Any
 
 SECTIONS = ("loop", "cpu", "telemetry", "simulate", "startup")
 
-# (section, key, comparison, target, label): the issue's targets for this 2-core machine.
+# (section, key, comparison, target, label): issue 19's acceptance on this 2-core machine, and the
+# earlier targets still in force (pose latency, start-up).
 TARGETS: tuple[tuple[str, str, str, float, str], ...] = (
-    ("cpu", "daemon_pct_of_one_core", "<=", 3.0, "daemon CPU at 100 Hz, 2 axes, 50 Hz telemetry [% of one core]"),
-    ("loop", "cycle_p99_us", "<=", 300.0, "cycle compute time p99 [µs]"),
-    ("loop", "lateness_p99_minus_baseline_us", "<=", 300.0, "loop lateness p99 minus the bare baseline's [µs]"),
+    ("cpu", "daemon_minus_baseline_pp", "<=", 1.5,
+     "daemon CPU minus the bare loop's, live subscriber [points of a core]"),
+    ("loop", "cycle_p50_us", "<=", 150.0, "cycle compute time p50 [µs]"),
+    ("loop", "lateness_p99_minus_baseline_us", "<=", 200.0, "loop lateness p99 minus the bare baseline's [µs]"),
     ("telemetry", "pose_age_p50_us", "<=", 1000.0, "pose latency p50, publish -> other process [µs]"),
-    ("simulate", "real_time_factor", ">=", 200.0, "simulate of the diagonal [x real time]"),
+    ("simulate", "process_real_time_factor", ">=", 250.0, "simulate, 1000 s of the diagonal, whole process [x]"),
     ("startup", "start_to_ready_s", "<=", 1.5, "process start -> READY [s]"),
 )
 
@@ -36,10 +38,20 @@ ROWS: tuple[tuple[str, str, str, str], ...] = (
     ("loop", "baseline_lateness_max_us", "baseline lateness max [µs]", "{:.0f}"),
     ("loop", "lateness_p99_minus_baseline_us", "lateness p99 - baseline [µs]", "{:+.0f}"),
     ("loop", "lateness_p99_ratio_to_baseline", "lateness p99 / baseline", "{:.2f}"),
+    ("loop", "read_p50_us", "cycle p50: read (poll, feedback, commands) [µs]", "{:.0f}"),
+    ("loop", "update_p50_us", "cycle p50: update (state machine step) [µs]", "{:.0f}"),
+    ("loop", "write_p50_us", "cycle p50: write (drive calls, end_cycle) [µs]", "{:.0f}"),
+    ("loop", "publish_p50_us", "cycle p50: publish (sample hand-over) [µs]", "{:.0f}"),
+    ("loop", "python_can_p50_us", "cycle p50: inside python-can [µs]", "{:.0f}"),
+    ("loop", "python_can_share_pct", "python-can's share of a cycle, p50 [%]", "{:.0f}"),
+    ("loop", "without_python_can_p50_us", "cycle compute p50 without python-can [µs]", "{:.0f}"),
     ("cpu", "daemon_pct_of_one_core", "daemon CPU, live subscriber [% of a core]", "{:.1f}"),
     ("cpu", "daemon_system_pct_of_one_core", "  of which in the kernel [% of a core]", "{:.1f}"),
     ("cpu", "daemon_no_subscriber_pct_of_one_core", "daemon CPU, no subscriber [% of a core]", "{:.1f}"),
     ("cpu", "baseline_loop_pct_of_one_core", "bare 100 Hz sleep loop [% of a core]", "{:.1f}"),
+    ("cpu", "daemon_minus_baseline_pp", "daemon - bare loop, live subscriber [points]", "{:+.1f}"),
+    ("cpu", "daemon_no_subscriber_minus_baseline_pp", "daemon - bare loop, no subscriber [points]", "{:+.1f}"),
+    ("cpu", "daemon_to_baseline_ratio", "daemon / bare loop, live subscriber", "{:.1f}"),
     ("cpu", "sim_pct_of_one_core", "wmr-drive sim CPU [% of a core]", "{:.1f}"),
     ("cpu", "machine_busy_pct_of_all_cores", "whole machine busy [% of all cores]", "{:.0f}"),
     ("telemetry", "pose_age_p50_us", "pose age on arrival p50 [µs]", "{:.0f}"),
@@ -50,8 +62,10 @@ ROWS: tuple[tuple[str, str, str, str], ...] = (
     ("telemetry", "lateness_p99_frozen_subscriber_us", "lateness p99, frozen subscriber [µs]", "{:.0f}"),
     ("telemetry", "frozen_minus_none_lateness_p99_us", "frozen - none, lateness p99 [µs]", "{:+.0f}"),
     ("telemetry", "frozen_telemetry_dropped", "samples dropped for the frozen one", "{:.0f}"),
-    ("simulate", "real_time_factor", "simulate diagonal [x real time]", "{:.0f}"),
-    ("simulate", "wall_time_s", "simulate diagonal, loop wall time [s]", "{:.2f}"),
+    ("simulate", "process_real_time_factor", "simulate 1000 s, whole process [x real time]", "{:.0f}"),
+    ("simulate", "real_time_factor", "simulate 1000 s, loop alone [x real time]", "{:.0f}"),
+    ("simulate", "process_wall_time_s", "simulate 1000 s, process wall time [s]", "{:.2f}"),
+    ("simulate", "wall_time_s", "simulate 1000 s, loop wall time [s]", "{:.2f}"),
     ("startup", "start_to_ready_s", "start -> READY, median [s]", "{:.2f}"),
     ("startup", "start_to_ready_max_s", "start -> READY, max [s]", "{:.2f}"),
 )
