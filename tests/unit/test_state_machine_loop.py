@@ -275,10 +275,11 @@ def test_shutdown_sends_zero_and_disable_then_stops() -> None:
 
 def test_every_cycle_publishes_a_numbered_sample_and_state_changes_are_signalled() -> None:
     loop = Loop()
+    ready = loop.core.sample_event()
     loop.cycle()
     first = loop.core.latest_sample()
     assert first is not None and first.seq == 1 and first.wall_time_s == 1.7e9 and first.state == "STARTING"
-    assert loop.core.sample_ready.is_set() and not loop.core.state_changed.is_set()
+    assert ready.is_set() and not loop.core.state_changed.is_set()
     loop.cycle()
     second = loop.core.latest_sample()
     assert second is not None and second.seq == 2 and second is not first and second.state == "IDLE"

@@ -57,8 +57,10 @@ class DaemonCommands(Protocol):
         """A fresh status snapshot."""
         ...
 
-    def sample_event(self) -> Any:
-        """A threading.Event set after every cycle's sample (optional: publishers poll without it)."""
+    def sample_event(self, period_s: float) -> Any:
+        """A new threading.Event set after the first cycle at or after each multiple of `period_s`
+        [s] of loop time: a publisher at that rate wakes once per sample it publishes (optional:
+        publishers poll without it)."""
         ...
 
     def state_changed_event(self) -> Any:

@@ -77,8 +77,8 @@ class CoreCommands:
     def status(self) -> StatusSnapshot:
         return self.core.status()
 
-    def sample_event(self) -> Event:
-        return self.core.sample_ready
+    def sample_event(self, period_s: float) -> Event:
+        return self.core.sample_event(period_s)
 
     def state_changed_event(self) -> Event:
         return self.core.state_changed

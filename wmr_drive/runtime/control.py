@@ -50,6 +50,7 @@ from wmr_drive.core.state_machine_types import (
 )
 from wmr_drive.core.trajectories import Trajectory, TrajectoryError, WaypointsSpec, hold_at, parse_trajectory
 from wmr_drive.runtime.loop_stats import LoopStats
+from wmr_drive.runtime.wakeups import FanOutEvent, SampleWakeups
 
 __all__ = ["ControlCore", "CoreParams"]
 
@@ -82,8 +83,8 @@ class ControlCore:
         self.machine = StateMachine(params, geometry)
         self.period_s = self.machine.period_s
         self.stats = LoopStats(params.rate_hz)
-        self.state_changed = Event()
-        self.sample_ready = Event()  # set after every cycle's sample: publishers wake on it
+        self.state_changed = FanOutEvent()  # set on every state change; follow() for another waiter
+        self._wakeups = SampleWakeups(self.period_s)  # publishers, each woken at its own rate
         self.stopped = Event()  # set once shutdown has sent zero and IDLE
         self._commands: queue.SimpleQueue[tuple[Command, CommandFuture]] = queue.SimpleQueue()
         self._next_ticket = 0
@@ -216,7 +217,12 @@ class ControlCore:
         sample.seq = self._seq
         sample.wall_time_s = self._wall_clock()
         self._latest = sample  # reference swap: readers never see a half-written sample
-        self.sample_ready.set()
+        self._wakeups.after_cycle(sample.t_s)
+
+    def sample_event(self, period_s: float = 0.0) -> Event:
+        """A new event the control thread sets after the first cycle at or after each multiple of
+        `period_s` [s] of loop time (0: every cycle): a publisher at its own rate waits on it."""
+        return self._wakeups.add(period_s)
 
     # ------------------------------------------------------------------ commands (any thread)
     def submit(self, command: Command) -> CommandFuture:

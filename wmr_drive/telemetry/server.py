@@ -1,8 +1,10 @@
 """Zenoh telemetry publisher, status publisher, command server and liveliness token of the daemon.
 
 The control thread never waits on the network: it only swaps the reference returned by
-`DaemonCommands.latest_sample()`. A publisher thread here polls that reference at `rate_hz` on
-absolute deadlines, encodes with msgspec and puts with congestion control DROP, so a slow or
+`DaemonCommands.latest_sample()` and, for the cycles whose sample this publisher wants at
+`rate_hz`, sets the event of `DaemonCommands.sample_event(1 / rate_hz)`. The publisher thread
+here wakes on that event (once per publish; without the event it polls the reference on its own
+absolute deadlines), encodes with msgspec and puts with congestion control DROP, so a slow or
 frozen subscriber costs dropped samples, never a blocked put. Key space and payloads:
 `wmr_drive.telemetry.schema`.
 """
@@ -96,6 +98,7 @@ class TelemetryServer:
         self._status_seq = 0
         self._last_log_s: dict[str, float] = {}
         self._put_max_s = 0.0
+        self._wake_publisher: Callable[[], None] = lambda: None
         self._started = False
         self._token: zenoh.LivelinessToken | None = None
 
@@ -153,6 +156,7 @@ class TelemetryServer:
     def stop(self) -> None:
         """Withdraw the token, stop the threads, then undeclare everything else; never raises."""
         self._stop.set()
+        self._wake_publisher()
         with contextlib.suppress(Exception):
             self._commands.state_changed_event().set()  # wakes the status thread at once
         if self._token is not None:
@@ -225,14 +229,15 @@ class TelemetryServer:
         if sample_event is None:
             self._poll_publish_loop()
         else:
-            self._event_publish_loop(sample_event())
+            self._event_publish_loop(sample_event(self._period_s))
 
     def _event_publish_loop(self, ready: threading.Event) -> None:
-        """Publish each sample as soon as the control thread hands it over (low latency),
-        decimated to rate_hz by the samples' own loop time."""
+        """Publish each sample the control thread hands over at rate_hz (it sets `ready` only for
+        the cycles this rate wants): one wake-up per publish, as soon as the sample exists."""
         period_s = self._period_s
+        self._wake_publisher = ready.set  # stop() wakes this thread at once
         last_seq: int | None = None
-        next_t_s: float | None = None
+        last_t_s = 0.0
         while not self._stop.is_set():
             if not ready.wait(timeout=0.5):
                 continue
@@ -241,27 +246,17 @@ class TelemetryServer:
                 sample = self._commands.latest_sample()
                 if sample is None or (last_seq is not None and sample.seq <= last_seq):
                     continue
-                # A sample up to 1 ms early still counts for its slot (loop timing jitter).
-                if next_t_s is not None and sample.t_s < next_t_s - 1e-3:
-                    continue
-                if next_t_s is not None and sample.t_s > next_t_s + period_s:
-                    # Fell behind (slow put or a stalled process): those periods' samples are lost.
-                    self._counters.add("telemetry_dropped", int((sample.t_s - next_t_s) / period_s))
-                    next_t_s = sample.t_s
-                last_seq = sample.seq
-                next_t_s = (sample.t_s if next_t_s is None else next_t_s) + period_s
+                if last_seq is not None:
+                    # More than one period since the last publish (a slow put, a stalled process):
+                    # the samples of the periods in between are lost.
+                    missed = int((sample.t_s - last_t_s) / period_s + 0.5) - 1
+                    if missed > 0:
+                        self._counters.add("telemetry_dropped", missed)
+                last_seq, last_t_s = sample.seq, sample.t_s
                 self.publish_sample(sample)
             except Exception as exc:  # a bad sample must not kill telemetry: count it as dropped
                 self._counters.add("telemetry_dropped")
                 self._log_limited("sample", "telemetry publish failed: %s", exc)
-                continue
-            # Sleep through the samples this rate skips (fewer wake-ups), then wait for the wanted
-            # one. Sample times are the loop's monotonic clock, as time.monotonic() here.
-            self._stop.wait(max(0.0, next_t_s - 0.25 * period_s - time.monotonic()))
-            ready.clear()
-            latest = self._commands.latest_sample()
-            if latest is not None and latest.t_s >= next_t_s - 1e-3:
-                ready.set()  # the wanted sample came while we slept: take it at once
 
     def _poll_publish_loop(self) -> None:
         last_seq: int | None = None
