@@ -28,6 +28,8 @@ from wmr_drive.runtime.runners import RealtimeRunner, run_lockstep
 
 log = logging.getLogger("wmr_drive")
 
+_SUPERVISE_MAX_SLEEP_S = 1.0  # the main thread's longest sleep while the loop runs [s]
+
 CSV_COLUMNS = (
     "t_s", "x_m", "y_m", "theta_rad", "x_ref_m", "y_ref_m", "theta_ref_rad",
     "along_track_m", "cross_track_m", "distance_m", "heading_err_rad",
@@ -351,7 +353,7 @@ def _run_guarded(cfg: Config, guard: ProcessGuard, trajectory: Mapping[str, Any]
         log.info("control loop running at %.0f Hz, controller %s", core.params.rate_hz, core.params.controller)
         feeder = WatchdogFeeder(notifier, _loop_health(core))
         try:
-            _supervise(core, runner, notifier, feeder, guard.stop, console_period_s)
+            _supervise(core, runner, notifier, feeder, guard, console_period_s)
         except BaseException as exc:  # the main thread itself crashed: the same stop, exit 4
             guard.report_crash(exc)
         finally:
@@ -386,13 +388,28 @@ def _stop_in_time(core: ControlCore, runner: RealtimeRunner, guard: ProcessGuard
 
 
 def _supervise(core: ControlCore, runner: RealtimeRunner, notifier: Any, feeder: Any,
-               stop: threading.Event, console_period_s: float) -> None:
-    """The main thread while the loop runs: READY, STATUS=, state-change and console log lines."""
+               guard: ProcessGuard, console_period_s: float) -> None:
+    """The main thread while the loop runs: READY, STATUS=, state-change and console log lines.
+
+    It sleeps until something happens (a state change, the stop request, the control thread's
+    end) or the next console line is due, instead of waking ten times a second to look.
+    """
+    wake = threading.Event()
+    core.state_changed.follow(wake)
+    runner.finished.follow(wake)
+    guard.on_stop(wake.set)
+    stop = guard.stop
     ready_sent = False
     last_state = core.state
     next_console = time.monotonic()
-    while not stop.wait(0.1):
-        if runner.finished.is_set():
+    while True:
+        # A stop event set directly (run_daemon's stop_event) runs no callback: looked at at least
+        # every _SUPERVISE_MAX_SLEEP_S.
+        now = time.monotonic()
+        sleep_s = _SUPERVISE_MAX_SLEEP_S if console_period_s <= 0 else max(0.0, next_console - now)
+        wake.wait(min(sleep_s, _SUPERVISE_MAX_SLEEP_S))
+        wake.clear()  # before reading the state: a change from now on wakes the next wait
+        if stop.is_set() or runner.finished.is_set():
             return
         state = core.state  # read once per pass: READY=1 always precedes the first armed STATUS=
         # READY once start-up is over: drives armed, or deliberately e-stopped by an operator

@@ -14,6 +14,7 @@ import time
 from collections.abc import Callable
 
 from wmr_drive.runtime.control import ControlCore
+from wmr_drive.runtime.wakeups import FanOutEvent
 
 
 class RealtimeRunner:
@@ -34,7 +35,7 @@ class RealtimeRunner:
         self._sleep = sleep
         self._on_start = on_start  # runs first on the control thread (e.g. realtime priority)
         self._thread = threading.Thread(target=self._run, name="wmr-control", daemon=True)
-        self.finished = threading.Event()
+        self.finished = FanOutEvent()  # set when the control thread ends, however it ends
         self.error: BaseException | None = None
         self.stall_s = 0.0  # test hook: the next cycle blocks this long (proves the watchdog stops)
 
