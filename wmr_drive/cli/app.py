@@ -6,7 +6,6 @@ core, the drivers and the simulator.
 
 from __future__ import annotations
 
-import csv
 import logging
 import math
 import os
@@ -18,6 +17,8 @@ from contextlib import ExitStack
 from typing import Any
 
 from wmr_drive.backends import LockstepRobot, SimLink, backend_for
+from wmr_drive.cli.csv_log import CSV_COLUMNS as CSV_COLUMNS  # the log's header, for the CLI's users
+from wmr_drive.cli.csv_log import CsvLog
 from wmr_drive.config import Config, ConfigError, to_builtins
 from wmr_drive.core.kinematics import DiffDriveGeometry
 from wmr_drive.core.state_machine_types import StartTrajectory
@@ -29,13 +30,6 @@ from wmr_drive.runtime.runners import RealtimeRunner, run_lockstep
 log = logging.getLogger("wmr_drive")
 
 _SUPERVISE_MAX_SLEEP_S = 1.0  # the main thread's longest sleep while the loop runs [s]
-
-CSV_COLUMNS = (
-    "t_s", "x_m", "y_m", "theta_rad", "x_ref_m", "y_ref_m", "theta_ref_rad",
-    "along_track_m", "cross_track_m", "distance_m", "heading_err_rad",
-    "right_cmd_rad_s", "left_cmd_rad_s", "right_rad_s", "left_rad_s",
-    "true_x_m", "true_y_m", "true_theta_rad", "state",
-)
 
 
 # ---------------------------------------------------------------------------- building blocks
@@ -166,9 +160,8 @@ def simulate(
 
             mcap_log = open_simulation_log(log_path, cfg, core, stack)
         elif log_path:
-            fh = stack.enter_context(open(log_path, "w", newline="", encoding="utf-8"))
-            writer = csv.writer(fh)
-            writer.writerow(CSV_COLUMNS)
+            writer = CsvLog(stack.enter_context(open(log_path, "w", newline="", encoding="utf-8")))
+            stack.callback(writer.flush)  # after the loop, however it ends; before the file closes
 
         def advance(t_s: float) -> None:
             clock.t_s = t_s
@@ -178,12 +171,7 @@ def simulate(
             s = core.latest_sample()
             tx, ty, tth = robot.truth_pose
             if writer is not None and s is not None:
-                writer.writerow((
-                    f"{t_s:.4f}", s.x_m, s.y_m, s.theta_rad, s.x_ref_m, s.y_ref_m, s.theta_ref_rad,
-                    s.along_track_m, s.cross_track_m, s.distance_m, s.heading_rad,
-                    s.right_cmd_rad_s, s.left_cmd_rad_s, s.right_rad_s, s.left_rad_s,
-                    tx, ty, tth, s.state,
-                ))
+                writer.add(t_s, s, (tx, ty, tth))
             if mcap_log is not None and s is not None:
                 mcap_log.write_cycle(t_s, s, (tx, ty, tth))
             if on_cycle is not None:
