@@ -1,60 +1,161 @@
-"""python-can's `virtual` bus without its per-receiver deepcopy, for lock-step simulation.
+"""python-can's `virtual` bus with a cheap hop per frame, for lock-step simulation.
 
-`can.interfaces.virtual.VirtualBus.send` deep-copies every frame once per receiver through the
-`copy` module, which is about half of the time of a lock-step `simulate`. This subclass builds
-each receiver's copy directly (a fresh Message with its own data bytes: the same isolation) and
-keeps everything else: the channel registry, the queues, `recv`. It interoperates with plain
-`virtual` buses on the same channel (tests attach those to watch or disturb the bus).
+`can.interfaces.virtual.VirtualBus` deep-copies every frame once per receiver through the `copy`
+module and moves it through a `queue.Queue` (a lock and a condition per put and per get); in a
+lock-step `simulate` that hop was a quarter of the whole run. This subclass keeps the channel
+registry, `recv`, `send` and every observable of a frame (each receiver gets its own Message with
+its own data bytes, stamped, on the channel, `is_rx` as python-can sets it) and makes the hop cheap:
+
+- the copy is a new Message with its slots filled directly (no `copy`, no keyword parsing);
+- its own receive queue is a `FrameQueue`: a deque (append and popleft are atomic in CPython)
+  with a condition used only while a reader blocks in `recv(timeout > 0)`;
+- `recv(timeout=0)` without filters is one popleft.
+
+It interoperates with plain `virtual` buses on the same channel (tests attach those to watch or
+disturb the bus): they put into a FrameQueue through the same `put`, and this bus puts into
+their `queue.Queue`s. A bounded `rx_queue_size` keeps python-can's own queue (its blocking put).
 """
 
 from __future__ import annotations
 
 import queue
+import threading
 import time
+from collections import deque
 from typing import Any
 
 import can
-from can.interfaces.virtual import VirtualBus
+from can.interfaces.virtual import VirtualBus, channels_lock
+
+__all__ = ["FastVirtualBus", "FrameQueue", "open_virtual"]
+
+_new_message = can.Message.__new__
+
+
+class FrameQueue:
+    """An unbounded FIFO of frames with `queue.Queue`'s put/get/get_nowait; see the module docstring."""
+
+    def __init__(self) -> None:
+        self._items: deque[can.Message] = deque()
+        self._cond = threading.Condition(threading.Lock())
+        self._waiting = 0  # readers blocked in get(): only then does put() take the condition
+
+    def put(self, item: can.Message, block: bool = True, timeout: float | None = None) -> None:
+        """Append `item` (never blocks: the queue is unbounded) and wake a blocked reader."""
+        self._items.append(item)
+        if self._waiting:
+            with self._cond:
+                self._cond.notify()
+
+    def put_nowait(self, item: can.Message) -> None:
+        self.put(item, block=False)
+
+    def get_nowait(self) -> can.Message:
+        try:
+            return self._items.popleft()
+        except IndexError:
+            raise queue.Empty from None
+
+    def pop_or_none(self) -> can.Message | None:
+        """The oldest frame, or None at once (no exception: the end of every drain is here)."""
+        items = self._items
+        if not items:
+            return None
+        try:
+            return items.popleft()
+        except IndexError:  # another reader took it in between
+            return None
+
+    def get(self, block: bool = True, timeout: float | None = None) -> can.Message:
+        """The oldest frame; waits up to `timeout` [s] (None: forever) if `block`; queue.Empty if none."""
+        items = self._items
+        try:
+            return items.popleft()
+        except IndexError:
+            if not block or (timeout is not None and timeout <= 0.0):
+                raise queue.Empty from None
+        deadline_s = None if timeout is None else time.monotonic() + timeout
+        with self._cond:
+            # Counted before the last look: a put() after it sees a waiter and notifies.
+            self._waiting += 1
+            try:
+                while True:
+                    try:
+                        return items.popleft()
+                    except IndexError:
+                        pass
+                    if deadline_s is None:
+                        self._cond.wait()
+                        continue
+                    remaining_s = deadline_s - time.monotonic()
+                    if remaining_s <= 0.0:
+                        raise queue.Empty
+                    self._cond.wait(remaining_s)
+            finally:
+                self._waiting -= 1
+
+    def qsize(self) -> int:
+        return len(self._items)
+
+    def empty(self) -> bool:
+        return not self._items
 
 
 class FastVirtualBus(VirtualBus):
-    """A VirtualBus whose send copies frames cheaply; see the module docstring."""
+    """A VirtualBus whose frames hop cheaply; see the module docstring."""
+
+    def __init__(self, channel: Any = "channel-0", receive_own_messages: bool = False,
+                 rx_queue_size: int = 0, preserve_timestamps: bool = False, **kwargs: Any) -> None:
+        super().__init__(channel=channel, receive_own_messages=receive_own_messages, rx_queue_size=rx_queue_size,
+                         preserve_timestamps=preserve_timestamps, **kwargs)
+        self._fast: FrameQueue | None = None
+        if rx_queue_size == 0:
+            with channels_lock:  # swap our queue in the channel's list for a FrameQueue, in place
+                fast = self._fast = FrameQueue()
+                index = next(i for i, q in enumerate(self.channel) if q is self.queue)
+                self.channel[index] = fast  # type: ignore[call-overload]
+                self.queue = fast  # type: ignore[assignment]
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         self._check_if_open()
         timestamp = msg.timestamp if self.preserve_timestamps else time.time()
         own = self.queue
-        data = bytes(msg.data)
+        data = msg.data
+        arbitration_id, is_extended_id = msg.arbitration_id, msg.is_extended_id
+        is_remote_frame, is_error_frame, dlc = msg.is_remote_frame, msg.is_error_frame, msg.dlc
+        is_fd, bitrate_switch, esi = msg.is_fd, msg.bitrate_switch, msg.error_state_indicator
+        channel = self.channel_id
+        all_sent = True
         for bus_queue in self.channel:
             if bus_queue is own and not self.receive_own_messages:
                 continue
-            copy = can.Message(
-                timestamp=timestamp,
-                arbitration_id=msg.arbitration_id,
-                is_extended_id=msg.is_extended_id,
-                is_remote_frame=msg.is_remote_frame,
-                is_error_frame=msg.is_error_frame,
-                channel=self.channel_id,
-                dlc=msg.dlc,
-                data=data,
-                is_fd=msg.is_fd,
-                is_rx=bus_queue is not own,
-                bitrate_switch=msg.bitrate_switch,
-                error_state_indicator=msg.error_state_indicator,
-                check=False,
-            )
-            bus_queue.put(copy, block=True, timeout=timeout)
-
+            copy = _new_message(can.Message)
+            copy.timestamp = timestamp
+            copy.arbitration_id = arbitration_id
+            copy.is_extended_id = is_extended_id
+            copy.is_remote_frame = is_remote_frame
+            copy.is_error_frame = is_error_frame
+            copy.channel = channel
+            copy.dlc = dlc
+            copy.data = bytearray(data)  # each receiver its own bytes
+            copy.is_fd = is_fd
+            copy.is_rx = bus_queue is not own
+            copy.bitrate_switch = bitrate_switch
+            copy.error_state_indicator = esi
+            try:
+                bus_queue.put(copy, block=True, timeout=timeout)
+            except queue.Full:  # a plain virtual bus with a bounded rx_queue_size
+                all_sent = False
+        if not all_sent:
+            raise can.CanOperationError("Could not send message to one or more recipients")
 
     def recv(self, timeout: float | None = None) -> can.Message | None:
         # The polling case (timeout 0, no filters) without BusABC.recv's timing and filter
-        # machinery and Queue.get's condition wait: this is the lock-step loop's hot path.
-        if timeout == 0 and not self._filters:
-            self._check_if_open()
-            try:
-                return self.queue.get_nowait()
-            except queue.Empty:
-                return None
+        # machinery: this is the lock-step loop's hot path.
+        if timeout == 0 and not self._filters and self._fast is not None:
+            if not self._open:
+                self._check_if_open()  # raises
+            return self._fast.pop_or_none()
         return super().recv(timeout)
 
 
