@@ -36,6 +36,9 @@ _PLUGIN_COMMANDS = {
 }
 
 
+_BUILTIN_COMMANDS = ("run", "simulate", "sim", "check-config")
+
+
 def _add_config_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", required=True, help="robot config YAML file")
     p.add_argument(
@@ -44,7 +47,10 @@ def _add_config_args(p: argparse.ArgumentParser) -> None:
     )
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The CLI's parser; with `command` (the sub-command about to run) only that one of the plugin
+    modules is imported: the others (bench, paper, plot: numpy and more) would cost every run and
+    every simulation a few hundred milliseconds of imports. Without it, all of them (for --help)."""
     parser = argparse.ArgumentParser(
         prog="wmr-drive",
         description="Drive-bridge daemon for differential-drive wheeled mobile robots: CAN/serial drives, "
@@ -76,6 +82,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY.PATH=VALUE")
 
     for name, (module, help_text) in _PLUGIN_COMMANDS.items():
+        if command is not None and name != command:
+            continue
         try:
             mod = importlib.import_module(module)
         except ImportError:
@@ -147,7 +155,9 @@ def cmd_sim(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    command = next((a for a in argv if not a.startswith("-")), None)  # the options before it take no value
+    parser = build_parser(command if command in _BUILTIN_COMMANDS or command in _PLUGIN_COMMANDS else None)
     args = parser.parse_args(argv)
     from wmr_drive.runtime.console import ConsoleHandler
 
