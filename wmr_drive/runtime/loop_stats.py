@@ -3,13 +3,28 @@
 The control thread records three floats per cycle into preallocated ring buffers (no
 allocation on the hot path); readers on other threads compute percentiles from a copy.
 A reader may see a buffer mid-update: statistics are approximate by design, never blocking.
+Percentiles are numpy's default (linear interpolation between the closest ranks), computed
+here in plain Python: 2048 values twice a second do not need numpy, and not importing it saves
+every daemon and simulation start about a tenth of a second.
 """
 
 from __future__ import annotations
 
+import math
 from array import array
+from collections.abc import Sequence
 
-import numpy as np
+
+def percentile(sorted_values: Sequence[float], q: float) -> float:
+    """The q-th percentile (0..100) of ascending `sorted_values`, as numpy.percentile's default."""
+    n = len(sorted_values)
+    if n == 0:
+        raise ValueError("percentile of no values")
+    rank = (n - 1) * q / 100.0
+    lo = math.floor(rank)
+    hi = min(lo + 1, n - 1)
+    low = sorted_values[lo]
+    return low + (sorted_values[hi] - low) * (rank - lo)
 
 
 class LoopStats:
@@ -40,10 +55,10 @@ class LoopStats:
     def count_overrun(self) -> None:
         self.overruns += 1
 
-    def _recent(self, buf: array[float]) -> np.ndarray:
-        n = min(self.cycles, self._window)
-        data = np.frombuffer(buf, dtype=np.float64).copy()
-        return data[:n] if self.cycles < self._window else data
+    def _recent(self, buf: array[float]) -> list[float]:
+        """The recorded values of `buf` (all of the window once it is full), ascending."""
+        data = buf.tolist()  # a copy first: the control thread keeps writing
+        return sorted(data[: self.cycles] if self.cycles < self._window else data)
 
     def summary(self) -> dict[str, float]:
         """Over the last `window` cycles: percentiles and max in µs (period in ms), plus counts."""
@@ -59,14 +74,11 @@ class LoopStats:
             return out
         lat = self._recent(self._lateness_s)
         comp = self._recent(self._compute_s)
-        per = self._recent(self._period_s)
-        lat_p50, lat_p99 = np.percentile(lat, [50, 99])
-        comp_p50, comp_p99 = np.percentile(comp, [50, 99])
-        out["lateness_p50_us"] = float(lat_p50 * 1e6)
-        out["lateness_p99_us"] = float(lat_p99 * 1e6)
-        out["lateness_max_us"] = float(lat.max() * 1e6)
-        out["cycle_p50_us"] = float(comp_p50 * 1e6)
-        out["cycle_p99_us"] = float(comp_p99 * 1e6)
-        per = per[per > 0.0]
-        out["period_p50_ms"] = float(np.median(per) * 1e3) if per.size else 0.0
+        per = [p for p in self._recent(self._period_s) if p > 0.0]
+        out["lateness_p50_us"] = percentile(lat, 50) * 1e6
+        out["lateness_p99_us"] = percentile(lat, 99) * 1e6
+        out["lateness_max_us"] = lat[-1] * 1e6
+        out["cycle_p50_us"] = percentile(comp, 50) * 1e6
+        out["cycle_p99_us"] = percentile(comp, 99) * 1e6
+        out["period_p50_ms"] = percentile(per, 50) * 1e3 if per else 0.0
         return out
