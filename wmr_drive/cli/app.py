@@ -69,6 +69,7 @@ def core_params_from(cfg: Config) -> CoreParams:
         wheel_accel_limit_rad_s2=lim.wheel_accel_rad_s2,
         linear_speed_limit_m_s=lim.linear_speed_m_s,
         angular_speed_limit_rad_s=lim.angular_speed_rad_s,
+        linear_accel_limit_m_s2=lim.linear_accel_m_s2,
         feedback_timeout_s=s.feedback_timeout_s,
         heartbeat_timeout_s=s.heartbeat_timeout_s,
         cmd_vel_timeout_s=s.cmd_vel_timeout_s,

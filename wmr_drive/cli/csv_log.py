@@ -17,7 +17,7 @@ CSV_COLUMNS = (
     "t_s", "x_m", "y_m", "theta_rad", "x_ref_m", "y_ref_m", "theta_ref_rad",
     "along_track_m", "cross_track_m", "distance_m", "heading_err_rad",
     "right_cmd_rad_s", "left_cmd_rad_s", "right_rad_s", "left_rad_s",
-    "true_x_m", "true_y_m", "true_theta_rad", "state",
+    "true_x_m", "true_y_m", "true_theta_rad", "state", "v_ref_m_s", "omega_ref_rad_s",
 )
 BATCH_ROWS = 2048  # rows held before they go to the file (about 0.4 MB of text)
 
@@ -38,7 +38,7 @@ class CsvLog:
             f"{t_s:.4f}", s.x_m, s.y_m, s.theta_rad, s.x_ref_m, s.y_ref_m, s.theta_ref_rad,
             s.along_track_m, s.cross_track_m, s.distance_m, s.heading_rad,
             s.right_cmd_rad_s, s.left_cmd_rad_s, s.right_rad_s, s.left_rad_s,
-            truth[0], truth[1], truth[2], s.state,
+            truth[0], truth[1], truth[2], s.state, s.v_ref_m_s, s.omega_ref_rad_s,
         ))
         if len(self._rows) >= BATCH_ROWS:
             self.flush()
