@@ -9,7 +9,8 @@ its own data bytes, stamped, on the channel, `is_rx` as python-can sets it) and 
 - the copy is a new Message with its slots filled directly (no `copy`, no keyword parsing);
 - its own receive queue is a `FrameQueue`: a deque (append and popleft are atomic in CPython)
   with a condition used only while a reader blocks in `recv(timeout > 0)`;
-- `recv(timeout=0)` without filters is one popleft.
+- `recv(timeout=0)` without filters is one popleft;
+- `send_owned(msg)` (the simulated robot's frames) hands the frame itself to the first receiver.
 
 It interoperates with plain `virtual` buses on the same channel (tests attach those to watch or
 disturb the bus): they put into a FrameQueue through the same `put`, and this bus puts into
@@ -117,31 +118,56 @@ class FastVirtualBus(VirtualBus):
                 self.queue = fast  # type: ignore[assignment]
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        self._check_if_open()
+        self._deliver(msg, timeout, owned=False)
+
+    def send_owned(self, msg: can.Message, timeout: float | None = None) -> None:
+        """`send`, handing `msg` itself to the first receiver instead of a copy of it (stamped,
+        on this channel, is_rx): for a sender that never reads nor changes a frame once sent."""
+        self._deliver(msg, timeout, owned=True)
+
+    def _deliver(self, msg: can.Message, timeout: float | None, *, owned: bool) -> None:
+        if not self._open:
+            self._check_if_open()  # raises
         timestamp = msg.timestamp if self.preserve_timestamps else time.time()
         own = self.queue
+        receivers = tuple(self.channel)  # a snapshot: buses may join or leave from other threads
+        if owned and len(receivers) == 2 and not self.receive_own_messages:
+            # The lock-step case, a simulator and a daemon: the frame itself to the other end.
+            msg.timestamp = timestamp
+            msg.channel = self.channel_id
+            msg.is_rx = True
+            try:
+                (receivers[1] if receivers[0] is own else receivers[0]).put(msg, True, timeout)
+            except queue.Full:  # a plain virtual bus with a bounded rx_queue_size
+                raise can.CanOperationError("Could not send message to one or more recipients") from None
+            return
         data = msg.data
         arbitration_id, is_extended_id = msg.arbitration_id, msg.is_extended_id
         is_remote_frame, is_error_frame, dlc = msg.is_remote_frame, msg.is_error_frame, msg.dlc
         is_fd, bitrate_switch, esi = msg.is_fd, msg.bitrate_switch, msg.error_state_indicator
         channel = self.channel_id
         all_sent = True
-        for bus_queue in self.channel:
+        for bus_queue in receivers:
             if bus_queue is own and not self.receive_own_messages:
                 continue
-            copy = _new_message(can.Message)
+            if owned and bus_queue is not own:
+                owned = False  # the first receiver gets the frame itself; any other one a copy
+                copy = msg
+                data = bytearray(data)  # the copies' source, no longer the frame handed over
+            else:
+                copy = _new_message(can.Message)
+                copy.arbitration_id = arbitration_id
+                copy.is_extended_id = is_extended_id
+                copy.is_remote_frame = is_remote_frame
+                copy.is_error_frame = is_error_frame
+                copy.dlc = dlc
+                copy.data = bytearray(data)  # each receiver its own bytes
+                copy.is_fd = is_fd
+                copy.bitrate_switch = bitrate_switch
+                copy.error_state_indicator = esi
             copy.timestamp = timestamp
-            copy.arbitration_id = arbitration_id
-            copy.is_extended_id = is_extended_id
-            copy.is_remote_frame = is_remote_frame
-            copy.is_error_frame = is_error_frame
             copy.channel = channel
-            copy.dlc = dlc
-            copy.data = bytearray(data)  # each receiver its own bytes
-            copy.is_fd = is_fd
             copy.is_rx = bus_queue is not own
-            copy.bitrate_switch = bitrate_switch
-            copy.error_state_indicator = esi
             try:
                 bus_queue.put(copy, block=True, timeout=timeout)
             except queue.Full:  # a plain virtual bus with a bounded rx_queue_size

@@ -104,3 +104,28 @@ def test_frame_queue_raises_empty_as_queue_queue_does() -> None:
     q.put(can.Message(arbitration_id=5))
     assert q.qsize() == 1 and q.get(block=False).arbitration_id == 5 and q.empty()
     assert q.pop_or_none() is None
+
+
+def test_send_owned_hands_the_frame_itself_to_one_receiver_and_copies_to_the_others() -> None:
+    channel = _channel()
+    sim = FastVirtualBus(channel=channel)
+    daemon = FastVirtualBus(channel=channel)
+    try:
+        frame = can.Message(arbitration_id=0x9, data=b"\x05\x06", is_extended_id=False, is_rx=False)
+        sim.send_owned(frame)
+        got = daemon.recv(timeout=0)
+        assert got is frame and got.is_rx and got.channel == channel and got.timestamp > 0
+        watcher = can.Bus(interface="virtual", channel=channel)  # a third end: the others get copies
+        try:
+            second = can.Message(arbitration_id=0xA, data=b"\x07", is_extended_id=False)
+            sim.send_owned(second)
+            at_daemon, at_watcher = daemon.recv(timeout=0), watcher.recv(timeout=1.0)
+            assert at_daemon is not None and at_watcher is not None
+            assert {at_daemon is second, at_watcher is second} == {True, False}
+            assert bytes(at_daemon.data) == bytes(at_watcher.data) == b"\x07"
+            assert at_daemon.data is not at_watcher.data and at_watcher.is_rx and at_daemon.is_rx
+        finally:
+            watcher.shutdown()
+    finally:
+        sim.shutdown()
+        daemon.shutdown()
