@@ -52,6 +52,26 @@ log = logging.getLogger(__name__)
 _EPS_S = 1e-9  # a frame due within this of "now" is due now (float rounding of k * period)
 _LOG_INTERVAL_S = 5.0
 _ODRIVE_NAN_ESTIMATES = OdriveAxisSim.encoder_payload(math.nan, math.nan)
+_new_message = can.Message.__new__
+
+
+def _frame(arbitration_id: int, data: bytes, timestamp_s: float) -> can.Message:
+    """A standard-id data frame, as can.Message(timestamp=..., arbitration_id=..., data=...,
+    is_extended_id=False) builds it, with the slots filled directly (one per device frame)."""
+    msg = _new_message(can.Message)
+    msg.timestamp = timestamp_s
+    msg.arbitration_id = arbitration_id
+    msg.is_extended_id = False
+    msg.is_remote_frame = False
+    msg.is_error_frame = False
+    msg.channel = None
+    msg.data = bytearray(data)
+    msg.dlc = len(data)
+    msg.is_fd = False
+    msg.is_rx = True
+    msg.bitrate_switch = False
+    msg.error_state_indicator = False
+    return msg
 
 
 @dataclass(frozen=True, slots=True)
@@ -125,9 +145,19 @@ class SimRobot:
         self._odrive_axes = {n: a for n, a in self.axes.items() if isinstance(a, OdriveAxisSim)}
         self._cia402_axes = {n: a for n, a in self.axes.items() if isinstance(a, Cia402DriveSim)}
         self._by_node = {axis.mount.node_id: axis for axis in self._odrive_axes.values()}
+        self._right, self._left = self.axes["right"], self.axes["left"]
+        self._axis_list = tuple(self.axes.items())
+        self._faults_in_force = False  # some axis holds an injected error (see _sync_faults)
         self._t_s = 0.0
-        self._hb_k = dict.fromkeys(WHEELS, 0)  # index of each axis's next heartbeat
-        self._enc_k = dict.fromkeys(WHEELS, 0)
+        # The ODrive axes' next heartbeat and encoder frame: k, due at k * period (k = 0, 1, ...),
+        # and the earlier of the two due times [s] (inf without ODrive axes).
+        self._hb_k = 0
+        self._enc_k = 0
+        self._cyclic_next_s = 0.0 if self._odrive_axes else math.inf
+        self._odrive_list = tuple(self._odrive_axes.values())
+        # Frames the robot builds are handed over, not copied, where the bus allows it
+        # (virtual_fast.FastVirtualBus.send_owned): the robot never touches a frame it sent.
+        self._bus_send = getattr(bus, "send_owned", bus.send)
         self._pending: DelayQueue[can.Message] = DelayQueue()  # frames held by the delay_s fault
         self._lock = threading.RLock()
         self._last_log_s = -math.inf
@@ -193,99 +223,107 @@ class SimRobot:
                     nxt = t_s  # no sliver step left over from rounding (0.29 + 0.01 < 0.3)
                 elif nxt <= self._t_s:  # cannot happen (due events are > now + _EPS_S); never spin
                     nxt = min(t_s, self._t_s + max_step)
-                self.plant.set_wheel_command(
-                    self.axes["right"].wheel_command_rad_s, self.axes["left"].wheel_command_rad_s
-                )
+                self.plant.set_wheel_command(self._right.wheel_command_rad_s, self._left.wheel_command_rad_s)
                 self.plant.step(nxt - self._t_s)
                 self._t_s = nxt
-                for axis in self.axes.values():
+                for _, axis in self._axis_list:
                     axis.update(nxt)
                 self._sync_faults()
                 self._emit_due()
             # Hold the command the axes give now until the next step.
-            self.plant.set_wheel_command(
-                self.axes["right"].wheel_command_rad_s, self.axes["left"].wheel_command_rad_s
-            )
+            self.plant.set_wheel_command(self._right.wheel_command_rad_s, self._left.wheel_command_rad_s)
 
     def _next_event_s(self) -> float:
-        p = self.params
-        nxt = math.inf
-        for name, axis in self._odrive_axes.items():
-            nxt = min(
-                nxt,
-                self._hb_k[name] * p.heartbeat_period_s,
-                self._enc_k[name] * p.encoder_period_s,
-                axis.next_event_s(),
-            )
+        nxt = self._cyclic_next_s
+        for axis in self._odrive_list:
+            watchdog_s = axis.next_event_s()
+            if watchdog_s < nxt:
+                nxt = watchdog_s
         for cia_axis in self._cia402_axes.values():
             nxt = min(nxt, cia_axis.next_event_s())
-        return min(nxt, self._pending.next_due_s())
+        return min(nxt, self._pending.next_due_s()) if self._pending else nxt
 
     def _sync_faults(self) -> None:
-        for name, axis in self.axes.items():
-            active = self.faults.is_errored(name)
+        errored = self.faults.error
+        if not errored and not self._faults_in_force:
+            return  # nothing injected now nor before: nothing to (re)assert or lift
+        for name, axis in self._axis_list:
+            active = name in errored
             if active or axis.fault_active:
                 axis.set_fault(active)
+        self._faults_in_force = any(axis.fault_active for _, axis in self._axis_list)
 
     # --- frames in ---------------------------------------------------------------------------
     def _take_in(self) -> None:
         faults = self.faults
+        counters = self._counters
+        recv = self.bus.recv
+        cia_axes = tuple(self._cia402_axes.values())
+        by_node = self._by_node
         while True:
             try:
-                msg = self.bus.recv(0)
+                msg = recv(0)
             except can.CanError as exc:
                 self._log_rate_limited("receive failed: %s", exc)
                 return
             if msg is None:
                 return
             if msg.is_error_frame or msg.is_extended_id:
-                self._counters["rx_other"] += 1
+                counters["rx_other"] += 1
                 continue
             can_id = msg.arbitration_id
-            cia_targets = [a for a in self._cia402_axes.values() if a.accepts(can_id)]
-            axis = None if cia_targets else self._by_node.get(can_id >> 5)
+            cia_targets = [a for a in cia_axes if a.accepts(can_id)] if cia_axes else None
+            axis = None if cia_targets else by_node.get(can_id >> 5)
             if axis is None and not cia_targets:
-                self._counters["rx_other"] += 1
+                counters["rx_other"] += 1
                 continue
             if faults.bus_stopped:
-                self._counters["rx_stopped"] += 1
+                counters["rx_stopped"] += 1
                 continue
-            if faults.should_drop():
-                self._counters["rx_dropped"] += 1
+            if faults.drop_fraction > 0.0 and faults.should_drop():  # no draw without the fault
+                counters["rx_dropped"] += 1
                 continue
-            self._counters["rx_frames"] += 1
-            for cia_axis in cia_targets:  # SYNC and NMT broadcasts reach every CiA 402 drive
-                cia_axis.handle_frame(can_id, bytes(msg.data), self._t_s, is_remote_frame=msg.is_remote_frame)
+            counters["rx_frames"] += 1
+            data = bytes(msg.data)
+            if cia_targets:
+                for cia_axis in cia_targets:  # SYNC and NMT broadcasts reach every CiA 402 drive
+                    cia_axis.handle_frame(can_id, data, self._t_s, is_remote_frame=msg.is_remote_frame)
             if axis is not None:
-                axis.handle_frame(
-                    can_id,
-                    bytes(msg.data),
-                    self._t_s,
-                    is_extended_id=msg.is_extended_id,
-                    is_remote_frame=msg.is_remote_frame,
-                )
+                axis.handle_frame(can_id, data, self._t_s, is_extended_id=False, is_remote_frame=msg.is_remote_frame)
 
     # --- frames out --------------------------------------------------------------------------
     def _emit_due(self) -> None:
-        p = self.params
-        now = self._t_s
-        limit = now + _EPS_S
-        for name, axis in self._odrive_axes.items():
-            while self._hb_k[name] * p.heartbeat_period_s <= limit:
-                self._hb_k[name] += 1
-                self._emit(name, axis.heartbeat_id, axis.heartbeat_payload(), is_encoder=False)
-            while self._enc_k[name] * p.encoder_period_s <= limit:
-                self._enc_k[name] += 1
-                pos, vel = axis.encoder_estimates(*self._samplers[name]())
-                self._emit(name, axis.encoder_id, axis.encoder_payload(pos, vel), is_encoder=True)
+        limit = self._t_s + _EPS_S
+        if limit >= self._cyclic_next_s:
+            self._emit_cyclic(limit)
         for name, cia_axis in self._cia402_axes.items():
             for can_id, data, is_feedback in cia_axis.take_frames(limit):
                 self._emit(name, can_id, data, is_encoder=is_feedback, nan_payload=None)
-        for msg in self._pending.pop_due(limit):
-            if self.faults.bus_stopped:
-                self._counters["tx_stopped"] += 1
-                continue
-            self._send(msg)
+        if self._pending:
+            for msg in self._pending.pop_due(limit):
+                if self.faults.bus_stopped:
+                    self._counters["tx_stopped"] += 1
+                    continue
+                self._send(msg)
+
+    def _emit_cyclic(self, limit: float) -> None:
+        """The ODrive axes' heartbeats and encoder estimates due at or before `limit` [s], axis by
+        axis. Every axis has the same two periods, so one count of each is due for all of them."""
+        p = self.params
+        hb_n = enc_n = 0
+        while (self._hb_k + hb_n) * p.heartbeat_period_s <= limit:
+            hb_n += 1
+        while (self._enc_k + enc_n) * p.encoder_period_s <= limit:
+            enc_n += 1
+        self._hb_k += hb_n
+        self._enc_k += enc_n
+        for name, axis in self._odrive_axes.items():
+            for _ in range(hb_n):
+                self._emit(name, axis.heartbeat_id, axis.heartbeat_payload(), is_encoder=False)
+            for _ in range(enc_n):
+                pos, vel = axis.encoder_estimates(*self._samplers[name]())
+                self._emit(name, axis.encoder_id, axis.encoder_payload(pos, vel), is_encoder=True)
+        self._cyclic_next_s = min(self._hb_k * p.heartbeat_period_s, self._enc_k * p.encoder_period_s)
 
     def _emit(self, wheel: str, arbitration_id: int, data: bytes, *, is_encoder: bool,
               nan_payload: bytes | None = _ODRIVE_NAN_ESTIMATES) -> None:
@@ -295,21 +333,19 @@ class SimRobot:
         if faults.bus_stopped:
             self._counters["tx_stopped"] += 1
             return
-        mode = faults.corrupt_mode
-        fate = faults.tx_fate(silenced=faults.is_silenced(wheel), corruptible=mode == "length" or is_encoder)
-        if fate != "send":
-            self._counters[f"tx_{fate}"] += 1
-        if fate in ("silenced", "dropped"):
-            return
-        if fate == "corrupted":
-            # "length": one byte short (a wrong DLC); "nan": NaN estimates.
-            data = data[:-1] if mode == "length" or nan_payload is None else nan_payload
-        msg = can.Message(
-            timestamp=self._t_s,
-            arbitration_id=arbitration_id,
-            data=data,
-            is_extended_id=False,
-        )
+        # Without silence, drop or corruption in force every frame goes out as it is (tx_fate
+        # would say "send" and draw no random number): skip asking.
+        if faults.silence or faults.drop_fraction > 0.0 or faults.corrupt_fraction > 0.0:
+            mode = faults.corrupt_mode
+            fate = faults.tx_fate(silenced=faults.is_silenced(wheel), corruptible=mode == "length" or is_encoder)
+            if fate != "send":
+                self._counters[f"tx_{fate}"] += 1
+            if fate in ("silenced", "dropped"):
+                return
+            if fate == "corrupted":
+                # "length": one byte short (a wrong DLC); "nan": NaN estimates.
+                data = data[:-1] if mode == "length" or nan_payload is None else nan_payload
+        msg = _frame(arbitration_id, data, self._t_s)
         delay = faults.delay_s
         if delay > 0.0:
             self._counters["tx_delayed"] += 1
@@ -319,7 +355,7 @@ class SimRobot:
 
     def _send(self, msg: can.Message) -> None:
         try:
-            self.bus.send(msg)
+            self._bus_send(msg)
         except can.CanError as exc:
             self._counters["send_errors"] += 1
             self._log_rate_limited("send failed: %s", exc)
