@@ -44,6 +44,7 @@ from sim_bus.cia402 import Cia402DriveSim, Cia402Mount
 from sim_bus.delay_queue import DelayQueue
 from sim_bus.faults import WHEELS, FaultInjector, FaultParams
 from sim_bus.odrive import ODRIVE_0_5_ERRORS, AxisErrorBits, AxisMount, AxisSettings, OdriveAxisSim
+from sim_bus.odrive.axis06 import Odrive06Mount, OdriveAxis06Sim
 from sim_bus.plant import Plant, WheelParams
 from sim_bus.sampling import SampleFn, motor_sampler
 
@@ -135,14 +136,16 @@ class SimRobot:
         self._wheels = {name: self.plant.wheel(name) for name in WHEELS}
         # What each drive reads of its wheel: (motor position [rev], gear applied; wheel speed [rad/s]).
         self._samplers: dict[str, SampleFn] = {name: motor_sampler(self.plant, name) for name in WHEELS}
-        self.axes: dict[str, OdriveAxisSim | Cia402DriveSim] = {}
+        self.axes: dict[str, OdriveAxisSim | OdriveAxis06Sim | Cia402DriveSim] = {}
         for name in WHEELS:
             mount = params.axis(name)
             if isinstance(mount, Cia402Mount):
                 self.axes[name] = Cia402DriveSim(name, mount, self._samplers[name])
+            elif isinstance(mount, Odrive06Mount):
+                self.axes[name] = OdriveAxis06Sim(name, mount, settings)
             else:
                 self.axes[name] = OdriveAxisSim(name, mount, settings)
-        self._odrive_axes = {n: a for n, a in self.axes.items() if isinstance(a, OdriveAxisSim)}
+        self._odrive_axes = {n: a for n, a in self.axes.items() if isinstance(a, OdriveAxisSim | OdriveAxis06Sim)}
         self._cia402_axes = {n: a for n, a in self.axes.items() if isinstance(a, Cia402DriveSim)}
         self._by_node = {axis.mount.node_id: axis for axis in self._odrive_axes.values()}
         self._right, self._left = self.axes["right"], self.axes["left"]
@@ -155,6 +158,7 @@ class SimRobot:
         self._enc_k = 0
         self._cyclic_next_s = 0.0 if self._odrive_axes else math.inf
         self._odrive_list = tuple(self._odrive_axes.values())
+        self._has_odrive06 = any(isinstance(a, OdriveAxis06Sim) for a in self._odrive_list)  # replies to take
         # Frames the robot builds are handed over, not copied, where the bus allows it
         # (virtual_fast.FastVirtualBus.send_owned): the robot never touches a frame it sent.
         self._bus_send = getattr(bus, "send_owned", bus.send)
@@ -166,6 +170,7 @@ class SimRobot:
             "rx_other": 0,  # frames for nobody here (other nodes, other clients)
             "rx_dropped": 0,
             "rx_stopped": 0,
+            "rx_deaf": 0,
             "tx_frames": 0,
             "tx_dropped": 0,
             "tx_silenced": 0,
@@ -277,6 +282,9 @@ class SimRobot:
             if axis is None and not cia_targets:
                 counters["rx_other"] += 1
                 continue
+            if axis is not None and faults.is_deaf(axis.name):
+                self._counters["rx_deaf"] += 1  # its receiver hears nothing: an enabled watchdog expires
+                continue
             if faults.bus_stopped:
                 counters["rx_stopped"] += 1
                 continue
@@ -294,8 +302,8 @@ class SimRobot:
     # --- frames out --------------------------------------------------------------------------
     def _emit_due(self) -> None:
         limit = self._t_s + _EPS_S
-        if limit >= self._cyclic_next_s:
-            self._emit_cyclic(limit)
+        if limit >= self._cyclic_next_s or self._has_odrive06:
+            self._emit_odrive(limit)
         for name, cia_axis in self._cia402_axes.items():
             for can_id, data, is_feedback in cia_axis.take_frames(limit):
                 self._emit(name, can_id, data, is_encoder=is_feedback, nan_payload=None)
@@ -306,9 +314,10 @@ class SimRobot:
                     continue
                 self._send(msg)
 
-    def _emit_cyclic(self, limit: float) -> None:
-        """The ODrive axes' heartbeats and encoder estimates due at or before `limit` [s], axis by
-        axis. Every axis has the same two periods, so one count of each is due for all of them."""
+    def _emit_odrive(self, limit: float) -> None:
+        """The ODrive axes' frames due at or before `limit` [s], axis by axis: heartbeats, encoder
+        estimates, then (0.6) the replies to requests. Every axis has the same two periods, so one
+        count of each cyclic frame is due for all of them."""
         p = self.params
         hb_n = enc_n = 0
         while (self._hb_k + hb_n) * p.heartbeat_period_s <= limit:
@@ -323,6 +332,9 @@ class SimRobot:
             for _ in range(enc_n):
                 pos, vel = axis.encoder_estimates(*self._samplers[name]())
                 self._emit(name, axis.encoder_id, axis.encoder_payload(pos, vel), is_encoder=True)
+            if isinstance(axis, OdriveAxis06Sim):
+                for can_id, data in axis.take_replies():  # Get_Version, Get_Error, TxSdo answers
+                    self._emit(name, can_id, data, is_encoder=False)
         self._cyclic_next_s = min(self._hb_k * p.heartbeat_period_s, self._enc_k * p.encoder_period_s)
 
     def _emit(self, wheel: str, arbitration_id: int, data: bytes, *, is_encoder: bool,

@@ -7,7 +7,8 @@ one per cycle); the bytes are the same as row by row: the csv module formats eac
 from __future__ import annotations
 
 import csv
-from typing import TextIO
+from collections.abc import Callable
+from typing import Any, TextIO
 
 from wmr_drive.core.samples import CycleSample
 
@@ -21,25 +22,29 @@ CSV_COLUMNS = (
 )
 BATCH_ROWS = 2048  # rows held before they go to the file (about 0.4 MB of text)
 
-_Row = tuple[str | float, ...]
+_Row = tuple[Any, ...]
+ExtraColumns = tuple[tuple[str, ...], Callable[[CycleSample], tuple[Any, ...]]]
+"""More columns after CSV_COLUMNS: their names, and their values from one cycle's sample."""
 
 
 class CsvLog:
     """The header at once, then rows in batches; `flush()` writes what is held (call it at the end)."""
 
-    def __init__(self, fh: TextIO) -> None:
+    def __init__(self, fh: TextIO, extra: ExtraColumns | None = None) -> None:
         self._writer = csv.writer(fh)
-        self._writer.writerow(CSV_COLUMNS)
+        self._writer.writerow(CSV_COLUMNS + (extra[0] if extra is not None else ()))
+        self._extra = extra[1] if extra is not None else None
         self._rows: list[_Row] = []
 
     def add(self, t_s: float, s: CycleSample, truth: tuple[float, float, float]) -> None:
         """One cycle's row: loop time [s] (4 decimals), the sample, the true pose [m, m, rad]."""
-        self._rows.append((
+        row: _Row = (
             f"{t_s:.4f}", s.x_m, s.y_m, s.theta_rad, s.x_ref_m, s.y_ref_m, s.theta_ref_rad,
             s.along_track_m, s.cross_track_m, s.distance_m, s.heading_rad,
             s.right_cmd_rad_s, s.left_cmd_rad_s, s.right_rad_s, s.left_rad_s,
             truth[0], truth[1], truth[2], s.state, s.v_ref_m_s, s.omega_ref_rad_s,
-        ))
+        )
+        self._rows.append(row if self._extra is None else row + self._extra(s))
         if len(self._rows) >= BATCH_ROWS:
             self.flush()
 
