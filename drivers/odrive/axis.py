@@ -29,6 +29,7 @@ from drivers.odrive.frames import (
     CMD_GET_ENCODER_ESTIMATES,
     CMD_GET_VERSION,
     CMD_HEARTBEAT,
+    CMD_SET_INPUT_VEL,
     MAX_NODE_ID,
     SAME_MEANING_CMDS,
     AxisState,
@@ -41,6 +42,7 @@ from drivers.odrive.frames import (
     encode_set_axis_state,
     encode_set_controller_mode,
     encode_set_input_vel,
+    encode_set_input_vel_on,
     encode_set_limits,
     split_arbitration_id,
 )
@@ -105,6 +107,8 @@ class OdriveAxis:
             raise ValueError(f"{name}: ODrive node id must be 0..{MAX_NODE_ID}, got {node_id}")
         # motor rev <-> wheel rad, direction included
         self._scaling = WheelScaling(name, gear_ratio, direction)
+        self._rad_per_rev = self._scaling.rad_per_unit  # the per-frame factors (to_wheel, to_motor)
+        self._units_per_rad = self._scaling.units_per_rad
         self.name = name
         self.node_id = node_id
         self.gear_ratio = self._scaling.gear_ratio
@@ -130,6 +134,7 @@ class OdriveAxis:
 
         self.heartbeat_id = arbitration_id(node_id, CMD_HEARTBEAT)
         self.encoder_id = arbitration_id(node_id, CMD_GET_ENCODER_ESTIMATES)
+        self._input_vel_id = arbitration_id(node_id, CMD_SET_INPUT_VEL)
         port.register(self.heartbeat_id, self._on_heartbeat)
         port.register(self.encoder_id, self._on_encoder_estimates)
         if firmware != "0.5":
@@ -191,7 +196,7 @@ class OdriveAxis:
 
         Raises ValueError for a non-finite speed (the caller must never pass one).
         """
-        self._send(encode_set_input_vel(self.node_id, self._scaling.to_motor(wheel_speed_rad_s)))
+        self._send(encode_set_input_vel_on(self._input_vel_id, wheel_speed_rad_s * self._units_per_rad))
 
     def feedback(self) -> WheelFeedback | None:
         """Latest wheel angle [rad] (from the first reading), speed [rad/s] and receive time [s]."""
@@ -259,10 +264,9 @@ class OdriveAxis:
         if origin_rev is None:
             origin_rev = self._origin_rev = pos_rev
         # Both are exact float32 values held in float64: their difference is exact.
+        rad_per_rev = self._rad_per_rev  # WheelScaling.to_wheel, inlined: this runs for every frame
         self._feedback = WheelFeedback(
-            angle_rad=self._scaling.to_wheel(pos_rev - origin_rev),
-            speed_rad_s=self._scaling.to_wheel(vel_rev_s),
-            stamp_s=now_s,
+            angle_rad=(pos_rev - origin_rev) * rad_per_rev, speed_rad_s=vel_rev_s * rad_per_rev, stamp_s=now_s
         )
 
     def _on_version(self, msg: can.Message, now_s: float) -> None:

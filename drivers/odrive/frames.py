@@ -25,6 +25,7 @@ from typing import Final, Literal, Protocol
 
 import can
 
+from drivers.can_frame import data_frame
 from drivers.can_port import BadFrame
 from drivers.odrive.messages import MAX_NODE_ID, MessageSpec, arbitration_id, frame
 
@@ -60,6 +61,7 @@ __all__ = [
     "encode_set_axis_state",
     "encode_set_controller_mode",
     "encode_set_input_vel",
+    "encode_set_input_vel_on",
     "encode_set_limits",
     "frame",
     "split_arbitration_id",
@@ -230,6 +232,13 @@ def encode_set_input_vel(node_id: int, vel_rev_s: float, torque_ff_nm: float = 0
     _check_f32("vel_rev_s", vel_rev_s)
     _check_f32("torque_ff_nm", torque_ff_nm)
     return frame(node_id, CMD_SET_INPUT_VEL, _F32_F32.pack(vel_rev_s, torque_ff_nm))
+
+
+def encode_set_input_vel_on(can_id: int, vel_rev_s: float) -> can.Message:
+    """encode_set_input_vel(node, vel_rev_s) on its precomputed id `can_id` (the driver's frame of
+    every cycle: no id arithmetic, torque feed-forward 0). Raises ValueError as that does."""
+    _check_f32("vel_rev_s", vel_rev_s)
+    return data_frame(can_id, _F32_F32.pack(vel_rev_s, 0.0))
 
 
 def encode_estop(node_id: int) -> can.Message:

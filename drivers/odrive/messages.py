@@ -20,6 +20,7 @@ from typing import Final, Literal
 
 import can
 
+from drivers.can_frame import data_frame
 from drivers.can_port import BadFrame
 
 __all__ = [
@@ -152,12 +153,7 @@ def arbitration_id(node_id: int, cmd_id: int) -> int:
 
 def frame(node_id: int, cmd_id: int, data: bytes) -> can.Message:
     """A standard-id data frame for command `cmd_id` of node `node_id`."""
-    return can.Message(
-        arbitration_id=arbitration_id(node_id, cmd_id),
-        data=data,
-        dlc=len(data),
-        is_extended_id=False,
-    )
+    return data_frame(arbitration_id(node_id, cmd_id), data)
 
 
 def request_frame(node_id: int, cmd_id: int, *, remote: bool) -> can.Message:
