@@ -111,11 +111,10 @@ def test_bench_json_has_every_section_with_finite_numbers() -> None:
         "daemon_minus_baseline_pp", "cycle_p50_us", "lateness_p99_minus_baseline_us",
         "pose_age_p50_us", "process_real_time_factor", "start_to_ready_s",
     ]
-    # The cycle split covers the phase's cycles; its parts' p50s add up to less than a cycle's p99.
+    # The cycle split (the no-subscriber run) covers that run's cycles, and every part took time.
     loop = results["loop"]
-    assert loop["phase_cycles"] >= 50
-    parts_p50_us = sum(loop[f"{name}_p50_us"] for name in ("read", "update", "write", "publish"))
-    assert 0.0 < parts_p50_us <= loop["cycle_p99_us"]
+    assert loop["phase_cycles"] >= 50 and loop["phases_run_cycle_p50_us"] > 0.0
+    assert all(loop[f"{name}_p50_us"] > 0.0 for name in ("read", "update", "write", "publish"))
     assert loop["python_can_p50_us"] > 0.0 and 0.0 < loop["python_can_share_pct"] < 100.0
     assert all(isinstance(t["met"], bool) for t in results["targets"])
     assert "[targets]" in render_table(results)

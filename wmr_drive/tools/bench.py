@@ -54,6 +54,7 @@ TELEMETRY_RATE_HZ = 50.0
 WARMUP_S = 1.0  # after READY, before the phase: routes set up, caches warm
 READY_TIMEOUT_S = 30.0
 RUN_KINDS = ("live", "none", "frozen")
+PHASES_RUN = "none"  # the real-time run that splits its cycles into phases
 SIMULATE_S = 1000.0  # robot time of the simulate run: the diagonal (141.4 s), then holding its end
 PHASE_KEYS = tuple(
     [f"{name}_{q}_us" for name in ("read", "update", "write", "publish", "python_can") for q in ("p50", "p99")]
@@ -131,8 +132,10 @@ def sections(runs: dict[str, dict[str, Any]], transport: dict[str, float]) -> di
         "lateness_p99_ratio_to_baseline": _ratio(loop["lateness_p99_us"], base["lateness_p99_us"]),
         "status_lateness_p99_us": live["status_loop"].get("lateness_p99_us", math.nan),
         "status_cycle_p99_us": live["status_loop"].get("cycle_p99_us", math.nan),
-        # The cycle split (bench_phases): read / update / write / publish and python-can's own time.
-        **{key: loop.get(key, math.nan) for key in PHASE_KEYS},
+        # The cycle split (bench_phases), measured in the run without a subscriber: read / update /
+        # write / publish and python-can's own time, and that run's own cycle compute beside them.
+        **{key: runs[PHASES_RUN]["loop"].get(key, math.nan) for key in PHASE_KEYS},
+        "phases_run_cycle_p50_us": runs[PHASES_RUN]["loop"]["cycle_p50_us"],
     }
     cpu_section = {
         "daemon_pct_of_one_core": live["cpu"]["daemon_pct"],
@@ -265,8 +268,11 @@ def realtime_run(kind: str, seconds: float) -> dict[str, Any]:
         notify = NotifyListener()
         stack.callback(notify.close)
         stats_path = stack.enter_context(_temp_path(".json"))
+        # The cycle split's wrappers cost each cycle a few µs: only the run without a subscriber
+        # carries them, so the live run's cycle compute is the daemon's own.
+        phases = ["--phases"] if kind == PHASES_RUN else []
         daemon = Child(
-            ["-m", "wmr_drive.tools.bench_probes", "daemon", "--stats-out", stats_path, "--",
+            ["-m", "wmr_drive.tools.bench_probes", "daemon", "--stats-out", stats_path, *phases, "--",
              "run", "--config", str(HUB_CONFIG), "--set", f"bus.port={hub_port}",
              "--set", _zenoh_override(zenoh_port), "--set", f"telemetry.rate_hz={TELEMETRY_RATE_HZ:g}",
              "--set", f"control.rate_hz={LOOP_RATE_HZ:g}", "--trajectory", json.dumps(DIAGONAL)],

@@ -9,9 +9,9 @@
   stamped just before each put: with ``subscribe`` it gives the transport's own latency.
 - ``daemon --stats-out FILE -- <wmr-drive args>``: `wmr-drive run` itself, with the control
   core's `LoopStats` swapped for `PhasedLoopStats` (same `record`, so the same hot path) and a
-  `bench_phases.PhaseTimer` splitting each cycle into read / update / write / publish and
-  python-can's own time: SIGUSR2 marks the start of the measured phase and at exit the phase's
-  loop statistics go to FILE.
+  (with ``--phases``) a `bench_phases.PhaseTimer` splitting each cycle into read / update /
+  write / publish and python-can's own time: SIGUSR2 marks the start of the measured phase and
+  at exit the phase's loop statistics go to FILE.
 
 Results are one line `BENCH-RESULT {json}` on stdout; times in the JSON carry their unit.
 """
@@ -247,6 +247,8 @@ def _daemon(argv: Sequence[str]) -> int:
 
     p = argparse.ArgumentParser(prog="bench_probes daemon")
     p.add_argument("--stats-out", required=True)
+    p.add_argument("--phases", action="store_true",
+                   help="split each cycle into read/update/write/publish (costs the cycle a few µs)")
     p.add_argument("cli_args", nargs=argparse.REMAINDER)
     args = p.parse_args(argv)
     cli_args = args.cli_args[1:] if args.cli_args[:1] == ["--"] else args.cli_args
@@ -258,7 +260,8 @@ def _daemon(argv: Sequence[str]) -> int:
             # Swapped before the thread starts: the loop binds core.stats once, at its start.
             core.stats = PhasedLoopStats(core.stats.rate_hz)
             stats.append(core.stats)
-            phases.install(core)
+            if args.phases:
+                phases.install(core)
             super().__init__(core, **kwargs)
 
     def mark(*_: Any) -> None:
@@ -271,7 +274,7 @@ def _daemon(argv: Sequence[str]) -> int:
     try:
         rc = cli.main(cli_args)
     finally:
-        result = {**stats[-1].phase_summary(), **phases.phase_summary()} if stats else {}
+        result = {**stats[-1].phase_summary(), **(phases.phase_summary() if args.phases else {})} if stats else {}
         with open(args.stats_out, "w", encoding="utf-8") as fh:
             json.dump(result, fh)
     return rc

@@ -38,6 +38,7 @@ ROWS: tuple[tuple[str, str, str, str], ...] = (
     ("loop", "baseline_lateness_max_us", "baseline lateness max [µs]", "{:.0f}"),
     ("loop", "lateness_p99_minus_baseline_us", "lateness p99 - baseline [µs]", "{:+.0f}"),
     ("loop", "lateness_p99_ratio_to_baseline", "lateness p99 / baseline", "{:.2f}"),
+    ("loop", "phases_run_cycle_p50_us", "cycle compute p50, no subscriber, split [µs]", "{:.0f}"),
     ("loop", "read_p50_us", "cycle p50: read (poll, feedback, commands) [µs]", "{:.0f}"),
     ("loop", "update_p50_us", "cycle p50: update (state machine step) [µs]", "{:.0f}"),
     ("loop", "write_p50_us", "cycle p50: write (drive calls, end_cycle) [µs]", "{:.0f}"),
