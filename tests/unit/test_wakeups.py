@@ -91,3 +91,20 @@ def test_a_thread_waiting_on_a_follower_wakes_when_the_source_is_set() -> None:
     source.set()
     waiter.join(10.0)
     assert woke.is_set()
+
+
+def test_deferred_wakeups_are_noted_by_the_cycle_and_set_only_by_flush() -> None:
+    wakeups = SampleWakeups(LOOP_PERIOD_S)
+    event = wakeups.add(0.02)
+    wakeups.deferred = True
+    wakeups.after_cycle(0.0)
+    assert not event.is_set()  # due, but not yet woken
+    wakeups.flush()
+    assert event.is_set()
+    event.clear()
+    wakeups.after_cycle(0.01)  # not due: flush sets nothing
+    wakeups.flush()
+    assert not event.is_set()
+    wakeups.after_cycle(0.02)
+    wakeups.flush()
+    assert event.is_set()

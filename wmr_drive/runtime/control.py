@@ -256,6 +256,15 @@ class ControlCore:
         `period_s` [s] of loop time (0: every cycle): a publisher at its own rate waits on it."""
         return self._wakeups.add(period_s)
 
+    def defer_publisher_wakeups(self) -> None:
+        """From now on `cycle` only notes which sample events are due; `wake_publishers` sets them
+        (the real-time runner, once the cycle's time is taken)."""
+        self._wakeups.deferred = True
+
+    def wake_publishers(self) -> None:
+        """Set the sample events the last cycle found due (after `defer_publisher_wakeups`)."""
+        self._wakeups.flush()
+
     # ------------------------------------------------------------------ commands (any thread)
     def submit(self, command: Command) -> CommandFuture:
         """Queue a command for the control thread; the future resolves after it is applied."""

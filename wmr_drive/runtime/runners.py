@@ -72,6 +72,7 @@ class RealtimeRunner:
         period = core.period_s
         deadline = clock()
         last_start = deadline - period
+        core.defer_publisher_wakeups()  # woken below, after the cycle: never in its way
         while True:
             now = clock()
             if deadline > now:
@@ -85,6 +86,7 @@ class RealtimeRunner:
             core.cycle(now)
             end = clock()
             stats.record(now - deadline, end - now, now - last_start)
+            core.wake_publishers()
             last_start = now
             if core.stopped.is_set() or core.startup_failure is not None:
                 return

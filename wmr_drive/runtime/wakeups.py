@@ -34,6 +34,11 @@ class SampleWakeups:
         # start late by a varying amount (the machine's jitter), never earlier than their deadline.
         self._tolerance_s = 0.5 * loop_period_s
         self._items: tuple[_Wakeup, ...] = ()
+        # Deferred: after_cycle only notes the events due and flush() sets them. The real-time
+        # runner defers them to after its cycle: a woken thread can take the control thread's
+        # CPU (and then the GIL) at once, which must not come before the cycle's writes are done.
+        self.deferred = False
+        self._due: list[threading.Event] = []
 
     def add(self, period_s: float) -> threading.Event:
         """A new event, set after the first cycle at or after each multiple of `period_s` [s] of
@@ -50,10 +55,20 @@ class SampleWakeups:
             due = item.next_t_s
             if due is not None and t_s < due - self._tolerance_s:
                 continue
-            item.event.set()
+            if self.deferred:
+                self._due.append(item.event)
+            else:
+                item.event.set()
             if due is None or t_s > due + item.period_s:
                 due = t_s  # the first, or after a stall: restart the grid here rather than catch up
             item.next_t_s = due + item.period_s
+
+    def flush(self) -> None:
+        """Set the events a deferred after_cycle found due (nothing when not deferred)."""
+        if self._due:
+            for event in self._due:
+                event.set()
+            self._due.clear()
 
 
 class FanOutEvent(threading.Event):
