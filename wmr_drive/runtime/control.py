@@ -153,19 +153,21 @@ class ControlCore:
             self.stopped.set()
         if out.state_changed:
             self.state_changed.set()
-        self._answer(out.replies, futures)
-        self._answer(late_replies, futures)
+        if out.replies:
+            self._answer(out.replies, futures)
+        if late_replies:
+            self._answer(late_replies, futures)
         self._publish(out.sample)
 
     def _take_commands(self, *, count: bool) -> tuple[list[QueuedCommand], dict[int, CommandFuture]]:
         """Everything queued so far, each with a ticket; a cancelled one (the caller gave up) is dropped."""
         commands: list[QueuedCommand] = []
         futures: dict[int, CommandFuture] = {}
+        queued = self._commands
         while True:
-            try:
-                command, fut = self._commands.get_nowait()
-            except queue.Empty:
+            if queued.empty():  # this thread is the only reader: not empty means get_nowait has one
                 return commands, futures
+            command, fut = queued.get_nowait()
             if count:
                 self.machine.counters["commands"] += 1
             if not fut.set_running_or_notify_cancel():  # cancelled: never applied
@@ -176,13 +178,12 @@ class ControlCore:
 
     def _take_fixes(self) -> tuple[PoseFix, ...]:
         """Up to MAX_FIXES_PER_CYCLE queued fixes, oldest first (the rest wait for the next cycle)."""
+        queued = self._fixes
+        if queued.empty():  # most cycles: no exception raised and caught to learn that
+            return ()
         fixes: list[PoseFix] = []
-        get = self._fixes.get_nowait
-        while len(fixes) < MAX_FIXES_PER_CYCLE:
-            try:
-                fixes.append(get())
-            except queue.Empty:
-                break
+        while len(fixes) < MAX_FIXES_PER_CYCLE and not queued.empty():  # the only reader: get_nowait has one
+            fixes.append(queued.get_nowait())
         return tuple(fixes)
 
     def _carry_out(self, out: CycleOutputs, now_s: float) -> list[tuple[int, Reply]]:
