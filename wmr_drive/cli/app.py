@@ -190,7 +190,8 @@ def simulate(
                 on_cycle(t_s, core, robot)
 
         wall0 = time.perf_counter()
-        cycles = run_lockstep(core, advance, duration_s, after_cycle)
+        wanted = writer is not None or mcap_log is not None or on_cycle is not None  # else skip the truth read
+        cycles = run_lockstep(core, advance, duration_s, after_cycle if wanted else None)
         wall_s = time.perf_counter() - wall0
         s = core.latest_sample()
         tx, ty, tth = robot.truth_pose
