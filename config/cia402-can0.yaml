@@ -7,7 +7,9 @@
 # TPDO1 = statusword 0x6041 + mode display 0x6061, TPDO2 = position 0x6064 + velocity 0x606C
 # (both sent on every SYNC); other PDOs off; modes of operation 0x6060; quick stop option 0x605A = 2;
 # producer heartbeat 0x1017; consumer heartbeat 0x1016:1 = the daemon's heartbeat (node 127, 250 ms);
-# NMT start; then the 402 state machine, one controlword per cycle, to OPERATION ENABLED.
+# NMT start; abort connection option 0x6007 = 3 (quick stop when the daemon's heartbeat is lost; only
+# if the EDS lists 0x6007); then the 402 state machine, one controlword per cycle, to OPERATION ENABLED.
+# A step the drive refuses (SDO abort) fails start-up at once (exit 3) naming node, object and code.
 # Every cycle the daemon writes RPDO1 and sends SYNC (0x080) itself, and its own heartbeat (0x77F)
 # every 50 ms: if the daemon hangs, SYNC and heartbeat stop and the drives fault by themselves.
 # Units: set the drive's velocity unit so that 0x60FF / 0x606C are in position units (encoder
@@ -48,7 +50,7 @@ safety:
   stop_timeout_s: 0.2           # shutdown: quick stop and disable voltage sent within this
 
 bus:                            # passed as keyword arguments to python-can's can.Bus
-  interface: socketcan          # also: slcan (channel: /dev/ttyACM0, bitrate: 500000), pcan, kvaser, ...
+  interface: socketcan          # also: slcan (channel: /dev/serial/by-id/usb-..., bitrate: 500000), pcan, kvaser, ...
   channel: can0                 # bring can0 up with systemd/80-can0.network; match the drives' bit rate
 
 drives:

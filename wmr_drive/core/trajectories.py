@@ -128,7 +128,8 @@ class Trajectory:
         return ref
 
     def _fill(self, t_s: float, ref: Reference) -> Reference:
-        if not t_s < self.duration_s:  # also the NaN case: hold the end
+        # NaN holds the end too; so does any time for a hold, which has no moving part (even t < 0).
+        if not t_s < self.duration_s or self.duration_s <= 0.0:
             ref.x_m, ref.y_m, ref.theta_rad = self._final
             ref.v_m_s = ref.omega_rad_s = ref.a_m_s2 = ref.alpha_rad_s2 = 0.0
             return ref
