@@ -249,7 +249,12 @@ class SimRobot:
         return min(nxt, self._pending.next_due_s()) if self._pending else nxt
 
     def _sync_faults(self) -> None:
-        errored = self.faults.error
+        faults = self.faults
+        for name in faults.take_reboots():
+            axis = self.axes[name]
+            axis.reboot(*self._samplers[name]())  # its position counter restarts where the wheel stands
+            log.info("sim robot: %s drive rebooted at t = %.3f s", name, self._t_s)
+        errored = faults.error
         if not errored and not self._faults_in_force:
             return  # nothing injected now nor before: nothing to (re)assert or lift
         for name, axis in self._axis_list:

@@ -103,6 +103,7 @@ class OdriveAxis06Sim:
         self.last_feed_s = 0.0
         self.t_s = 0.0
         self._fault_active = False
+        self._pos_origin_rev = 0.0  # where pos_estimate reads 0 [motor rev] (moved by a reboot)
         self._replies: list[tuple[int, bytes]] = []
         self.counters: dict[str, int] = dict.fromkeys((
             "frames", "bad_length", "non_finite", "bad_value", "unsupported", "foreign", "vel_ignored",
@@ -361,8 +362,26 @@ class OdriveAxis06Sim:
     def encoder_estimates(self, wheel_motor_position_rev: float, wheel_speed_rad_s: float) -> tuple[float, float]:
         """(pos [motor rev], vel [motor rev/s]) from the plant's motor position (gear applied,
         direction not) and wheel speed [rad/s]."""
-        return (mounting.motor_position_rev(self.mount, wheel_motor_position_rev),
+        return (mounting.motor_position_rev(self.mount, wheel_motor_position_rev) - self._pos_origin_rev,
                 mounting.motor_speed_rev_s(self.mount, wheel_speed_rad_s))
+
+    def reboot(self, wheel_motor_position_rev: float, wheel_speed_rad_s: float = 0.0) -> None:
+        """Restart as after a power cycle: IDLE, no active error, no disarm reason, power-up
+        settings, pos_estimate 0 here (the plant's motor position now, gear applied, direction not)."""
+        self._disarm()
+        self.active_errors = 0
+        self.disarm_reason = 0  # RAM state: a power cycle forgets why it last disarmed
+        self.procedure_result = p6.ProcedureResult.SUCCESS
+        self.control_mode = CONTROL_MODE_VELOCITY
+        self.input_mode = INPUT_MODE_PASSTHROUGH
+        self.vel_limit_rev_s = self.settings.vel_limit_rev_s
+        self.current_limit_a = self.settings.current_limit_a
+        self.watchdog_timeout_s = self.settings.watchdog_timeout_s
+        self.watchdog_enabled = self.watchdog_timeout_s > 0.0
+        self.counters["reboots"] = self.counters.get("reboots", 0) + 1
+        if self._fault_active:
+            self.set_fault(True)  # the injected error is still there after the restart
+        self._pos_origin_rev = mounting.motor_position_rev(self.mount, wheel_motor_position_rev)
 
     @staticmethod
     def encoder_payload(pos_rev: float, vel_rev_s: float) -> bytes:

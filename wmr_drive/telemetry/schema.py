@@ -120,6 +120,9 @@ class Status(_Payload, frozen=True, omit_defaults=True):
     loop: dict[str, float]  # rate_hz, lateness_p99_us, cycle_p99_us, overruns
     drives: dict[str, dict[str, Any]]
     counters: dict[str, int]  # the daemon's plus rejected_commands, telemetry_dropped, commands_handled
+    # No defaults (omit_defaults would drop them): every status says how its links are.
+    link: str  # the worst link state: "connected", "reconnecting" or "lost"
+    links: list[dict[str, Any]]  # each: name, state, error, losses, ...
     localization: dict[str, Any] | None = None  # localization on: see the module docstring
 
 
@@ -158,6 +161,7 @@ def status_of(snap: StatusSnapshot, t: float, seq: int, extra_counters: dict[str
         t=t, seq=seq, state=snap.state, fault=snap.fault, controller=snap.controller,
         trajectory=snap.trajectory, loop=dict(snap.loop), drives=snap.drives, counters=counters,
         localization=snap.localization,
+        link=snap.link, links=snap.links,
     )
 
 
