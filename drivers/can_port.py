@@ -125,6 +125,7 @@ class CanPort:
         self.bus_offs = 0
         self.controller_restarts = 0
         self.link_down_drops = 0  # frames not sent because the link was down
+        self._link_status = LinkStatus(name=self.name, state=self._state)  # see link_status()
 
     @property
     def bus(self) -> can.BusABC:
@@ -132,10 +133,18 @@ class CanPort:
         return self._bus
 
     def link_status(self) -> LinkStatus:
-        """connected / lost / reconnecting, what broke the link last, and its event counts."""
-        return LinkStatus(name=self.name, state=self._state, error=self._error, losses=self.link_losses,
-                          bus_offs=self.bus_offs, restarts=self.controller_restarts,
-                          reconnects=self.link_reconnects)
+        """connected / lost / reconnecting, what broke the link last, and its event counts.
+
+        The same object as long as none of them changed (the loop asks every cycle; comparing
+        is cheaper than building one, and a reader may tell "no news" by identity)."""
+        last = self._link_status
+        if (last.state != self._state or last.error != self._error or last.losses != self.link_losses
+                or last.bus_offs != self.bus_offs or last.restarts != self.controller_restarts
+                or last.reconnects != self.link_reconnects or last.name != self.name):
+            last = self._link_status = LinkStatus(
+                name=self.name, state=self._state, error=self._error, losses=self.link_losses,
+                bus_offs=self.bus_offs, restarts=self.controller_restarts, reconnects=self.link_reconnects)
+        return last
 
     def register(self, arbitration_id: int, handler: FrameHandler) -> None:
         """Route standard-id frames `arbitration_id` (0..0x7FF) to `handler(msg, now_s)`."""

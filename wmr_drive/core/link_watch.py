@@ -68,9 +68,9 @@ class LinkWatch:
     def update(self, links: Sequence[LinkStatus], now_s: float, right: DriveStatus, left: DriveStatus) -> LinkEvents:
         """Take this step's link states and drive statuses; what the machine must do about them."""
         events = self._update_links(links, now_s)
-        rebooted = (right.rebooted, left.rebooted)
-        events.rebooted = any(now and not before for now, before in zip(rebooted, self._rebooted, strict=True))
-        self._rebooted = rebooted
+        was_r, was_l = self._rebooted
+        now_r, now_l = self._rebooted = (right.rebooted, left.rebooted)
+        events.rebooted = bool((now_r and not was_r) or (now_l and not was_l))  # newly reported by either
         self._note_drives(right, left)
         return events
 
@@ -85,6 +85,8 @@ class LinkWatch:
                 continue
             seen = self._seen[i]
             before = seen.status
+            if status is before and status.state == LINK_CONNECTED and not seen.bus_off_times_s:
+                continue  # the very status of the last step (ports hand over one object until it changes)
             seen.status = status
             self._count_bus_offs(seen, status, before.bus_offs, now_s)
             if status.state != LINK_CONNECTED:

@@ -143,7 +143,7 @@ class ControlCore:
         self._last_now_s = now_s
         shutdown = self._shutdown.is_set()
         commands, futures = self._take_commands(count=not shutdown)
-        links = tuple(port.link_status() for port in self.ports)
+        links = tuple([port.link_status() for port in self.ports])
         inputs = CycleInputs(now_s, gap_s, fb_r, fb_l, self.right.status(), self.left.status(), shutdown,
                              fixes=self._take_fixes(), links=links)
         out = self.machine.step(inputs, commands)
