@@ -27,7 +27,14 @@ from drivers.base import WheelDrive
 from drivers.can_port import CanPort
 from wmr_drive.backends.base import WHEELS, Backend, EmbeddedSim, Hardware, LockstepSim, SimLink, sim_of
 from wmr_drive.backends.can_links import link_name, rebuild_plan
-from wmr_drive.backends.sim_params import sim_fault_params, sim_wheel_params
+from wmr_drive.backends.sim_params import (
+    fixes_on_monotonic,
+    sim_fault_params,
+    sim_ground_params,
+    sim_pose_fix_params,
+    sim_track_half_width_m,
+    sim_wheel_params,
+)
 from wmr_drive.config import Config, ConfigError
 from wmr_drive.config_base import WheelName
 
@@ -118,7 +125,7 @@ class CanBackend(Backend):
         return SimParams(
             right_wheel=wheels["right"],
             left_wheel=wheels["left"],
-            track_half_width_m=cfg.robot.track_half_width_m,
+            track_half_width_m=sim_track_half_width_m(cfg, sim),
             start_pose=sim.start_pose,
             right_axis=mounts["right"],
             left_axis=mounts["left"],
@@ -126,6 +133,8 @@ class CanBackend(Backend):
             encoder_period_s=sim.encoder_period_s,
             watchdog_timeout_s=sim.watchdog_timeout_s,
             faults=sim_fault_params(sim),
+            ground=sim_ground_params(sim),
+            pose_fixes=sim_pose_fix_params(sim),
         )
 
     @contextmanager
@@ -165,7 +174,9 @@ class CanBackend(Backend):
             def step(now_s: float) -> None:
                 robot.advance_to(max(0.0, now_s - t0_s))
 
-            yield EmbeddedSim(link=None, step=step)  # the daemon opens its own bus on the same channel
+            # The daemon opens its own bus on the same channel.
+            yield EmbeddedSim(link=None, step=step, take_fixes=fixes_on_monotonic(robot.take_fixes, lambda: t0_s)
+                              if robot.params.pose_fixes is not None else None)
         finally:
             bus.shutdown()
 

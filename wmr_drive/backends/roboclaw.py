@@ -35,7 +35,14 @@ from wmr_drive.backends.base import (
     sim_of,
 )
 from wmr_drive.backends.roboclaw_schema import RoboclawDriveConfig
-from wmr_drive.backends.sim_params import sim_fault_params, sim_wheel_params
+from wmr_drive.backends.sim_params import (
+    fixes_on_monotonic,
+    sim_fault_params,
+    sim_ground_params,
+    sim_pose_fix_params,
+    sim_track_half_width_m,
+    sim_wheel_params,
+)
 from wmr_drive.config import Config, ConfigError
 from wmr_drive.config_base import WheelName
 
@@ -89,11 +96,13 @@ def sim_params_from(cfg: Config) -> RoboclawSimParams:
     return RoboclawSimParams(
         right_wheel=wheels["right"],
         left_wheel=wheels["left"],
-        track_half_width_m=cfg.robot.track_half_width_m,
+        track_half_width_m=sim_track_half_width_m(cfg, sim),
         start_pose=sim.start_pose,
         right=mounts["right"],
         left=mounts["left"],
         faults=sim_fault_params(sim),
+        ground=sim_ground_params(sim),
+        pose_fixes=sim_pose_fix_params(sim),
     )
 
 
@@ -180,7 +189,9 @@ class RoboclawBackend(Backend):
             link = self._cfg.sim.pty_link or os.path.join(tmp, "roboclaw")
             server = self._serve(link)
             try:
-                yield EmbeddedSim(link=PtyLink(link))
+                fixes = None if server.robot.params.pose_fixes is None else fixes_on_monotonic(
+                    server.robot.take_fixes, lambda: server.monotonic_at_sim_zero_s)
+                yield EmbeddedSim(link=PtyLink(link), take_fixes=fixes)
             finally:
                 server.stop()
                 _log_served(server)

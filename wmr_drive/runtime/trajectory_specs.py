@@ -8,6 +8,8 @@ geometry of wmr_drive.core.trajectories. Mappings (JSON-like; numbers may be int
       or "centre": [x, y] instead of "radius" (the circle through the robot's position)
   {"kind": "waypoints", "points": [[0, 0], [2, 0], [2, 2]], "speed": 0.2}
   {"kind": "hold", "pose": [x, y, theta]}                              pose optional: where it is
+  {"kind": "figure8", "radius": 1.0, "speed": 0.2, "loops": 1, "first": "ccw"}   loops, first optional
+      two tangent circles of opposite direction through the start pose (wmr_drive.core.figure8)
 Every kind takes an optional "accel" [m/s^2] (default `limits.linear_accel_m_s2`, never above
 it): the speed profile's acceleration along the path. A circle given by radius starts tangent to
 the start pose, centre on the left for "ccw" and on the right for "cw". line / waypoints / hold /
@@ -26,6 +28,7 @@ from typing import Any, Literal
 import msgspec
 
 from wmr_drive.core.angles import unwrap_near
+from wmr_drive.core.figure8 import figure8
 from wmr_drive.core.trajectories import (
     MotionLimits,
     Trajectory,
@@ -41,6 +44,7 @@ from wmr_drive.core.waypoints import WaypointTrajectory, waypoints
 __all__ = [
     "KINDS",
     "CircleSpec",
+    "Figure8Spec",
     "HoldSpec",
     "LineSpec",
     "PrebuiltWaypoints",
@@ -51,7 +55,7 @@ __all__ = [
 ]
 
 Pose = tuple[float, float, float]
-KINDS = ("line", "circle", "waypoints", "hold")
+KINDS = ("line", "circle", "waypoints", "hold", "figure8")
 COORDINATE_LIMIT = 1.0e6  # |x|, |y| [m] and |theta| [rad] beyond this are rejected (as pose commands)
 MAX_TURNS = 1.0e4
 
@@ -195,6 +199,29 @@ class HoldSpec(TrajectorySpec, tag="hold", frozen=True, forbid_unknown_fields=Tr
         return decelerate(start_pose, start_v_m_s, start_omega_rad_s, self.motion_limits(limits))
 
 
+class Figure8Spec(TrajectorySpec, tag="figure8", frozen=True, forbid_unknown_fields=True, kw_only=True):
+    radius: float
+    speed: float
+    loops: float = 1.0
+    first: Literal["ccw", "cw"] = "ccw"
+
+    def validate(self, max_speed_m_s: float | None, max_accel_m_s2: float | None) -> None:
+        super().validate(max_speed_m_s, max_accel_m_s2)
+        _check_at_most("speed", self.speed, max_speed_m_s, "speed limit", "m/s")
+        _check_positive("radius", self.radius)
+        if self.radius > COORDINATE_LIMIT:
+            raise TrajectoryError(f"radius: expected at most {COORDINATE_LIMIT:g} m, got {_fmt(self.radius)}")
+        _check_positive("loops", self.loops)
+        if self.loops > MAX_TURNS:
+            raise TrajectoryError(f"loops: expected at most {MAX_TURNS:g}, got {_fmt(self.loops)}")
+
+    def build(self, start_pose: Pose, limits: MotionLimits = MotionLimits(),  # noqa: B008
+              start_v_m_s: float = 0.0, start_omega_rad_s: float = 0.0) -> Trajectory:
+        _check_yaw_rate(self.speed, self.radius, limits.angular_speed_rad_s, "radius")
+        return figure8(start_pose, self.radius, self.speed, loops=self.loops, first=self.first,
+                       start_speed_m_s=start_v_m_s, limits=self.motion_limits(limits))
+
+
 class PrebuiltWaypoints:
     """A waypoint trajectory built off the control thread; `build` only applies the start speed.
 
@@ -222,7 +249,7 @@ def _check_yaw_rate(speed: float, radius: float, limit: float | None, field: str
         )
 
 
-_SpecUnion = LineSpec | CircleSpec | WaypointsSpec | HoldSpec
+_SpecUnion = LineSpec | CircleSpec | WaypointsSpec | HoldSpec | Figure8Spec
 _FIELD_IN_BACKTICKS = re.compile(r"field `([^`]*)`")
 _AT_PATH = re.compile(r" - at `\$\.?(.*)`$")
 
@@ -273,6 +300,6 @@ def parse_trajectory(
     except msgspec.ValidationError as err:
         raise _translate(err, mapping.get("kind")) from None
     spec.validate(max_speed_m_s, max_accel_m_s2)
-    if isinstance(spec, CircleSpec) and spec.radius is not None:
+    if isinstance(spec, CircleSpec | Figure8Spec) and spec.radius is not None:
         _check_yaw_rate(spec.speed, spec.radius, max_angular_speed_rad_s, "radius")
     return spec
