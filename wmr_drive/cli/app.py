@@ -6,7 +6,6 @@ core, the drivers and the simulator.
 
 from __future__ import annotations
 
-import csv
 import logging
 import math
 import os
@@ -19,6 +18,8 @@ from typing import Any
 
 from wmr_drive.backends import LockstepRobot, SimLink, backend_for
 from wmr_drive.cli import localization_setup as loc_setup
+from wmr_drive.cli.csv_log import CSV_COLUMNS as CSV_COLUMNS  # the log's header, for the CLI's users
+from wmr_drive.cli.csv_log import CsvLog
 from wmr_drive.cli.sim_fixes import LockstepFixFeed, start_fix_publisher
 from wmr_drive.config import Config, ConfigError, to_builtins
 from wmr_drive.core.kinematics import DiffDriveGeometry
@@ -31,12 +32,7 @@ from wmr_drive.runtime.runners import RealtimeRunner, run_lockstep
 
 log = logging.getLogger("wmr_drive")
 
-CSV_COLUMNS = (
-    "t_s", "x_m", "y_m", "theta_rad", "x_ref_m", "y_ref_m", "theta_ref_rad",
-    "along_track_m", "cross_track_m", "distance_m", "heading_err_rad",
-    "right_cmd_rad_s", "left_cmd_rad_s", "right_rad_s", "left_rad_s",
-    "true_x_m", "true_y_m", "true_theta_rad", "state", "v_ref_m_s", "omega_ref_rad_s",
-)
+_SUPERVISE_MAX_SLEEP_S = 1.0  # the main thread's longest sleep while the loop runs [s]
 
 
 # ---------------------------------------------------------------------------- building blocks
@@ -176,9 +172,9 @@ def simulate(
 
             mcap_log = open_simulation_log(log_path, cfg, core, stack)
         elif log_path:
-            fh = stack.enter_context(open(log_path, "w", newline="", encoding="utf-8"))
-            writer = csv.writer(fh)
-            writer.writerow(CSV_COLUMNS + (loc_setup.LOCALIZATION_CSV_COLUMNS if loc_on else ()))
+            extra = (loc_setup.LOCALIZATION_CSV_COLUMNS, loc_setup.csv_extra) if loc_on else None
+            writer = CsvLog(stack.enter_context(open(log_path, "w", newline="", encoding="utf-8")), extra)
+            stack.callback(writer.flush)  # after the loop, however it ends; before the file closes
 
         fixes = LockstepFixFeed(robot, core)  # sim.pose_fixes: into the fix queue, as a real source's
 
@@ -191,20 +187,15 @@ def simulate(
             s = core.latest_sample()
             tx, ty, tth = robot.truth_pose
             if writer is not None and s is not None:
-                writer.writerow((
-                    f"{t_s:.4f}", s.x_m, s.y_m, s.theta_rad, s.x_ref_m, s.y_ref_m, s.theta_ref_rad,
-                    s.along_track_m, s.cross_track_m, s.distance_m, s.heading_rad,
-                    s.right_cmd_rad_s, s.left_cmd_rad_s, s.right_rad_s, s.left_rad_s,
-                    tx, ty, tth, s.state, s.v_ref_m_s, s.omega_ref_rad_s,
-                    *(loc_setup.csv_extra(s) if loc_on else ()),
-                ))
+                writer.add(t_s, s, (tx, ty, tth))
             if mcap_log is not None and s is not None:
                 mcap_log.write_cycle(t_s, s, (tx, ty, tth))
             if on_cycle is not None:
                 on_cycle(t_s, core, robot)
 
         wall0 = time.perf_counter()
-        cycles = run_lockstep(core, advance, duration_s, after_cycle)
+        wanted = writer is not None or mcap_log is not None or on_cycle is not None  # else skip the truth read
+        cycles = run_lockstep(core, advance, duration_s, after_cycle if wanted else None)
         wall_s = time.perf_counter() - wall0
         s = core.latest_sample()
         tx, ty, tth = robot.truth_pose
@@ -372,7 +363,7 @@ def _run_guarded(cfg: Config, guard: ProcessGuard, trajectory: Mapping[str, Any]
         log.info("control loop running at %.0f Hz, controller %s", core.params.rate_hz, core.params.controller)
         feeder = WatchdogFeeder(notifier, _loop_health(core))
         try:
-            _supervise(core, runner, notifier, feeder, guard.stop, console_period_s)
+            _supervise(core, runner, notifier, feeder, guard, console_period_s)
         except BaseException as exc:  # the main thread itself crashed: the same stop, exit 4
             guard.report_crash(exc)
         finally:
@@ -407,13 +398,28 @@ def _stop_in_time(core: ControlCore, runner: RealtimeRunner, guard: ProcessGuard
 
 
 def _supervise(core: ControlCore, runner: RealtimeRunner, notifier: Any, feeder: Any,
-               stop: threading.Event, console_period_s: float) -> None:
-    """The main thread while the loop runs: READY, STATUS=, state-change and console log lines."""
+               guard: ProcessGuard, console_period_s: float) -> None:
+    """The main thread while the loop runs: READY, STATUS=, state-change and console log lines.
+
+    It sleeps until something happens (a state change, the stop request, the control thread's
+    end) or the next console line is due, instead of waking ten times a second to look.
+    """
+    wake = threading.Event()
+    core.state_changed.follow(wake)
+    runner.finished.follow(wake)
+    guard.on_stop(wake.set)
+    stop = guard.stop
     ready_sent = False
     last_state = core.state
     next_console = time.monotonic()
-    while not stop.wait(0.1):
-        if runner.finished.is_set():
+    while True:
+        # A stop event set directly (run_daemon's stop_event) runs no callback: looked at at least
+        # every _SUPERVISE_MAX_SLEEP_S.
+        now = time.monotonic()
+        sleep_s = _SUPERVISE_MAX_SLEEP_S if console_period_s <= 0 else max(0.0, next_console - now)
+        wake.wait(min(sleep_s, _SUPERVISE_MAX_SLEEP_S))
+        wake.clear()  # before reading the state: a change from now on wakes the next wait
+        if stop.is_set() or runner.finished.is_set():
             return
         state = core.state  # read once per pass: READY=1 always precedes the first armed STATUS=
         # READY once start-up is over: drives armed, or deliberately e-stopped by an operator

@@ -52,6 +52,7 @@ from wmr_drive.core.trajectories import Trajectory, TrajectoryError, hold_at
 from wmr_drive.runtime.localization_view import calibration_reply, status_dict
 from wmr_drive.runtime.loop_stats import LoopStats
 from wmr_drive.runtime.trajectory_specs import PrebuiltWaypoints, WaypointsSpec, parse_trajectory
+from wmr_drive.runtime.wakeups import FanOutEvent, SampleWakeups
 
 __all__ = ["ControlCore", "CoreParams"]
 
@@ -87,8 +88,8 @@ class ControlCore:
         self.machine = StateMachine(params, geometry)
         self.period_s = self.machine.period_s
         self.stats = LoopStats(params.rate_hz)
-        self.state_changed = Event()
-        self.sample_ready = Event()  # set after every cycle's sample: publishers wake on it
+        self.state_changed = FanOutEvent()  # set on every state change; follow() for another waiter
+        self._wakeups = SampleWakeups(self.period_s)  # publishers, each woken at its own rate
         self.stopped = Event()  # set once shutdown has sent zero and IDLE
         self._commands: queue.SimpleQueue[tuple[Command, CommandFuture]] = queue.SimpleQueue()
         self._fixes: queue.SimpleQueue[PoseFix] = queue.SimpleQueue()
@@ -142,7 +143,7 @@ class ControlCore:
         self._last_now_s = now_s
         shutdown = self._shutdown.is_set()
         commands, futures = self._take_commands(count=not shutdown)
-        links = tuple(port.link_status() for port in self.ports)
+        links = tuple([port.link_status() for port in self.ports])
         inputs = CycleInputs(now_s, gap_s, fb_r, fb_l, self.right.status(), self.left.status(), shutdown,
                              fixes=self._take_fixes(), links=links)
         out = self.machine.step(inputs, commands)
@@ -153,19 +154,21 @@ class ControlCore:
             self.stopped.set()
         if out.state_changed:
             self.state_changed.set()
-        self._answer(out.replies, futures)
-        self._answer(late_replies, futures)
+        if out.replies:
+            self._answer(out.replies, futures)
+        if late_replies:
+            self._answer(late_replies, futures)
         self._publish(out.sample)
 
     def _take_commands(self, *, count: bool) -> tuple[list[QueuedCommand], dict[int, CommandFuture]]:
         """Everything queued so far, each with a ticket; a cancelled one (the caller gave up) is dropped."""
         commands: list[QueuedCommand] = []
         futures: dict[int, CommandFuture] = {}
+        queued = self._commands
         while True:
-            try:
-                command, fut = self._commands.get_nowait()
-            except queue.Empty:
+            if queued.empty():  # this thread is the only reader: not empty means get_nowait has one
                 return commands, futures
+            command, fut = queued.get_nowait()
             if count:
                 self.machine.counters["commands"] += 1
             if not fut.set_running_or_notify_cancel():  # cancelled: never applied
@@ -176,13 +179,12 @@ class ControlCore:
 
     def _take_fixes(self) -> tuple[PoseFix, ...]:
         """Up to MAX_FIXES_PER_CYCLE queued fixes, oldest first (the rest wait for the next cycle)."""
+        queued = self._fixes
+        if queued.empty():  # most cycles: no exception raised and caught to learn that
+            return ()
         fixes: list[PoseFix] = []
-        get = self._fixes.get_nowait
-        while len(fixes) < MAX_FIXES_PER_CYCLE:
-            try:
-                fixes.append(get())
-            except queue.Empty:
-                break
+        while len(fixes) < MAX_FIXES_PER_CYCLE and not queued.empty():  # the only reader: get_nowait has one
+            fixes.append(queued.get_nowait())
         return tuple(fixes)
 
     def _carry_out(self, out: CycleOutputs, now_s: float) -> list[tuple[int, Reply]]:
@@ -249,7 +251,21 @@ class ControlCore:
         sample.seq = self._seq
         sample.wall_time_s = self._wall_clock()
         self._latest = sample  # reference swap: readers never see a half-written sample
-        self.sample_ready.set()
+        self._wakeups.after_cycle(sample.t_s)
+
+    def sample_event(self, period_s: float = 0.0) -> Event:
+        """A new event the control thread sets after the first cycle at or after each multiple of
+        `period_s` [s] of loop time (0: every cycle): a publisher at its own rate waits on it."""
+        return self._wakeups.add(period_s)
+
+    def defer_publisher_wakeups(self) -> None:
+        """From now on `cycle` only notes which sample events are due; `wake_publishers` sets them
+        (the real-time runner, once the cycle's time is taken)."""
+        self._wakeups.deferred = True
+
+    def wake_publishers(self) -> None:
+        """Set the sample events the last cycle found due (after `defer_publisher_wakeups`)."""
+        self._wakeups.flush()
 
     # ------------------------------------------------------------------ commands (any thread)
     def submit(self, command: Command) -> CommandFuture:

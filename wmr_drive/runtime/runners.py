@@ -14,6 +14,7 @@ import time
 from collections.abc import Callable
 
 from wmr_drive.runtime.control import ControlCore
+from wmr_drive.runtime.wakeups import FanOutEvent
 
 
 class RealtimeRunner:
@@ -34,7 +35,7 @@ class RealtimeRunner:
         self._sleep = sleep
         self._on_start = on_start  # runs first on the control thread (e.g. realtime priority)
         self._thread = threading.Thread(target=self._run, name="wmr-control", daemon=True)
-        self.finished = threading.Event()
+        self.finished = FanOutEvent()  # set when the control thread ends, however it ends
         self.error: BaseException | None = None
         self.stall_s = 0.0  # test hook: the next cycle blocks this long (proves the watchdog stops)
 
@@ -71,6 +72,7 @@ class RealtimeRunner:
         period = core.period_s
         deadline = clock()
         last_start = deadline - period
+        core.defer_publisher_wakeups()  # woken below, after the cycle: never in its way
         while True:
             now = clock()
             if deadline > now:
@@ -84,6 +86,7 @@ class RealtimeRunner:
             core.cycle(now)
             end = clock()
             stats.record(now - deadline, end - now, now - last_start)
+            core.wake_publishers()
             last_start = now
             if core.stopped.is_set() or core.startup_failure is not None:
                 return
