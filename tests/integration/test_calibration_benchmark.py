@@ -23,10 +23,7 @@ _RUNS: dict[tuple[str, tuple[int, ...]], list[dict[str, float]]] = {}
 def _result(name: str, seeds: tuple[int, ...]) -> dict[str, Any]:
     s = scenario(name)
     names = {name} | {c.relative_to for c in s.checks if c.relative_to is not None}
-    for needed in names:
-        if (needed, seeds) not in _RUNS:
-            _RUNS[(needed, seeds)] = run_scenario(scenario(needed), seeds)
-    result: dict[str, Any] = summarise({n: _RUNS[(n, seeds)] for n in names})[name]
+    result: dict[str, Any] = summarise({n: _result_runs(n, seeds) for n in names})[name]
     return result
 
 
@@ -47,3 +44,21 @@ def test_acceptance_over_three_seeds(name: str) -> None:
 @pytest.mark.parametrize("name", CHECKED)
 def test_acceptance_over_twenty_seeds(name: str) -> None:
     _assert_checks(_result(name, tuple(range(1, 21))))
+
+
+@pytest.mark.timeout(900)
+def test_the_calibrated_robot_tracks_about_as_well_as_one_that_knows_its_geometry() -> None:
+    # The 5 mm cross-track bar sits at the noise floor (docs/calibration.md, "What sets the floor"):
+    # what calibration must deliver is the floor, i.e. the filter told the true geometry.
+    seeds = (1, 2, 3)
+    learnt = [r["cross_rms_m"] for r in _result_runs("worn-R", seeds)]
+    known = [r["cross_rms_m"] for r in _result_runs("worn-R-known", seeds)]
+    ratio = sum(v * v for v in learnt) ** 0.5 / sum(v * v for v in known) ** 0.5
+    assert ratio <= 1.25, f"cross-track RMS {ratio:.2f}x the known-geometry floor (limit 1.25x)"
+    assert max(known) < 0.006  # the floor itself: millimetres, not the centimetres of a broken fusion
+
+
+def _result_runs(name: str, seeds: tuple[int, ...]) -> list[dict[str, float]]:
+    if (name, seeds) not in _RUNS:
+        _RUNS[(name, seeds)] = run_scenario(scenario(name), seeds)
+    return _RUNS[(name, seeds)]

@@ -19,7 +19,9 @@ from typing import Any
 from wmr_drive.config import Config, load
 from wmr_drive.tools.calibration_metrics import (
     Trace,
+    controller_cross_track_m,
     cross_track_m,
+    estimate_cross_error_m,
     percentile,
     relative_errors,
     rms,
@@ -70,6 +72,8 @@ def record_run(cfg: Config, trajectory: dict[str, Any]) -> Trace:
             trace.true_y_m.append(y)
             trace.ref_x_m.append(sample.x_ref_m)
             trace.ref_y_m.append(sample.y_ref_m)
+            trace.est_x_m.append(sample.x_m)
+            trace.est_y_m.append(sample.y_m)
             trace.c_r.append(est[0])
             trace.c_l.append(est[1])
             trace.l_a_m.append(est[2])
@@ -94,11 +98,17 @@ def run_figures(s: Scenario, cfg: Config, trace: Trace) -> dict[str, float]:
     figures: dict[str, float] = {
         "c_worn_settle_1pct_s": settle_time_s(t, worn, 0.01),
         "c_worn_err_60s": abs(value_at(t, worn, 60.0)),
+        # The curvature error dead reckoning inherits (docs/calibration.md, "What sets the floor").
+        "c_diff_err_60s": abs(value_at(t, err_r, 60.0) - value_at(t, err_l, 60.0)),
         "c_r_err_end": abs(err_r[-1]),
         "c_l_err_end": abs(err_l[-1]),
         "l_a_err_end": abs(err_a[-1]),
         "cross_rms_m": cross_rms,
         "cross_max_m": cross_max,
+        # The split of cross_rms_m (docs/calibration.md, "What sets the floor"): truth - estimate,
+        # and the controller's pose - reference; cross_rms_m^2 is about the sum of their squares.
+        "cross_rms_estimate_m": window_stats(trace, estimate_cross_error_m(trace, s.line), 30.0, end_s)[0],
+        "cross_rms_controller_m": window_stats(trace, controller_cross_track_m(trace, s.line), 30.0, end_s)[0],
     }
     if s.trajectory.get("kind") == "figure8":
         figures["l_a_err_one_loop"] = abs(value_at(t, err_a, FIGURE8_LOOP_S))

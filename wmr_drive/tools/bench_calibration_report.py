@@ -9,6 +9,7 @@ from typing import Any
 FIGURES: tuple[tuple[str, str, float, str], ...] = (
     ("c_worn_settle_1pct_s", "worn wheel's C within 1 % [s]", 1.0, "{:.1f}"),
     ("c_worn_err_60s", "worn wheel's C error at 60 s [%]", 100.0, "{:.3f}"),
+    ("c_diff_err_60s", "|C_r error - C_l error| at 60 s [%]", 100.0, "{:.3f}"),
     ("c_r_err_end", "C_r error at the end [%]", 100.0, "{:.3f}"),
     ("c_l_err_end", "C_l error at the end [%]", 100.0, "{:.3f}"),
     ("l_a_err_end", "l_a error at the end [%]", 100.0, "{:.3f}"),
@@ -16,6 +17,8 @@ FIGURES: tuple[tuple[str, str, float, str], ...] = (
     ("l_a_move_per_prior_sigma", "l_a moved / its prior sigma", 1.0, "{:.2f}"),
     ("cross_rms_m", "true cross-track RMS, t >= 30 s [mm]", 1000.0, "{:.1f}"),
     ("cross_max_m", "true cross-track max, t >= 30 s [mm]", 1000.0, "{:.1f}"),
+    ("cross_rms_estimate_m", "of it: truth - estimate across the path, RMS [mm]", 1000.0, "{:.1f}"),
+    ("cross_rms_controller_m", "of it: estimate - reference, RMS [mm]", 1000.0, "{:.1f}"),
     ("outage_cross_rms_m", "true cross-track RMS, 8 m without fixes [mm]", 1000.0, "{:.0f}"),
     ("outage_cross_max_m", "true cross-track max, 8 m without fixes [mm]", 1000.0, "{:.0f}"),
     ("umbmark_err_max", "largest parameter error [%]", 100.0, "{:.3f}"),

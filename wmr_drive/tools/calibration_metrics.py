@@ -25,6 +25,8 @@ class Trace:
     true_y_m: list[float] = field(default_factory=list)
     ref_x_m: list[float] = field(default_factory=list)
     ref_y_m: list[float] = field(default_factory=list)
+    est_x_m: list[float] = field(default_factory=list)  # the pose the controller tracks (fused once fixes come)
+    est_y_m: list[float] = field(default_factory=list)
     c_r: list[float] = field(default_factory=list)  # estimates (the configured value until the filter starts)
     c_l: list[float] = field(default_factory=list)
     l_a_m: list[float] = field(default_factory=list)
@@ -54,13 +56,40 @@ def value_at(t_s: Sequence[float], values: Sequence[float], at_s: float) -> floa
 
 def cross_track_m(trace: Trace, line: Line | None) -> list[float]:
     """True cross-track per cycle [m]: to the line, or to the reference point of the same instant."""
+    return _to_reference(trace, line, trace.true_x_m, trace.true_y_m)
+
+
+def controller_cross_track_m(trace: Trace, line: Line | None) -> list[float]:
+    """The controller's own view of it [m]: the pose it tracks against the same reference."""
+    return _to_reference(trace, line, trace.est_x_m, trace.est_y_m)
+
+
+def estimate_cross_error_m(trace: Trace, line: Line | None) -> list[float]:
+    """Truth minus the controller's pose [m]: across the line (a line), or the distance (any path).
+
+    With the two above this splits the true cross-track into what the estimate got wrong and what
+    the controller left: a controller that tracked its pose perfectly would leave exactly this.
+    """
     if line is None:
-        return [math.hypot(x - rx, y - ry) for x, y, rx, ry in
-                zip(trace.true_x_m, trace.true_y_m, trace.ref_x_m, trace.ref_y_m, strict=True)]
+        return [math.hypot(x - ex, y - ey) for x, y, ex, ey in
+                zip(trace.true_x_m, trace.true_y_m, trace.est_x_m, trace.est_y_m, strict=True)]
+    ux, uy = _direction(line)
+    return [abs(-uy * (x - ex) + ux * (y - ey)) for x, y, ex, ey in
+            zip(trace.true_x_m, trace.true_y_m, trace.est_x_m, trace.est_y_m, strict=True)]
+
+
+def _direction(line: Line) -> tuple[float, float]:
     (x0, y0), (x1, y1) = line
     length = math.hypot(x1 - x0, y1 - y0)
-    ux, uy = (x1 - x0) / length, (y1 - y0) / length
-    return [abs(-uy * (x - x0) + ux * (y - y0)) for x, y in zip(trace.true_x_m, trace.true_y_m, strict=True)]
+    return (x1 - x0) / length, (y1 - y0) / length
+
+
+def _to_reference(trace: Trace, line: Line | None, xs: Sequence[float], ys: Sequence[float]) -> list[float]:
+    if line is None:
+        return [math.hypot(x - rx, y - ry) for x, y, rx, ry in zip(xs, ys, trace.ref_x_m, trace.ref_y_m, strict=True)]
+    (x0, y0), _ = line
+    ux, uy = _direction(line)
+    return [abs(-uy * (x - x0) + ux * (y - y0)) for x, y in zip(xs, ys, strict=True)]
 
 
 def window_stats(trace: Trace, errors: Sequence[float], from_s: float, to_s: float) -> tuple[float, float]:

@@ -27,6 +27,11 @@ BASE: tuple[str, ...] = (
     "sim.pose_fixes={rate_hz: 5, sigma_xy_m: 0.01, latency_s: 0.1, jitter_s: 0.02, phase_s: 0.003}",
 )
 WORN_RIGHT = (f"sim.right_wheel_radius_m={WORN_M}",)
+# The floor scenarios: the filter starts from the true geometry with (almost) no doubt and no
+# random walk, so whatever is left comes from the truth's wheel noise and the fixes' noise alone.
+KNOWN_GEOMETRY = (f"robot.right_radius_multiplier={WORN_M / 0.11!r}", "localization.prior_sigma_multiplier=1.0e-6",
+                  "localization.prior_sigma_track_fraction=1.0e-6", "localization.multiplier_walk_per_sqrt_m=0",
+                  "localization.track_walk_m_per_sqrt_m=0")
 
 
 def _worn_right(*extra: str) -> tuple[str, ...]:
@@ -102,6 +107,11 @@ SCENARIOS: tuple[Scenario, ...] = (
     Scenario("outage", "worn right, fixes stop at 60 s (dead reckoning for 8 m)", _worn_right(
         "sim.pose_fixes.stop_s=60"), outage_from_s=60.0,
         checks=(Check("true cross-track RMS over the next 8 m <= 0.2 m", "outage_cross_rms_m", 0.2),)),
+    # For information: the same runs with the geometry known exactly (see KNOWN_GEOMETRY).
+    Scenario("worn-R-known", "worn right, the filter told the true geometry (the noise floor)",
+             (*WORN_RIGHT, *KNOWN_GEOMETRY)),
+    Scenario("outage-known", "fixes stop at 60 s, the filter told the true geometry (the noise floor)",
+             (*WORN_RIGHT, *KNOWN_GEOMETRY, "sim.pose_fixes.stop_s=60"), outage_from_s=60.0),
     Scenario("latency", "worn right, 200 ms latency, capture-stamped", _worn_right(
         "sim.pose_fixes.latency_s=0.2"), checks=_tracking_checks("right")),
     Scenario("raw-odometry", "worn right, localization off (today's behaviour, for comparison)", _worn_right(
