@@ -38,6 +38,9 @@ class RealtimeSim:
         self.granularity_s = granularity_s
         self.clock = clock if clock is not None else MonotonicClock()
         self.error: BaseException | None = None  # what ended the thread, if it failed
+        # clock.now() at simulated t = 0 once running (None before): maps the robot's stamps
+        # (pose fixes) onto the clock; the host's monotonic clock with the default clock.
+        self.clock_at_sim_zero_s: float | None = None
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 
@@ -68,6 +71,7 @@ class RealtimeSim:
         robot, clock = self.robot, self.clock
         wall0 = clock.now()
         sim0 = robot.t_s
+        self.clock_at_sim_zero_s = wall0 - sim0
         try:
             while not self._stop.is_set():
                 target = sim0 + (clock.now() - wall0)

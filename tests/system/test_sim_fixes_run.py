@@ -95,3 +95,65 @@ def test_the_embedded_simulator_publishes_fixes_the_daemon_fuses(config: str, tm
             out, _ = proc.communicate()
     assert proc.returncode == 0, out[-3000:]
     assert "simulated pose fixes (sim.pose_fixes) published on wmr/sim1/fix" in out
+
+
+def test_the_simulator_in_its_own_process_publishes_fixes_to_the_daemon(tmp_path: Path) -> None:
+    # `wmr-drive sim` first: its Zenoh peer keeps retrying the daemon's endpoint until it listens.
+    zport, hub_port = free_port(), free_port()
+    common = ["--config", str(REPO / "config" / "sim-hub.yaml"), "--set", "robot.id=sim1",
+              "--set", f"sim.hub.port={hub_port}", "--set", f"bus.port={hub_port}",
+              "--set", f'telemetry.zenoh={{mode: peer, listen/endpoints: ["tcp/127.0.0.1:{zport}"], '
+                       'scouting/multicast/enabled: false}']
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    sim = subprocess.Popen([sys.executable, "-m", "wmr_drive.cli", "sim", *common,
+                            "--set", "sim.pose_fixes={rate_hz: 10, sigma_xy_m: 0.005, latency_s: 0.05}"],
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=REPO, env=env)
+    procs = [sim]
+    session = None
+    try:
+        assert sim.stdout is not None
+        line = sim.stdout.readline()  # the hub is up once it says where
+        assert "socketcand hub on" in line, line
+        daemon = subprocess.Popen(
+            [sys.executable, "-m", "wmr_drive.cli", "run", *common, "--set", "localization.enabled=true",
+             "--set", f"localization.state_file={tmp_path / 'calibration.json'}",
+             "--set", "telemetry.status_rate_hz=10"],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=REPO, env=env)
+        procs.append(daemon)
+        status: list[dict[str, Any]] = []
+        deadline = time.monotonic() + 15
+        while session is None:
+            try:
+                session = open_session(client_mapping(f"tcp/127.0.0.1:{zport}"), None)
+            except Exception:
+                if time.monotonic() > deadline or daemon.poll() is not None:
+                    raise
+                time.sleep(0.1)
+        sub = session.declare_subscriber(f"{PREFIX}/status",
+                                         lambda s: status.append(json.loads(s.payload.to_bytes())))
+        deadline = time.monotonic() + 25
+
+        def localization() -> dict[str, Any]:
+            return dict(status[-1].get("localization") or {}) if status else {}
+
+        while localization().get("fixes", {}).get("accepted", 0) < 10 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        loc = localization()
+        assert loc.get("fixes", {}).get("accepted", 0) >= 10, status[-1] if status else "no status"
+        assert loc["mode"] == "fused"
+        assert status[-1]["counters"].get("rejected_fixes", 0) == 0
+        sub.undeclare()
+    finally:
+        if session is not None:
+            close_session(session)
+        outs = []
+        for proc in reversed(procs):  # the daemon first, then the simulator it drives
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGTERM)
+            try:
+                outs.append(proc.communicate(timeout=10)[0])
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                outs.append(proc.communicate()[0])
+    assert all(p.returncode == 0 for p in procs), "\n".join(o[-2000:] for o in outs)
+    assert "simulated pose fixes (sim.pose_fixes) published on wmr/sim1/fix toward tcp/127.0.0.1:" in outs[-1]

@@ -62,6 +62,10 @@ class LockstepSim:
     link: SimLink
 
 
+# `wmr-drive sim`'s fix publisher: entered with a take_fixes (as EmbeddedSim.take_fixes) while serving.
+FixPublishing = Callable[[Callable[[], list[Any]]], AbstractContextManager[object]]
+
+
 @dataclass(frozen=True)
 class EmbeddedSim:
     """A simulated robot running in real time in the daemon's own process.
@@ -111,8 +115,12 @@ class Backend(Protocol):
         """For `run`: the simulated robot running in this process, or None when the config asks for none."""
         ...
 
-    def serve_sim(self, stop: threading.Event) -> int:
-        """`wmr-drive sim`: serve the simulated robot to other processes until `stop`; the exit code."""
+    def serve_sim(self, stop: threading.Event, publish_fixes: FixPublishing | None = None) -> int:
+        """`wmr-drive sim`: serve the simulated robot to other processes until `stop`; the exit code.
+
+        publish_fixes: with sim.pose_fixes, entered with the fixes' take() (stamps on the monotonic
+        clock) for as long as the simulator serves: it publishes them where the daemon listens.
+        """
         ...
 
 

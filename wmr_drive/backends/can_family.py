@@ -25,9 +25,19 @@ import can
 
 from drivers.base import WheelDrive
 from drivers.can_port import CanPort
-from wmr_drive.backends.base import WHEELS, Backend, EmbeddedSim, Hardware, LockstepSim, SimLink, sim_of
+from wmr_drive.backends.base import (
+    WHEELS,
+    Backend,
+    EmbeddedSim,
+    FixPublishing,
+    Hardware,
+    LockstepSim,
+    SimLink,
+    sim_of,
+)
 from wmr_drive.backends.can_links import link_name, rebuild_plan
 from wmr_drive.backends.sim_params import (
+    fix_publishing,
     fixes_on_monotonic,
     sim_fault_params,
     sim_ground_params,
@@ -180,7 +190,7 @@ class CanBackend(Backend):
         finally:
             bus.shutdown()
 
-    def serve_sim(self, stop: threading.Event) -> int:
+    def serve_sim(self, stop: threading.Event, publish_fixes: FixPublishing | None = None) -> int:
         """`wmr-drive sim`: the simulated robot in real time behind a socketcand hub."""
         from sim_bus.runner import SimServer
 
@@ -193,6 +203,8 @@ class CanBackend(Backend):
             print(f"wmr-drive sim: socketcand hub on {sim.hub.host}:{server.port}, channel {sim.hub.channel}; "
                   f"connect with bus {{interface: socketcand, host: {sim.hub.host}, port: {server.port}, "
                   f"channel: {sim.hub.channel}}}", flush=True)
-            while not stop.wait(0.2):
-                pass
+            with fix_publishing(publish_fixes, server.robot.params.pose_fixes is not None, server.robot.take_fixes,
+                                lambda: server.runner.clock_at_sim_zero_s):
+                while not stop.wait(0.2):
+                    pass
         return 0

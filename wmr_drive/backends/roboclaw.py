@@ -28,6 +28,7 @@ from drivers.roboclaw.transport import InProcessTransport, SerialTransport
 from wmr_drive.backends.base import (
     Backend,
     EmbeddedSim,
+    FixPublishing,
     Hardware,
     LockstepSim,
     SimLink,
@@ -36,6 +37,7 @@ from wmr_drive.backends.base import (
 )
 from wmr_drive.backends.roboclaw_schema import RoboclawDriveConfig
 from wmr_drive.backends.sim_params import (
+    fix_publishing,
     fixes_on_monotonic,
     sim_fault_params,
     sim_ground_params,
@@ -196,7 +198,7 @@ class RoboclawBackend(Backend):
                 server.stop()
                 _log_served(server)
 
-    def serve_sim(self, stop: threading.Event) -> int:
+    def serve_sim(self, stop: threading.Event, publish_fixes: FixPublishing | None = None) -> int:
         """`wmr-drive sim`: the emulated RoboClaw on a pty linked at sim.pty_link until `stop`."""
         sim = sim_of(self._cfg, "`wmr-drive sim`")
         link = sim.pty_link or os.path.join(tempfile.gettempdir(), f"wmr-roboclaw-{os.getpid()}")
@@ -204,10 +206,12 @@ class RoboclawBackend(Backend):
         try:
             print(f"wmr-drive sim: emulated RoboClaw on {server.pty_path}, linked at {link}; connect with "
                   f"drives.*.port: {link} (baudrate {self._drives['right'].baudrate})", flush=True)
-            while not stop.wait(0.2):
-                if server.error is not None:
-                    log.error("roboclaw sim: server failed: %r", server.error)
-                    return 1
+            with fix_publishing(publish_fixes, server.robot.params.pose_fixes is not None, server.robot.take_fixes,
+                                lambda: server.monotonic_at_sim_zero_s):
+                while not stop.wait(0.2):
+                    if server.error is not None:
+                        log.error("roboclaw sim: server failed: %r", server.error)
+                        return 1
         finally:
             server.stop()
             _log_served(server)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from contextlib import AbstractContextManager, nullcontext
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
@@ -13,6 +14,7 @@ if TYPE_CHECKING:  # the simulator is imported when a simulated robot is built, 
     from sim_bus.ground import GroundParams
     from sim_bus.plant import WheelParams
     from sim_bus.pose_fixes import PoseFixParams
+    from wmr_drive.backends.base import FixPublishing
     from wmr_drive.config import Config, SimConfig
     from wmr_drive.config_sim import PoseFixesConfig
 
@@ -102,3 +104,12 @@ def fixes_on_monotonic(take: Callable[[], list[Any]], offset_s: Callable[[], flo
                         true_capture_s=f.true_capture_s + offset) for f in take()]
 
     return take_fixes
+
+
+def fix_publishing(publish: FixPublishing | None, has_fixes: bool, take: Callable[[], list[Any]],
+                   offset_s: Callable[[], float | None]) -> AbstractContextManager[object]:
+    """`wmr-drive sim`: publish_fixes entered with take() on the monotonic clock (fixes_on_monotonic),
+    or nothing without a publisher or a fix source."""
+    if publish is None or not has_fixes:
+        return nullcontext()
+    return publish(fixes_on_monotonic(take, offset_s))

@@ -20,7 +20,7 @@ from wmr_drive.backends import LockstepRobot, SimLink, backend_for
 from wmr_drive.cli import localization_setup as loc_setup
 from wmr_drive.cli.csv_log import CSV_COLUMNS as CSV_COLUMNS  # the log's header, for the CLI's users
 from wmr_drive.cli.csv_log import CsvLog
-from wmr_drive.cli.sim_fixes import LockstepFixFeed, start_fix_publisher
+from wmr_drive.cli.sim_fixes import LockstepFixFeed, start_fix_publisher, zenoh_fix_publishing
 from wmr_drive.config import Config, ConfigError, to_builtins
 from wmr_drive.core.kinematics import DiffDriveGeometry
 from wmr_drive.core.localization import Prior
@@ -447,4 +447,4 @@ def _supervise(core: ControlCore, runner: RealtimeRunner, notifier: Any, feeder:
 
 def run_sim_server(cfg: Config, stop: threading.Event) -> int:
     """`wmr-drive sim`: the simulated robot in real time, reachable from other processes."""
-    return backend_for(cfg).serve_sim(stop)
+    return backend_for(cfg).serve_sim(stop, zenoh_fix_publishing(cfg))

@@ -9,7 +9,8 @@ its clock offset).
 Real time (`run` with the embedded simulator): `FixPublisher` publishes each arrived fix as JSON
 on `<prefix>/fix` over Zenoh, the key and format of a real source (x_m, y_m, theta_rad,
 t_capture_s as UNIX time, std_xy_m, std_theta_rad, source), where the daemon's own subscriber
-receives it.
+receives it. `wmr-drive sim` (the simulator in its own process) does the same from a Zenoh peer
+of its own that connects to where the daemon of the same config listens (`zenoh_fix_publishing`).
 """
 
 from __future__ import annotations
@@ -18,10 +19,11 @@ import json
 import logging
 import threading
 import time
-from collections.abc import Callable
-from contextlib import ExitStack
+from collections.abc import Callable, Iterator
+from contextlib import AbstractContextManager, ExitStack, contextmanager
 from typing import Any, Protocol
 
+from wmr_drive.config import Config, ConfigError
 from wmr_drive.core.localization import PoseFix
 from wmr_drive.runtime.control import ControlCore
 
@@ -130,3 +132,51 @@ def start_fix_publisher(session: Any, prefix: str, take_fixes: Callable[[], list
     publisher = FixPublisher(session, f"{prefix}/fix", take_fixes).start()
     stack.callback(publisher.stop)
     log.info("simulated pose fixes (sim.pose_fixes) published on %s/fix", prefix)
+
+
+def sim_peer_overrides(listen_endpoints: Any) -> dict[str, Any]:
+    """Zenoh settings for `wmr-drive sim`'s own session: a peer that connects to where the daemon
+    listens (its `listen/endpoints`), listens nowhere itself, no multicast scouting. A peer keeps
+    retrying its connect endpoints, so the simulator may start before the daemon."""
+    if not (isinstance(listen_endpoints, list) and listen_endpoints
+            and all(isinstance(e, str) for e in listen_endpoints)):
+        raise ConfigError("telemetry.zenoh: listen/endpoints: `wmr-drive sim` publishes sim.pose_fixes to the "
+                          f"daemon's listen endpoints and needs a list of them, got {listen_endpoints!r}")
+    return {"mode": "peer", "connect/endpoints": list(listen_endpoints), "listen/endpoints": [],
+            "scouting/multicast/enabled": False}
+
+
+def zenoh_fix_publishing(cfg: Config) -> Callable[[Callable[[], list[Any]]], AbstractContextManager[object]] | None:
+    """`wmr-drive sim`: a publisher of the simulated fixes on `<prefix>/fix` toward the daemon of the
+    same config (None when there is nothing to publish or telemetry is off)."""
+    if cfg.sim is None or cfg.sim.pose_fixes is None:
+        return None
+    t = cfg.telemetry
+    if not t.enabled:
+        log.warning("sim.pose_fixes: telemetry is off, so `wmr-drive sim` publishes no fixes")
+        return None
+    from wmr_drive.telemetry.session import ZenohConfigError, close_session, load_config, open_session
+
+    try:
+        raw = load_config(None if t.zenoh_config_file else t.zenoh, t.zenoh_config_file).get_json("listen/endpoints")
+        overrides = sim_peer_overrides(json.loads(raw))
+    except (ZenohConfigError, ValueError) as exc:
+        raise ConfigError(f"telemetry.zenoh: {exc}") from None
+    prefix = t.prefix(cfg.robot.id)
+
+    @contextmanager
+    def publishing(take_fixes: Callable[[], list[Any]]) -> Iterator[FixPublisher]:
+        try:
+            session = open_session(None if t.zenoh_config_file else t.zenoh, t.zenoh_config_file, overrides)
+        except Exception as exc:  # zenoh's ZError for configs it refuses
+            raise ConfigError(f"telemetry.zenoh: cannot open the simulator's Zenoh session: {exc}") from None
+        publisher = FixPublisher(session, f"{prefix}/fix", take_fixes).start()
+        log.info("simulated pose fixes (sim.pose_fixes) published on %s/fix toward %s", prefix,
+                 ", ".join(overrides["connect/endpoints"]))
+        try:
+            yield publisher
+        finally:
+            publisher.stop()
+            close_session(session)
+
+    return publishing
