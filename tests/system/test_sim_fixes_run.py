@@ -24,6 +24,18 @@ REPO = Path(__file__).resolve().parents[2]
 PREFIX = "wmr/sim1"
 
 
+def _client(port: int, daemon: subprocess.Popen[str], timeout_s: float = 15.0) -> zenoh.Session:
+    """A client session to the daemon's endpoint, retried while the daemon starts."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            return open_session(client_mapping(f"tcp/127.0.0.1:{port}"), None)
+        except Exception:
+            if time.monotonic() > deadline or daemon.poll() is not None:
+                raise
+            time.sleep(0.1)
+
+
 @pytest.mark.parametrize("config", ["sim.yaml", "sim-roboclaw.yaml"])
 def test_the_embedded_simulator_publishes_fixes_the_daemon_fuses(config: str, tmp_path: Path) -> None:
     port = free_port()
@@ -53,14 +65,7 @@ def test_the_embedded_simulator_publishes_fixes_the_daemon_fuses(config: str, tm
 
     session = None
     try:
-        deadline = time.monotonic() + 15
-        while session is None:
-            try:
-                session = open_session(client_mapping(f"tcp/127.0.0.1:{port}"), None)
-            except Exception:
-                if time.monotonic() > deadline or proc.poll() is not None:
-                    raise
-                time.sleep(0.1)
+        session = _client(port, proc)
         subs = [session.declare_subscriber(f"{PREFIX}/fix", on_fix),
                 session.declare_subscriber(f"{PREFIX}/status", on_status)]
 
@@ -121,14 +126,7 @@ def test_the_simulator_in_its_own_process_publishes_fixes_to_the_daemon(tmp_path
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=REPO, env=env)
         procs.append(daemon)
         status: list[dict[str, Any]] = []
-        deadline = time.monotonic() + 15
-        while session is None:
-            try:
-                session = open_session(client_mapping(f"tcp/127.0.0.1:{zport}"), None)
-            except Exception:
-                if time.monotonic() > deadline or daemon.poll() is not None:
-                    raise
-                time.sleep(0.1)
+        session = _client(zport, daemon)
         sub = session.declare_subscriber(f"{PREFIX}/status",
                                          lambda s: status.append(json.loads(s.payload.to_bytes())))
         deadline = time.monotonic() + 25
