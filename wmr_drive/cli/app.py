@@ -258,8 +258,8 @@ def _loop_health(core: ControlCore) -> Callable[[], bool]:
     return healthy
 
 
-def _start_telemetry(cfg: Config, core: ControlCore, stack: ExitStack,
-                     sim_fixes: Callable[[], list[Any]] | None = None) -> Any:
+def start_telemetry(cfg: Config, core: ControlCore, stack: ExitStack,
+                    sim_fixes: Callable[[], list[Any]] | None = None) -> tuple[str, Any]:
     from wmr_drive.runtime.commands import CoreCommands
     from wmr_drive.telemetry.server import TelemetryServer
     from wmr_drive.telemetry.session import close_session, open_session
@@ -282,7 +282,7 @@ def _start_telemetry(cfg: Config, core: ControlCore, stack: ExitStack,
     stack.callback(server.stop)
     start_foxglove(cfg, commands, stack)
     start_fix_publisher(session, prefix, sim_fixes, stack)  # the embedded simulator's sim.pose_fixes
-    return prefix
+    return prefix, server  # the key prefix, and the TelemetryServer (its counters)
 
 
 def run_daemon(
@@ -354,7 +354,7 @@ def _run_guarded(cfg: Config, guard: ProcessGuard, trajectory: Mapping[str, Any]
 
         install_test_hooks(guard, stall)
         if telemetry:
-            prefix = _start_telemetry(cfg, core, stack, embedded.take_fixes if embedded is not None else None)
+            prefix, _ = start_telemetry(cfg, core, stack, embedded.take_fixes if embedded is not None else None)
             endpoints = cfg.telemetry.zenoh.get("listen/endpoints", [])
             hint = f" --connect {endpoints[0]}" if endpoints and not cfg.telemetry.zenoh_config_file else ""
             log.info("telemetry on Zenoh under %s/**; watch it from another terminal with: "

@@ -3,7 +3,7 @@
   wmr-drive calibrate --config robot.yaml umbmark [--from-truth | --measurements FILE] [...]
       without fixes: straight runs then UMBmark CW/CCW squares on odometry, iterated until
       alpha and beta are small; Borenstein's E_max before and after; prints a config snippet.
-  wmr-drive calibrate --config robot.yaml fixes [--yes] [--state-file PATH] [...]
+  wmr-drive calibrate --config robot.yaml fixes [--live] [--yes] [--state-file PATH] [...]
       with fixes: a straight leg, then figure-8s until the estimator's sigmas are below the
       acceptance thresholds; prints the result with its sigmas and NIS; writes the state file
       (the daemon's prior at its next start) on --yes or confirmation.
@@ -13,8 +13,11 @@ there: worn wheels, track, slip noise; the fixes from `sim.pose_fixes`); `--from
 UMBmark's measurements from ground truth, otherwise the operator types each run's measured end
 (or gives them all in `--measurements`). `umbmark --live` drives the robot of the config (real
 drives, or the embedded simulator) in real time instead, the operator putting it on the mark
-before each run (tools/calibrate_live.py). Exit codes: 0 done (accepted), 1 not converged (not
-accepted), 2 usage or config error.
+before each run (tools/calibrate_live.py); `fixes --live` drives the guided run on it in real
+time, the fixes arriving on `<prefix>/fix` over Zenoh from the user's source, or from the
+embedded simulator's `sim.pose_fixes` (tools/calibrate_fixes_live.py). Neither may run while the
+daemon does (it owns the bus). Exit codes: 0 done (accepted), 1 not converged (not accepted),
+2 usage or config error, 3 a `fixes --live` run aborted (no fix, estimator lost, drives; stopped).
 """
 
 from __future__ import annotations
@@ -67,7 +70,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--no-baseline", action="store_true", help="skip the E_max-before pass with the starting values")
     p.add_argument("--seed", type=int, default=None, help="simulation: seed of the first run (default sim.seed)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
-    add_fixes_arguments(sub.add_parser("fixes", help="with fixes: a guided straight + figure-8 run (the estimator)"))
+    add_fixes_arguments(sub.add_parser(
+        "fixes", help="with fixes: a guided straight + figure-8 run (the estimator); --live on the robot"))
 
 
 def _options(args: argparse.Namespace) -> UmbmarkOptions:
@@ -114,13 +118,13 @@ def run(args: argparse.Namespace) -> int:
     quiet_drivers(args)
     cfg = load(args.config, args.overrides)
     live = getattr(args, "live", False)
-    if live and args.from_truth:
-        raise ConfigError("--live: the robot's truth is measured by hand (--measurements FILE or the prompt)")
     if cfg.sim is None and not live:
         raise ConfigError(f"{args.config}: calibrate drives the simulated robot of the `sim` section; this config "
-                          "has none (on a real robot: `umbmark --live`)")
+                          f"has none (on a real robot: `{args.calibrate_method} --live`)")
     if args.calibrate_method == "fixes":
         return run_fixes(args, cfg)
+    if live and args.from_truth:
+        raise ConfigError("--live: the robot's truth is measured by hand (--measurements FILE or the prompt)")
     opts = _options(args)
     truth_measurer = TruthMeasurer() if args.from_truth else None
     measurer: Any = truth_measurer or (FileMeasurer(args.measurements, prompt_measurement) if args.measurements

@@ -5,17 +5,42 @@ excitation path: a straight leg (C_r, C_l) along its heading, then figure-8s (bo
 so l_a too), one loop at a time until the sigmas are below the acceptance thresholds (sigma_C <
 0.3 %, sigma_l_a < 0.5 % by default) or `max_loops` loops. Accepted when, in addition, the
 fixes' NIS per dof is in [0.8, 1.3] (the noise model fits) and no parameter hit a bound.
+
+The run drives a `GuidedSession`: the lock-step simulation (tools/lockstep.LockstepSession) or
+the robot in real time with fixes over Zenoh (tools/calibrate_fixes_live.LiveFixSession).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
-from wmr_drive.tools.lockstep import LockstepSession
+from wmr_drive.core.samples import CycleSample
 from wmr_drive.tools.umbmark import Odometry
+
+
+class GuidedSession(Protocol):
+    """What the guided run needs of a robot with the daemon's estimator on."""
+
+    @property
+    def t_s(self) -> float:
+        """The session's time [s] (simulated, or since the start)."""
+        ...
+
+    @property
+    def sample(self) -> CycleSample | None:
+        """The latest cycle's sample (the fused pose and the estimator's status)."""
+        ...
+
+    def run_for(self, seconds: float) -> None:
+        """Let the loop run for `seconds` [s] (the drives armed, the robot still)."""
+        ...
+
+    def run_trajectory(self, trajectory: Mapping[str, Any]) -> None:
+        """Drive `trajectory` to its end and until the robot is at rest."""
+        ...
 
 
 @dataclass(frozen=True, slots=True)
@@ -35,7 +60,7 @@ class GuidedReport:
 
     status: Any  # wmr_drive.core.localization.LocalizationStatus
     loops: int
-    sim_time_s: float
+    duration_s: float  # the session's time at the end [s]: simulated, or real on the robot
     accepted: bool = False
     reasons: list[str] = field(default_factory=list)
 
@@ -63,7 +88,7 @@ def _verdict(status: Any, opts: GuidedOptions) -> list[str]:
     return reasons
 
 
-def run_guided(session: LockstepSession, opts: GuidedOptions,
+def run_guided(session: GuidedSession, opts: GuidedOptions,
                progress: Callable[[str], None] | None = None) -> GuidedReport:
     """The straight leg, then figure-8s until the sigmas are small or max_loops; the verdict."""
     say = progress or (lambda _text: None)
@@ -91,7 +116,7 @@ def run_guided(session: LockstepSession, opts: GuidedOptions,
         if not reasons:
             break
     assert status is not None
-    report = GuidedReport(status=status, loops=loops, sim_time_s=session.t_s)
+    report = GuidedReport(status=status, loops=loops, duration_s=session.t_s)
     report.reasons = _verdict(status, opts)
     report.accepted = not report.reasons
     return report
@@ -100,7 +125,7 @@ def run_guided(session: LockstepSession, opts: GuidedOptions,
 def format_guided(report: GuidedReport, configured: Odometry, truth: Odometry | None = None) -> str:
     s = report.status
     lines = [f"Guided calibration with fixes: straight leg + {report.loops} figure-8 loop(s), "
-             f"{report.sim_time_s:.0f} s, {s.accepted} fixes accepted, {s.rejected} rejected"]
+             f"{report.duration_s:.0f} s, {s.accepted} fixes accepted, {s.rejected} rejected"]
     rows = (("right_radius_multiplier", configured.right_radius_multiplier, s.right_radius_multiplier,
              s.right_radius_multiplier_sigma),
             ("left_radius_multiplier", configured.left_radius_multiplier, s.left_radius_multiplier,

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
+from concurrent.futures import Future
 from contextlib import ExitStack
 from types import TracebackType
 from typing import Any
@@ -22,8 +23,18 @@ from wmr_drive.config import Config, ConfigError
 from wmr_drive.core.samples import CycleSample
 from wmr_drive.core.state_machine_types import StartTrajectory
 from wmr_drive.runtime.api import CommandError
+from wmr_drive.runtime.control import ControlCore
 
 Pose = tuple[float, float, float]
+
+
+def start_trajectory(core: ControlCore, trajectory: Mapping[str, Any]) -> Future[dict[str, Any]]:
+    """Queue a trajectory on `core` (validated here, ConfigError when invalid); it starts at the
+    next cycle once the drives are armed; the future resolves when the control thread took it."""
+    try:
+        return core.submit(StartTrajectory(core.validate_trajectory(trajectory)))
+    except CommandError as exc:
+        raise ConfigError(f"trajectory: {exc}") from None
 
 
 class LockstepSession:
@@ -72,10 +83,7 @@ class LockstepSession:
 
     def start(self, trajectory: Mapping[str, Any]) -> None:
         """Queue a trajectory (validated here); it starts at the next cycle once the drives are armed."""
-        try:
-            self.core.submit(StartTrajectory(self.core.validate_trajectory(trajectory)))
-        except CommandError as exc:
-            raise ConfigError(f"trajectory: {exc}") from None
+        start_trajectory(self.core, trajectory)
 
     def step(self) -> float:
         """One cycle: the robot to t, the fixes that arrived by t into the loop, the cycle at t; returns t [s]."""
