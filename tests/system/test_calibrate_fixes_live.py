@@ -26,8 +26,11 @@ import zenoh
 
 from tests.system.telemetry_helpers import free_port, peer_mapping
 from wmr_drive.cli.main import main
+from wmr_drive.config import load
 from wmr_drive.runtime.calibration_store import load_calibration
 from wmr_drive.telemetry.session import close_session, open_session
+from wmr_drive.tools.calibrate_fixes import GuidedOptions, run_guided
+from wmr_drive.tools.calibrate_fixes_live import LiveFixSession
 
 REPO = Path(__file__).resolve().parents[2]
 CONFIG = str(REPO / "config" / "sim.yaml")
@@ -166,4 +169,23 @@ def test_fixes_that_stop_mid_run_abort_it_and_stop_the_robot(rig: Rig, tmp_path:
     assert "the robot was stopped, nothing written" in err and not state.exists()
     for node in (0, 1):
         assert any(abs(v) > 0.2 for v in rig.commands(node, CMD_SET_INPUT_VEL)), node  # it was moving [turn/s]
+        assert rig.ended_stopped(node), node
+
+
+def test_ctrl_c_while_driving_stops_the_robot(rig: Rig) -> None:
+    # Ctrl-C is a KeyboardInterrupt in the main thread, wherever it waits: here raised right after
+    # the straight leg, as the figure-8 is about to start.
+    sets = rig.sets("{rate_hz: 10, sigma_xy_m: 0.005}")
+    cfg = load(CONFIG, [sets[i + 1] for i in range(0, len(sets), 2)] + ["localization.enabled=true"])
+
+    def progress(text: str) -> None:
+        if text.startswith("straight leg"):
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt), LiveFixSession(cfg) as session:
+        session.start()
+        run_guided(session, GuidedOptions(straight_m=0.3, speed_m_s=0.3), progress)
+    assert session.core.stopped.is_set()  # the control thread sent zero and IDLE
+    for node in (0, 1):
+        assert any(abs(v) > 0.2 for v in rig.commands(node, CMD_SET_INPUT_VEL)), node  # [turn/s]
         assert rig.ended_stopped(node), node

@@ -122,6 +122,9 @@ def run_fixes(args: argparse.Namespace, cfg: Config, ask: Callable[[str], str] =
     except RunAborted as exc:  # the robot was stopped (zero, drives disabled) on the way out
         print(f"calibrate fixes: {exc}; the robot was stopped, nothing written", file=sys.stderr)
         return 3
+    except KeyboardInterrupt:
+        print("calibrate fixes: interrupted; the robot was stopped, nothing written", file=sys.stderr)
+        raise
     truth = None if args.live else simulated_truth(run_cfg)  # a real robot's truth is unknown
     path = Path(args.state_file).expanduser() if args.state_file else state_file_path(cfg)
     if args.json:
