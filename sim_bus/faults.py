@@ -110,7 +110,13 @@ class FaultInjector:
         self._error: frozenset[str] = frozenset()
         self._corrupt_fraction = 0.0
         self._corrupt_mode: CorruptMode = "nan"
-        self.bus_stopped: bool = bool(p.bus_stopped)
+        self._bus_stopped = False
+        self._reboots: frozenset[str] = frozenset()
+        # True while no fault is in force and no reboot is pending: the devices read this one
+        # attribute per frame and skip every other check (each setter below recomputes it).
+        self.quiet = True
+        self._quiet_lock = threading.Lock()  # the last recomputation runs after the last change
+        self.bus_stopped = bool(p.bus_stopped)
         self.drop_fraction = p.drop_fraction
         self.delay_s = p.delay_s
         self.silence = p.silence
@@ -118,10 +124,24 @@ class FaultInjector:
         self.error = p.error
         self.corrupt_fraction = p.corrupt_fraction
         self.corrupt_mode = p.corrupt_mode
-        self._reboots: frozenset[str] = frozenset()
         self._reboot_lock = threading.Lock()
 
+    def _update_quiet(self) -> None:
+        with self._quiet_lock:
+            self.quiet = not (self._bus_stopped or self._drop_fraction > 0.0 or self._delay_s > 0.0 or self._silence
+                              or self._deaf or self._error or self._corrupt_fraction > 0.0 or self._reboots)
+
     # --- validated attributes -------------------------------------------------------------
+    @property
+    def bus_stopped(self) -> bool:
+        """No frame passes either way (an unplugged adapter)."""
+        return self._bus_stopped
+
+    @bus_stopped.setter
+    def bus_stopped(self, value: bool) -> None:
+        self._bus_stopped = bool(value)
+        self._update_quiet()
+
     @property
     def drop_fraction(self) -> float:
         return self._drop_fraction
@@ -129,6 +149,7 @@ class FaultInjector:
     @drop_fraction.setter
     def drop_fraction(self, value: float) -> None:
         self._drop_fraction = _fraction("drop_fraction", value)
+        self._update_quiet()
 
     @property
     def delay_s(self) -> float:
@@ -141,6 +162,7 @@ class FaultInjector:
         if not (math.isfinite(x) and 0.0 <= x <= 3600.0):
             raise ValueError(f"delay_s: expected seconds in [0, 3600], got {value!r}")
         self._delay_s = x
+        self._update_quiet()
 
     @property
     def silence(self) -> frozenset[str]:
@@ -149,6 +171,7 @@ class FaultInjector:
     @silence.setter
     def silence(self, value: Iterable[str] | str) -> None:
         self._silence = _wheels("silence", value)
+        self._update_quiet()
 
     @property
     def deaf(self) -> frozenset[str]:
@@ -157,6 +180,7 @@ class FaultInjector:
     @deaf.setter
     def deaf(self, value: Iterable[str] | str) -> None:
         self._deaf = _wheels("deaf", value)
+        self._update_quiet()
 
     @property
     def error(self) -> frozenset[str]:
@@ -165,6 +189,7 @@ class FaultInjector:
     @error.setter
     def error(self, value: Iterable[str] | str) -> None:
         self._error = _wheels("error", value)
+        self._update_quiet()
 
     @property
     def corrupt_fraction(self) -> float:
@@ -173,6 +198,7 @@ class FaultInjector:
     @corrupt_fraction.setter
     def corrupt_fraction(self, value: float) -> None:
         self._corrupt_fraction = _fraction("corrupt_fraction", value)
+        self._update_quiet()
 
     @property
     def corrupt_mode(self) -> CorruptMode:
@@ -271,6 +297,7 @@ class FaultInjector:
         wheels = _wheels("reboot", _parse_wheels_text(wheel) if isinstance(wheel, str) else wheel)
         with self._reboot_lock:
             self._reboots |= wheels
+        self._update_quiet()
 
     def take_reboots(self) -> frozenset[str]:
         """The wheels whose drives must reboot now (each request is handed out once)."""
@@ -278,6 +305,7 @@ class FaultInjector:
             return frozenset()
         with self._reboot_lock:
             wheels, self._reboots = self._reboots, frozenset()
+        self._update_quiet()
         return wheels
 
     def is_silenced(self, wheel: str) -> bool:

@@ -124,10 +124,12 @@ class Plant:
         """Advance time by dt_s [s]."""
         if dt_s <= 0.0:
             return
-        w_r = self.right.step(dt_s)
-        w_l = self.left.step(dt_s)
-        rim_r = w_r * self.right.params.radius_m * (1.0 - self.right.params.slip_fraction)
-        rim_l = w_l * self.left.params.radius_m * (1.0 - self.left.params.slip_fraction)
+        right, left = self.right, self.left
+        w_r = right.step(dt_s)
+        w_l = left.step(dt_s)
+        p_r, p_l = right.params, left.params
+        rim_r = w_r * p_r.radius_m * (1.0 - p_r.slip_fraction)
+        rim_l = w_l * p_l.radius_m * (1.0 - p_l.slip_fraction)
         if self._ground is not None:
             g = self._ground
             rim_r = g.ground_travel_m("right", rim_r * dt_s, self.t_s, dt_s) / dt_s

@@ -167,6 +167,10 @@ class SimRobot:
         self._cyclic_next_s = 0.0 if self._odrive_axes else math.inf
         self._odrive_list = tuple(self._odrive_axes.values())
         self._has_odrive06 = any(isinstance(a, OdriveAxis06Sim) for a in self._odrive_list)  # replies to take
+        # What _emit_odrive walks for every cyclic frame: (wheel, axis, its sampler, 0.6 replies to take).
+        self._odrive_emitters = tuple((name, axis, self._samplers[name], isinstance(axis, OdriveAxis06Sim))
+                                      for name, axis in self._odrive_axes.items())
+        self._cia402_list = tuple(self._cia402_axes.values())
         # Frames the robot builds are handed over, not copied, where the bus allows it
         # (virtual_fast.FastVirtualBus.send_owned): the robot never touches a frame it sent.
         self._bus_send = getattr(bus, "send_owned", bus.send)
@@ -237,23 +241,24 @@ class SimRobot:
             self._take_in()
             self._emit_due()
             max_step = self.params.encoder_period_s
+            plant, right, left, fixes = self.plant, self._right, self._left, self._fixes
             while self._t_s < t_s:
                 nxt = min(t_s, self._next_event_s(), self._t_s + max_step)
                 if nxt > t_s - _EPS_S:
                     nxt = t_s  # no sliver step left over from rounding (0.29 + 0.01 < 0.3)
                 elif nxt <= self._t_s:  # cannot happen (due events are > now + _EPS_S); never spin
                     nxt = min(t_s, self._t_s + max_step)
-                self.plant.set_wheel_command(self._right.wheel_command_rad_s, self._left.wheel_command_rad_s)
-                self.plant.step(nxt - self._t_s)
+                plant.set_wheel_command(right.wheel_command_rad_s, left.wheel_command_rad_s)
+                plant.step(nxt - self._t_s)
                 self._t_s = nxt
-                if self._fixes is not None:
-                    self._fixes.observe(nxt, self.plant.pose)
-                for _, axis in self._axis_list:
-                    axis.update(nxt)
+                if fixes is not None:
+                    fixes.observe(nxt, plant.pose)
+                right.update(nxt)
+                left.update(nxt)
                 self._sync_faults()
                 self._emit_due()
             # Hold the command the axes give now until the next step.
-            self.plant.set_wheel_command(self._right.wheel_command_rad_s, self._left.wheel_command_rad_s)
+            plant.set_wheel_command(right.wheel_command_rad_s, left.wheel_command_rad_s)
 
     def _next_event_s(self) -> float:
         nxt = self._cyclic_next_s
@@ -261,12 +266,14 @@ class SimRobot:
             watchdog_s = axis.next_event_s()
             if watchdog_s < nxt:
                 nxt = watchdog_s
-        for cia_axis in self._cia402_axes.values():
+        for cia_axis in self._cia402_list:
             nxt = min(nxt, cia_axis.next_event_s())
         return min(nxt, self._pending.next_due_s()) if self._pending else nxt
 
     def _sync_faults(self) -> None:
         faults = self.faults
+        if faults.quiet and not self._faults_in_force:
+            return  # nothing injected or pending now nor before: nothing to (re)assert or lift
         for name in faults.take_reboots():
             axis = self.axes[name]
             axis.reboot(*self._samplers[name]())  # its position counter restarts where the wheel stands
@@ -285,7 +292,7 @@ class SimRobot:
         faults = self.faults
         counters = self._counters
         recv = self.bus.recv
-        cia_axes = tuple(self._cia402_axes.values())
+        cia_axes = self._cia402_list
         by_node = self._by_node
         while True:
             try:
@@ -304,14 +311,7 @@ class SimRobot:
             if axis is None and not cia_targets:
                 counters["rx_other"] += 1
                 continue
-            if axis is not None and faults.is_deaf(axis.name):
-                self._counters["rx_deaf"] += 1  # its receiver hears nothing: an enabled watchdog expires
-                continue
-            if faults.bus_stopped:
-                counters["rx_stopped"] += 1
-                continue
-            if faults.drop_fraction > 0.0 and faults.should_drop():  # no draw without the fault
-                counters["rx_dropped"] += 1
+            if not faults.quiet and self._refused_in(axis, faults):
                 continue
             counters["rx_frames"] += 1
             data = bytes(msg.data)
@@ -321,14 +321,29 @@ class SimRobot:
             if axis is not None:
                 axis.handle_frame(can_id, data, self._t_s, is_extended_id=False, is_remote_frame=msg.is_remote_frame)
 
+    def _refused_in(self, axis: OdriveAxisSim | OdriveAxis06Sim | None, faults: FaultInjector) -> bool:
+        """True (and counted) if the faults in force keep this received frame from its device."""
+        counters = self._counters
+        if axis is not None and faults.is_deaf(axis.name):
+            counters["rx_deaf"] += 1  # its receiver hears nothing: an enabled watchdog expires
+            return True
+        if faults.bus_stopped:
+            counters["rx_stopped"] += 1
+            return True
+        if faults.drop_fraction > 0.0 and faults.should_drop():  # no draw without the fault
+            counters["rx_dropped"] += 1
+            return True
+        return False
+
     # --- frames out --------------------------------------------------------------------------
     def _emit_due(self) -> None:
         limit = self._t_s + _EPS_S
         if limit >= self._cyclic_next_s or self._has_odrive06:
             self._emit_odrive(limit)
-        for name, cia_axis in self._cia402_axes.items():
-            for can_id, data, is_feedback in cia_axis.take_frames(limit):
-                self._emit(name, can_id, data, is_encoder=is_feedback, nan_payload=None)
+        if self._cia402_list:
+            for name, cia_axis in self._cia402_axes.items():
+                for can_id, data, is_feedback in cia_axis.take_frames(limit):
+                    self._emit(name, can_id, data, is_encoder=is_feedback, nan_payload=None)
         if self._pending:
             for msg in self._pending.pop_due(limit):
                 if self.faults.bus_stopped:
@@ -348,15 +363,25 @@ class SimRobot:
             enc_n += 1
         self._hb_k += hb_n
         self._enc_k += enc_n
-        for name, axis in self._odrive_axes.items():
+        emit = self._emit
+        quiet = self.faults.quiet  # no fault in force: each frame straight onto the bus (what _emit does then)
+        send, t_s = self._send, self._t_s
+        for name, axis, sample, is06 in self._odrive_emitters:
             for _ in range(hb_n):
-                self._emit(name, axis.heartbeat_id, axis.heartbeat_payload(), is_encoder=False)
+                if quiet:
+                    send(_frame(axis.heartbeat_id, axis.heartbeat_payload(), t_s))
+                else:
+                    emit(name, axis.heartbeat_id, axis.heartbeat_payload(), is_encoder=False)
             for _ in range(enc_n):
-                pos, vel = axis.encoder_estimates(*self._samplers[name]())
-                self._emit(name, axis.encoder_id, axis.encoder_payload(pos, vel), is_encoder=True)
-            if isinstance(axis, OdriveAxis06Sim):
+                pos, vel = axis.encoder_estimates(*sample())
+                if quiet:
+                    send(_frame(axis.encoder_id, axis.encoder_payload(pos, vel), t_s))
+                else:
+                    emit(name, axis.encoder_id, axis.encoder_payload(pos, vel), is_encoder=True)
+            if is06:
+                assert isinstance(axis, OdriveAxis06Sim)
                 for can_id, data in axis.take_replies():  # Get_Version, Get_Error, TxSdo answers
-                    self._emit(name, can_id, data, is_encoder=False)
+                    emit(name, can_id, data, is_encoder=False)
         self._cyclic_next_s = min(self._hb_k * p.heartbeat_period_s, self._enc_k * p.encoder_period_s)
 
     def _emit(self, wheel: str, arbitration_id: int, data: bytes, *, is_encoder: bool,
@@ -364,6 +389,9 @@ class SimRobot:
         """Send one device frame through the faults; nan_payload: what "nan" corruption sends
         (None: a frame one byte short, for devices whose feedback has no NaN)."""
         faults = self.faults
+        if faults.quiet:  # no fault in force: every frame goes out as it is, at once
+            self._send(_frame(arbitration_id, data, self._t_s))
+            return
         if faults.bus_stopped:
             self._counters["tx_stopped"] += 1
             return

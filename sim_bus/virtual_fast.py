@@ -33,6 +33,22 @@ __all__ = ["FastVirtualBus", "FrameQueue", "open_virtual"]
 _new_message = can.Message.__new__
 
 
+def _copy(msg: can.Message) -> can.Message:
+    """A new Message with msg's frame fields and its own data bytes (timestamp, channel and
+    is_rx are the sender's to set)."""
+    copy = _new_message(can.Message)
+    copy.arbitration_id = msg.arbitration_id
+    copy.is_extended_id = msg.is_extended_id
+    copy.is_remote_frame = msg.is_remote_frame
+    copy.is_error_frame = msg.is_error_frame
+    copy.dlc = msg.dlc
+    copy.data = bytearray(msg.data)  # each receiver its own bytes
+    copy.is_fd = msg.is_fd
+    copy.bitrate_switch = msg.bitrate_switch
+    copy.error_state_indicator = msg.error_state_indicator
+    return copy
+
+
 class FrameQueue:
     """An unbounded FIFO of frames with `queue.Queue`'s put/get/get_nowait; see the module docstring."""
 
@@ -131,20 +147,19 @@ class FastVirtualBus(VirtualBus):
         timestamp = msg.timestamp if self.preserve_timestamps else time.time()
         own = self.queue
         receivers = tuple(self.channel)  # a snapshot: buses may join or leave from other threads
-        if owned and len(receivers) == 2 and not self.receive_own_messages:
-            # The lock-step case, a simulator and a daemon: the frame itself to the other end.
-            msg.timestamp = timestamp
-            msg.channel = self.channel_id
-            msg.is_rx = True
+        if len(receivers) == 2 and not self.receive_own_messages:
+            # The lock-step case, a simulator and a daemon: one frame to the other end, the frame
+            # itself when the sender owns it over to us, else one copy.
+            copy = msg if owned else _copy(msg)
+            copy.timestamp = timestamp
+            copy.channel = self.channel_id
+            copy.is_rx = True
             try:
-                (receivers[1] if receivers[0] is own else receivers[0]).put(msg, True, timeout)
+                (receivers[1] if receivers[0] is own else receivers[0]).put(copy, True, timeout)
             except queue.Full:  # a plain virtual bus with a bounded rx_queue_size
                 raise can.CanOperationError("Could not send message to one or more recipients") from None
             return
-        data = msg.data
-        arbitration_id, is_extended_id = msg.arbitration_id, msg.is_extended_id
-        is_remote_frame, is_error_frame, dlc = msg.is_remote_frame, msg.is_error_frame, msg.dlc
-        is_fd, bitrate_switch, esi = msg.is_fd, msg.bitrate_switch, msg.error_state_indicator
+        source = msg
         channel = self.channel_id
         all_sent = True
         for bus_queue in receivers:
@@ -153,18 +168,9 @@ class FastVirtualBus(VirtualBus):
             if owned and bus_queue is not own:
                 owned = False  # the first receiver gets the frame itself; any other one a copy
                 copy = msg
-                data = bytearray(data)  # the copies' source, no longer the frame handed over
+                source = _copy(msg)  # the copies' source, no longer the frame handed over
             else:
-                copy = _new_message(can.Message)
-                copy.arbitration_id = arbitration_id
-                copy.is_extended_id = is_extended_id
-                copy.is_remote_frame = is_remote_frame
-                copy.is_error_frame = is_error_frame
-                copy.dlc = dlc
-                copy.data = bytearray(data)  # each receiver its own bytes
-                copy.is_fd = is_fd
-                copy.bitrate_switch = bitrate_switch
-                copy.error_state_indicator = esi
+                copy = _copy(source)
             copy.timestamp = timestamp
             copy.channel = channel
             copy.is_rx = bus_queue is not own

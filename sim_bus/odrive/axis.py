@@ -113,6 +113,8 @@ class OdriveAxisSim:
         self.mount = mount
         self.settings = settings if settings is not None else AxisSettings()
         self.bits = self.settings.error_bits
+        self._node_id = mount.node_id
+        self._watchdog_timeout_s = self.settings.watchdog_timeout_s
         self.heartbeat_id = arbitration_id(mount.node_id, CMD_HEARTBEAT)
         self.encoder_id = arbitration_id(mount.node_id, CMD_GET_ENCODER_ESTIMATES)
         self.axis_state = STATE_IDLE
@@ -161,7 +163,7 @@ class OdriveAxisSim:
     @property
     def wheel_command_rad_s(self) -> float:
         """What the motor drives the wheel at now [wheel rad/s]; 0 unless armed."""
-        if not self.armed:
+        if self.axis_state != STATE_CLOSED_LOOP_CONTROL:  # not armed (`armed`, spelt out: read every step)
             return 0.0
         return mounting.wheel_speed_rad_s(self.mount, self.vel_setpoint_rev_s)
 
@@ -190,8 +192,8 @@ class OdriveAxisSim:
     # --- time ----------------------------------------------------------------------------
     def next_event_s(self) -> float:
         """When the axis changes by itself next (the watchdog expiry) [s], inf if never."""
-        timeout = self.settings.watchdog_timeout_s
-        if self.armed and timeout > 0.0:
+        timeout = self._watchdog_timeout_s
+        if timeout > 0.0 and self.axis_state == STATE_CLOSED_LOOP_CONTROL:
             return self.last_feed_s + timeout
         return math.inf
 
@@ -201,12 +203,13 @@ class OdriveAxisSim:
         if dt < 0.0:
             return
         self.t_s = t_s
-        timeout = self.settings.watchdog_timeout_s
-        if self.armed and timeout > 0.0 and t_s >= self.last_feed_s + timeout - 1e-12:
+        if self.axis_state != STATE_CLOSED_LOOP_CONTROL:
+            return  # not armed: no watchdog, no ramp
+        timeout = self._watchdog_timeout_s
+        if timeout > 0.0 and t_s >= self.last_feed_s + timeout - 1e-12:
             self.counters["watchdog_trips"] += 1
             self._set_error(self.bits.watchdog_timer_expired)
-        if not self.armed:
-            return
+            return  # now IDLE
         target = _clamp(self.input_vel_rev_s, self.vel_limit_rev_s)
         if self.input_mode == INPUT_MODE_VEL_RAMP:
             step = self.settings.vel_ramp_rate_rev_s2 * dt
@@ -229,7 +232,7 @@ class OdriveAxisSim:
         is_remote_frame: bool = False,
     ) -> bool:
         """Apply one received frame at time t_s [s]; False if it is not addressed to this axis."""
-        if not self.addressed(arbitration_id, is_extended_id):
+        if is_extended_id or (arbitration_id >> 5) != self._node_id:  # `addressed`, spelt out: every frame
             return False
         cmd = arbitration_id & 0x1F
         if is_remote_frame or cmd in DEVICE_TO_HOST_CMDS:
@@ -288,8 +291,8 @@ class OdriveAxisSim:
         if not (math.isfinite(vel) and math.isfinite(torque_ff)):
             self.counters["non_finite"] += 1
             return False
-        self._feed(t_s)
-        if self.armed and self.control_mode == CONTROL_MODE_VELOCITY:
+        self.last_feed_s = t_s  # _feed
+        if self.axis_state == STATE_CLOSED_LOOP_CONTROL and self.control_mode == CONTROL_MODE_VELOCITY:
             self.input_vel_rev_s = vel
             self.input_torque_ff_nm = torque_ff
             if self.input_mode != INPUT_MODE_VEL_RAMP:
