@@ -356,33 +356,43 @@ class SimRobot:
         estimates, then (0.6) the replies to requests. Every axis has the same two periods, so one
         count of each cyclic frame is due for all of them."""
         p = self.params
-        hb_n = enc_n = 0
-        while (self._hb_k + hb_n) * p.heartbeat_period_s <= limit:
-            hb_n += 1
-        while (self._enc_k + enc_n) * p.encoder_period_s <= limit:
-            enc_n += 1
-        self._hb_k += hb_n
-        self._enc_k += enc_n
+        hb_period_s, enc_period_s = p.heartbeat_period_s, p.encoder_period_s
+        hb_k = hb_k0 = self._hb_k
+        enc_k = enc_k0 = self._enc_k
+        while hb_k * hb_period_s <= limit:
+            hb_k += 1
+        while enc_k * enc_period_s <= limit:
+            enc_k += 1
+        self._hb_k, self._enc_k = hb_k, enc_k
+        self._cyclic_next_s = min(hb_k * hb_period_s, enc_k * enc_period_s)
+        if self.faults.quiet:  # no fault in force: each frame straight onto the bus (what _emit does then)
+            self._emit_odrive_quiet(hb_k - hb_k0, enc_k - enc_k0)
+            return
         emit = self._emit
-        quiet = self.faults.quiet  # no fault in force: each frame straight onto the bus (what _emit does then)
-        send, t_s = self._send, self._t_s
         for name, axis, sample, is06 in self._odrive_emitters:
-            for _ in range(hb_n):
-                if quiet:
-                    send(_frame(axis.heartbeat_id, axis.heartbeat_payload(), t_s))
-                else:
-                    emit(name, axis.heartbeat_id, axis.heartbeat_payload(), is_encoder=False)
-            for _ in range(enc_n):
+            for _ in range(hb_k - hb_k0):
+                emit(name, axis.heartbeat_id, axis.heartbeat_payload(), is_encoder=False)
+            for _ in range(enc_k - enc_k0):
                 pos, vel = axis.encoder_estimates(*sample())
-                if quiet:
-                    send(_frame(axis.encoder_id, axis.encoder_payload(pos, vel), t_s))
-                else:
-                    emit(name, axis.encoder_id, axis.encoder_payload(pos, vel), is_encoder=True)
+                emit(name, axis.encoder_id, axis.encoder_payload(pos, vel), is_encoder=True)
             if is06:
                 assert isinstance(axis, OdriveAxis06Sim)
                 for can_id, data in axis.take_replies():  # Get_Version, Get_Error, TxSdo answers
                     emit(name, can_id, data, is_encoder=False)
-        self._cyclic_next_s = min(self._hb_k * p.heartbeat_period_s, self._enc_k * p.encoder_period_s)
+
+    def _emit_odrive_quiet(self, hb_n: int, enc_n: int) -> None:
+        """_emit_odrive's frames without faults: the same frames in the same order, no fault checks."""
+        send, t_s = self._send, self._t_s
+        for _, axis, sample, is06 in self._odrive_emitters:
+            for _ in range(hb_n):
+                send(_frame(axis.heartbeat_id, axis.heartbeat_payload(), t_s))
+            for _ in range(enc_n):
+                pos, vel = axis.encoder_estimates(*sample())
+                send(_frame(axis.encoder_id, axis.encoder_payload(pos, vel), t_s))
+            if is06:
+                assert isinstance(axis, OdriveAxis06Sim)
+                for can_id, data in axis.take_replies():
+                    send(_frame(can_id, data, t_s))
 
     def _emit(self, wheel: str, arbitration_id: int, data: bytes, *, is_encoder: bool,
               nan_payload: bytes | None = _ODRIVE_NAN_ESTIMATES) -> None:

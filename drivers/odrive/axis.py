@@ -276,7 +276,8 @@ class OdriveAxis:
         origin_rev = self._origin_rev
         if origin_rev is None:
             origin_rev = self._origin_rev = pos_rev
-        elif self._rebase or self._restarted(pos_rev - origin_rev, pos_rev, vel_rev_s, now_s):
+        elif self._rebase or (abs(pos_rev) <= _RESTART_WINDOW_REV  # (_restarted's first test, kept out of a call)
+                              and self._restarted(pos_rev - origin_rev, pos_rev, vel_rev_s, now_s)):
             self._rebase = False  # pos_estimate restarted: the angle goes on from the last one
             origin_rev = self._origin_rev = pos_rev - self._last_rel_rev
         # Both are exact float32 values held in float64: their difference is exact (until a re-base).

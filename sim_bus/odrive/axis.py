@@ -102,6 +102,8 @@ class AxisSettings:
 
 
 def _clamp(value: float, limit: float) -> float:
+    if -limit < value < limit:
+        return value  # strictly inside: what max/min give, without the calls (NaN and the edges go below)
     return max(-limit, min(limit, value))
 
 
