@@ -283,9 +283,8 @@ class OdriveAxis:
         # Both are exact float32 values held in float64: their difference is exact (until a re-base).
         self._last_rel_rev, self._last_vel_rev_s = pos_rev - origin_rev, vel_rev_s
         rad_per_rev = self._rad_per_rev  # WheelScaling.to_wheel, inlined: this runs for every frame
-        self._feedback = WheelFeedback(
-            angle_rad=self._last_rel_rev * rad_per_rev, speed_rad_s=vel_rev_s * rad_per_rev, stamp_s=now_s
-        )
+        # (angle_rad, speed_rad_s, stamp_s) by position: keyword parsing cost a third of the frame's decode.
+        self._feedback = WheelFeedback(self._last_rel_rev * rad_per_rev, vel_rev_s * rad_per_rev, now_s)
 
     def _on_version(self, msg: can.Message, now_s: float) -> None:
         if len(msg.data) != 8:
