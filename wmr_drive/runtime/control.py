@@ -144,8 +144,9 @@ class ControlCore:
         shutdown = self._shutdown.is_set()
         commands, futures = self._take_commands(count=not shutdown)
         links = tuple([port.link_status() for port in self.ports])
+        # By position (..., shutdown, fixes, links): keyword parsing was a third of building it.
         inputs = CycleInputs(now_s, gap_s, fb_r, fb_l, self.right.status(), self.left.status(), shutdown,
-                             fixes=self._take_fixes(), links=links)
+                             self._take_fixes(), links)
         out = self.machine.step(inputs, commands)
         late_replies = self._carry_out(out, now_s)
         for port in self.ports:
