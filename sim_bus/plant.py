@@ -71,8 +71,9 @@ class _Wheel:
     def motor_position_rev(self) -> float:
         """Motor shaft position as the encoder reports it [rev] (quantised when counts are set)."""
         p = self.params
-        if p.encoder_counts_per_rev > 0:
-            return self.encoder_counts() / p.encoder_counts_per_rev
+        cpr = p.encoder_counts_per_rev
+        if cpr > 0:
+            return math.floor(self.angle_rad * p.gear_ratio / TWO_PI * cpr) / cpr  # encoder_counts() / cpr
         return self.angle_rad * p.gear_ratio / TWO_PI
 
     def encoder_angle_rad(self) -> float:

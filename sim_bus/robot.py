@@ -387,8 +387,7 @@ class SimRobot:
             for _ in range(hb_n):
                 send(_frame(axis.heartbeat_id, axis.heartbeat_payload(), t_s))
             for _ in range(enc_n):
-                pos, vel = axis.encoder_estimates(*sample())
-                send(_frame(axis.encoder_id, axis.encoder_payload(pos, vel), t_s))
+                send(_frame(axis.encoder_id, axis.encoder_frame_payload(*sample()), t_s))
             if is06:
                 assert isinstance(axis, OdriveAxis06Sim)
                 for can_id, data in axis.take_replies():

@@ -139,6 +139,20 @@ class FastVirtualBus(VirtualBus):
     def send_owned(self, msg: can.Message, timeout: float | None = None) -> None:
         """`send`, handing `msg` itself to the first receiver instead of a copy of it (stamped,
         on this channel, is_rx): for a sender that never reads nor changes a frame once sent."""
+        receivers = tuple(self.channel)  # a snapshot: buses may join or leave from other threads
+        if self._open and len(receivers) == 2 and not self.receive_own_messages and not self.preserve_timestamps:
+            # _deliver's lock-step case without its call: the simulated robot's every frame.
+            other = receivers[0]
+            if other is self.queue:
+                other = receivers[1]
+            msg.timestamp = time.time()
+            msg.channel = self.channel_id
+            msg.is_rx = True
+            try:
+                other.put(msg, True, timeout)
+            except queue.Full:  # a plain virtual bus with a bounded rx_queue_size
+                raise can.CanOperationError("Could not send message to one or more recipients") from None
+            return
         self._deliver(msg, timeout, owned=True)
 
     def _deliver(self, msg: can.Message, timeout: float | None, *, owned: bool) -> None:

@@ -43,6 +43,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from sim_bus import mounting
+from sim_bus.mounting import TWO_PI
 from sim_bus.odrive.protocol import (
     CMD_CLEAR_ERRORS,
     CMD_ESTOP,
@@ -116,6 +117,7 @@ class OdriveAxisSim:
         self.settings = settings if settings is not None else AxisSettings()
         self.bits = self.settings.error_bits
         self._node_id = mount.node_id
+        self._direction, self._gear_ratio = mount.direction, mount.gear_ratio  # read per frame
         self._watchdog_timeout_s = self.settings.watchdog_timeout_s
         self.heartbeat_id = arbitration_id(mount.node_id, CMD_HEARTBEAT)
         self.encoder_id = arbitration_id(mount.node_id, CMD_GET_ENCODER_ESTIMATES)
@@ -167,7 +169,9 @@ class OdriveAxisSim:
         """What the motor drives the wheel at now [wheel rad/s]; 0 unless armed."""
         if self.axis_state != STATE_CLOSED_LOOP_CONTROL:  # not armed (`armed`, spelt out: read every step)
             return 0.0
-        return mounting.wheel_speed_rad_s(self.mount, self.vel_setpoint_rev_s)
+        # mounting.wheel_speed_rad_s spelt out, the same operations in the same order (read twice a step;
+        # tests/sim/test_odrive_axis.py pins the equality).
+        return self.vel_setpoint_rev_s * TWO_PI * self._direction / self._gear_ratio
 
     def _disarm(self) -> None:
         self.axis_state = STATE_IDLE
@@ -342,6 +346,13 @@ class OdriveAxisSim:
         pos = mounting.motor_position_rev(self.mount, wheel_motor_position_rev) - self._pos_origin_rev
         vel = mounting.motor_speed_rev_s(self.mount, wheel_speed_rad_s)
         return pos, vel
+
+    def encoder_frame_payload(self, wheel_motor_position_rev: float, wheel_speed_rad_s: float) -> bytes:
+        """encoder_payload(*encoder_estimates(...)) in one call (the frame of every encoder period):
+        mounting's conversions spelt out, the same operations in the same order."""
+        direction = self._direction
+        return encode_encoder_estimates(direction * wheel_motor_position_rev - self._pos_origin_rev,
+                                        direction * wheel_speed_rad_s * self._gear_ratio / TWO_PI)
 
     def reboot(self, wheel_motor_position_rev: float, wheel_speed_rad_s: float = 0.0) -> None:
         """Restart as after a power cycle: IDLE, no error, power-up settings, pos_estimate 0 here.

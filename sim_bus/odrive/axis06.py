@@ -365,6 +365,10 @@ class OdriveAxis06Sim:
         return (mounting.motor_position_rev(self.mount, wheel_motor_position_rev) - self._pos_origin_rev,
                 mounting.motor_speed_rev_s(self.mount, wheel_speed_rad_s))
 
+    def encoder_frame_payload(self, wheel_motor_position_rev: float, wheel_speed_rad_s: float) -> bytes:
+        """encoder_payload(*encoder_estimates(...)) in one call."""
+        return self.encoder_payload(*self.encoder_estimates(wheel_motor_position_rev, wheel_speed_rad_s))
+
     def reboot(self, wheel_motor_position_rev: float, wheel_speed_rad_s: float = 0.0) -> None:
         """Restart as after a power cycle: IDLE, no active error, no disarm reason, power-up
         settings, pos_estimate 0 here (the plant's motor position now, gear applied, direction not)."""

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import math
+import random
 import struct
 from typing import Any
 
 import pytest
 
+from sim_bus import mounting
 from sim_bus.odrive import ODRIVE_0_6_ERRORS, AxisMount, AxisSettings, OdriveAxisSim
 from tests.sim.conftest import (
     CLEAR_ERRORS,
@@ -76,6 +78,22 @@ def test_encoder_estimates_apply_direction_and_gear() -> None:
     pos, vel = axis.encoder_estimates(1.5, 2.0 * math.pi)
     assert (pos, vel) == (pytest.approx(-1.5), pytest.approx(-2.0))
     assert struct.unpack("<ff", axis.encoder_payload(pos, vel)) == (-1.5, -2.0)
+
+
+def test_the_per_step_shortcuts_round_exactly_as_the_mounting_conversions() -> None:
+    # wheel_command_rad_s and encoder_frame_payload spell mounting's conversions out for speed;
+    # they must give the very same bits, for every gear, direction and value.
+    rng = random.Random(19)
+    for gear, direction in ((1.0, 1), (2.0, -1), (7.3, 1), (0.37, -1)):
+        axis = OdriveAxisSim("right", AxisMount(node_id=NODE, gear_ratio=gear, direction=direction))
+        axis.reboot(rng.uniform(-50.0, 50.0))  # a non-zero position origin
+        arm(axis)
+        assert axis.armed
+        for _ in range(200):
+            setpoint, pos, speed = rng.uniform(-40.0, 40.0), rng.uniform(-1e4, 1e4), rng.uniform(-60.0, 60.0)
+            axis.vel_setpoint_rev_s = setpoint
+            assert axis.wheel_command_rad_s == mounting.wheel_speed_rad_s(axis.mount, setpoint)
+            assert axis.encoder_frame_payload(pos, speed) == axis.encoder_payload(*axis.encoder_estimates(pos, speed))
 
 
 def test_closed_loop_is_refused_while_an_error_is_active() -> None:
