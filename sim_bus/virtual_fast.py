@@ -134,45 +134,39 @@ class FastVirtualBus(VirtualBus):
                 self.queue = fast  # type: ignore[assignment]
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        receivers = tuple(self.channel)  # a snapshot: buses may join or leave from other threads
+        if len(receivers) == 2 and self._open and not self.receive_own_messages and not self.preserve_timestamps:
+            self._hand_over(_copy(msg), receivers, timeout)  # the lock-step case: one copy to the other end
+            return
         self._deliver(msg, timeout, owned=False)
 
     def send_owned(self, msg: can.Message, timeout: float | None = None) -> None:
         """`send`, handing `msg` itself to the first receiver instead of a copy of it (stamped,
         on this channel, is_rx): for a sender that never reads nor changes a frame once sent."""
-        receivers = tuple(self.channel)  # a snapshot: buses may join or leave from other threads
-        if self._open and len(receivers) == 2 and not self.receive_own_messages and not self.preserve_timestamps:
-            # _deliver's lock-step case without its call: the simulated robot's every frame.
-            other = receivers[0]
-            if other is self.queue:
-                other = receivers[1]
-            msg.timestamp = time.time()
-            msg.channel = self.channel_id
-            msg.is_rx = True
-            try:
-                other.put(msg, True, timeout)
-            except queue.Full:  # a plain virtual bus with a bounded rx_queue_size
-                raise can.CanOperationError("Could not send message to one or more recipients") from None
+        receivers = tuple(self.channel)
+        if len(receivers) == 2 and self._open and not self.receive_own_messages and not self.preserve_timestamps:
+            self._hand_over(msg, receivers, timeout)  # the lock-step case: the simulated robot's every frame
             return
         self._deliver(msg, timeout, owned=True)
 
+    def _hand_over(self, frame: can.Message, receivers: tuple[Any, ...], timeout: float | None) -> None:
+        """Stamp `frame` (ours to change) and put it into the queue of the one other bus on the channel."""
+        other = receivers[1] if receivers[0] is self.queue else receivers[0]
+        frame.timestamp = time.time()
+        frame.channel = self.channel_id
+        frame.is_rx = True
+        try:
+            other.put(frame, True, timeout)
+        except queue.Full:  # a plain virtual bus with a bounded rx_queue_size
+            raise can.CanOperationError("Could not send message to one or more recipients") from None
+
     def _deliver(self, msg: can.Message, timeout: float | None, *, owned: bool) -> None:
+        """Any number of receivers (send and send_owned take the two-bus case to _hand_over)."""
         if not self._open:
             self._check_if_open()  # raises
         timestamp = msg.timestamp if self.preserve_timestamps else time.time()
         own = self.queue
         receivers = tuple(self.channel)  # a snapshot: buses may join or leave from other threads
-        if len(receivers) == 2 and not self.receive_own_messages:
-            # The lock-step case, a simulator and a daemon: one frame to the other end, the frame
-            # itself when the sender owns it over to us, else one copy.
-            copy = msg if owned else _copy(msg)
-            copy.timestamp = timestamp
-            copy.channel = self.channel_id
-            copy.is_rx = True
-            try:
-                (receivers[1] if receivers[0] is own else receivers[0]).put(copy, True, timeout)
-            except queue.Full:  # a plain virtual bus with a bounded rx_queue_size
-                raise can.CanOperationError("Could not send message to one or more recipients") from None
-            return
         source = msg
         channel = self.channel_id
         all_sent = True

@@ -237,7 +237,8 @@ def encode_set_input_vel(node_id: int, vel_rev_s: float, torque_ff_nm: float = 0
 def encode_set_input_vel_on(can_id: int, vel_rev_s: float) -> can.Message:
     """encode_set_input_vel(node, vel_rev_s) on its precomputed id `can_id` (the driver's frame of
     every cycle: no id arithmetic, torque feed-forward 0). Raises ValueError as that does."""
-    _check_f32("vel_rev_s", vel_rev_s)
+    if not -_FLOAT32_MAX <= vel_rev_s <= _FLOAT32_MAX:  # _check_f32's test in one comparison (NaN fails it too)
+        _check_f32("vel_rev_s", vel_rev_s)  # raises
     return data_frame(can_id, _F32_F32.pack(vel_rev_s, 0.0))
 
 
