@@ -192,10 +192,17 @@ class FastVirtualBus(VirtualBus):
     def recv(self, timeout: float | None = None) -> can.Message | None:
         # The polling case (timeout 0, no filters) without BusABC.recv's timing and filter
         # machinery: this is the lock-step loop's hot path.
-        if timeout == 0 and not self._filters and self._fast is not None:
+        fast = self._fast
+        if timeout == 0 and fast is not None and not self._filters:
             if not self._open:
                 self._check_if_open()  # raises
-            return self._fast.pop_or_none()
+            items = fast._items  # FrameQueue.pop_or_none without its call: every drain of both ends ends here
+            if not items:
+                return None
+            try:
+                return items.popleft()
+            except IndexError:  # another reader took it in between
+                return None
         return super().recv(timeout)
 
 
