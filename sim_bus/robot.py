@@ -241,7 +241,7 @@ class SimRobot:
             self._take_in()
             self._emit_due()
             max_step = self.params.encoder_period_s
-            plant, right, left, fixes = self.plant, self._right, self._left, self._fixes
+            plant, right, left, fixes, faults = self.plant, self._right, self._left, self._fixes, self.faults
             while self._t_s < t_s:
                 nxt = min(t_s, self._next_event_s(), self._t_s + max_step)
                 if nxt > t_s - _EPS_S:
@@ -255,7 +255,8 @@ class SimRobot:
                     fixes.observe(nxt, plant.pose)
                 right.update(nxt)
                 left.update(nxt)
-                self._sync_faults()
+                if not faults.quiet or self._faults_in_force:  # (_sync_faults' own first test, without its call)
+                    self._sync_faults()
                 self._emit_due()
             # Hold the command the axes give now until the next step.
             plant.set_wheel_command(right.wheel_command_rad_s, left.wheel_command_rad_s)

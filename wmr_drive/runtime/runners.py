@@ -110,15 +110,15 @@ def run_lockstep(
     """
     period = core.period_s
     n = math.floor(duration_s / period + 1e-9)
-    stats = core.stats
+    record, cycle, stopped = core.stats.record, core.cycle, core.stopped.is_set  # looked up once, not per cycle
     for k in range(n + 1):
         t = k * period
         advance_to(t)
         start = perf_clock()
-        core.cycle(t)
-        stats.record(0.0, perf_clock() - start, period)
+        cycle(t)
+        record(0.0, perf_clock() - start, period)
         if on_cycle is not None:
             on_cycle(t)
-        if core.startup_failure is not None or core.stopped.is_set():
+        if core.startup_failure is not None or stopped():
             return k + 1
     return n + 1
