@@ -215,9 +215,13 @@ class DriveCall:
     ticket: int | None = None
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class CycleInputs:
-    """What the loop read this cycle: feedback and status are each drive's latest."""
+    """What the loop read this cycle: feedback and status are each drive's latest.
+
+    Read-only by convention, not frozen: one is built every cycle, and a frozen dataclass
+    sets each field through object.__setattr__ (about four times the cost of this one, 2 µs).
+    """
 
     now_s: float
     gap_s: float | None  # since the previous cycle's now_s; None on the first cycle
