@@ -42,6 +42,7 @@ import can
 
 from sim_bus.cia402 import Cia402DriveSim, Cia402Mount
 from sim_bus.delay_queue import DelayQueue
+from sim_bus.device_frame import device_frame as _frame
 from sim_bus.faults import WHEELS, FaultInjector, FaultParams
 from sim_bus.ground import GroundParams
 from sim_bus.odrive import ODRIVE_0_5_ERRORS, AxisErrorBits, AxisMount, AxisSettings, OdriveAxisSim
@@ -55,28 +56,6 @@ log = logging.getLogger(__name__)
 _EPS_S = 1e-9  # a frame due within this of "now" is due now (float rounding of k * period)
 _LOG_INTERVAL_S = 5.0
 _ODRIVE_NAN_ESTIMATES = OdriveAxisSim.encoder_payload(math.nan, math.nan)
-_new_message = can.Message.__new__
-
-
-def _frame(arbitration_id: int, data: bytes, timestamp_s: float) -> can.Message:
-    """A standard-id data frame, as can.Message(timestamp=..., arbitration_id=..., data=...,
-    is_extended_id=False) builds it, with the slots filled directly (one per device frame)."""
-    msg = _new_message(can.Message)
-    msg.timestamp = timestamp_s
-    msg.arbitration_id = arbitration_id
-    msg.is_extended_id = False
-    msg.is_remote_frame = False
-    msg.is_error_frame = False
-    msg.channel = None
-    msg.data = bytearray(data)
-    msg.dlc = len(data)
-    msg.is_fd = False
-    msg.is_rx = True
-    msg.bitrate_switch = False
-    msg.error_state_indicator = False
-    return msg
-
-
 @dataclass(frozen=True, slots=True)
 class SimParams:
     """Everything SimRobot needs, as plain values (the CLI maps the config onto this)."""
@@ -320,7 +299,10 @@ class SimRobot:
                 for cia_axis in cia_targets:  # SYNC and NMT broadcasts reach every CiA 402 drive
                     cia_axis.handle_frame(can_id, data, self._t_s, is_remote_frame=msg.is_remote_frame)
             if axis is not None:
-                axis.handle_frame(can_id, data, self._t_s, is_extended_id=False, is_remote_frame=msg.is_remote_frame)
+                if msg.is_remote_frame:
+                    axis.handle_frame(can_id, data, self._t_s, is_remote_frame=True)
+                else:
+                    axis.handle_frame(can_id, data, self._t_s)  # a standard data frame: the defaults
 
     def _refused_in(self, axis: OdriveAxisSim | OdriveAxis06Sim | None, faults: FaultInjector) -> bool:
         """True (and counted) if the faults in force keep this received frame from its device."""

@@ -19,6 +19,7 @@ values (`ODRIVE_0_6_ERRORS`).
 from __future__ import annotations
 
 import struct
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Final
 
@@ -89,10 +90,9 @@ def decode_u32_pair(data: bytes) -> tuple[int, int]:
     return int(first), int(second)
 
 
-def decode_f32_pair(data: bytes) -> tuple[float, float]:
-    """Two f32 (Set_Input_Vel: vel, torque_ff; Set_Limits: vel_limit, current_limit); data is 8 bytes."""
-    first, second = _FF.unpack(data)
-    return float(first), float(second)
+decode_f32_pair: Final[Callable[[bytes], tuple[float, float]]] = _FF.unpack
+"""Two f32 (Set_Input_Vel: vel, torque_ff; Set_Limits: vel_limit, current_limit); data is 8 bytes.
+(struct's own unpack, no Python call around it: Set_Input_Vel arrives twice a cycle.)"""
 
 
 def encode_heartbeat(axis_error: int, axis_state: int, motor_error: bool) -> bytes:
