@@ -190,6 +190,11 @@ class SimRobot:
             if self._fixes is not None:
                 self._fixes.moved(self._t_s, self.plant.pose)
 
+    @property
+    def has_fix_source(self) -> bool:
+        """A simulated pose reference is configured (`take_fixes` can return fixes)."""
+        return self._fixes is not None
+
     def take_fixes(self) -> list[SimFix]:
         """The simulated pose fixes that have arrived by now (sim time), oldest arrival first; [] without a source."""
         with self._lock:

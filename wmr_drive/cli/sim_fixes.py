@@ -61,6 +61,8 @@ class LockstepFixFeed:
 
     def __init__(self, robot: object, core: ControlCore) -> None:
         take = getattr(robot, "take_fixes", None)
+        if getattr(robot, "has_fix_source", True) is False:
+            take = None  # it would answer [] every cycle (under its lock)
         self._take: Callable[[], list[Any]] | None = take if callable(take) else None
         self._core = core
         self.delivered = 0
