@@ -200,3 +200,39 @@ def test_params_and_injector_take_the_config_fault_names() -> None:
     config = pytest.importorskip("wmr_drive.config")
     assert names == set(config.FaultsConfig.__struct_fields__) - {"slip_events"}
 
+
+
+@pytest.mark.parametrize(("name", "value"), [
+    ("drop_fraction", 0.1), ("delay_s", 0.02), ("silence", frozenset({"right"})), ("deaf", frozenset({"left"})),
+    ("error", frozenset({"right"})), ("bus_stopped", True), ("corrupt_fraction", 0.5),
+])
+def test_quiet_says_whether_any_fault_is_in_force(name: str, value: Any) -> None:
+    # The devices skip every fault check while `quiet`: each fault must clear it, and clearing it restores it.
+    faults = FaultInjector()
+    assert faults.quiet
+    faults.set(name, value)
+    assert not faults.quiet
+    faults.clear()
+    assert faults.quiet
+    assert not FaultInjector(FaultParams(**{name: value})).quiet  # also when the config sets it
+
+
+def test_a_pending_reboot_is_not_quiet_until_it_is_taken() -> None:
+    faults = FaultInjector()
+    faults.corrupt_mode = "length"  # a mode alone injects nothing
+    assert faults.quiet
+    faults.request_reboot("left")
+    assert not faults.quiet
+    assert faults.take_reboots() == frozenset({"left"})
+    assert faults.quiet
+
+
+def test_a_fault_switched_on_between_steps_of_a_quiet_run_takes_effect_at_once(make_rig: Any) -> None:
+    rig = make_rig(NO_WATCHDOG)
+    rig.step_to(0.0)
+    assert run_for(rig, 0.0, 0.1)  # frames flow while quiet
+    rig.robot.faults.silence = "right"
+    rig.robot.faults.bus_stopped = True
+    assert run_for(rig, 0.1, 0.3) == []
+    rig.robot.faults.clear()
+    assert run_for(rig, 0.3, 0.4)
