@@ -71,8 +71,9 @@ class _Wheel:
     def motor_position_rev(self) -> float:
         """Motor shaft position as the encoder reports it [rev] (quantised when counts are set)."""
         p = self.params
-        if p.encoder_counts_per_rev > 0:
-            return self.encoder_counts() / p.encoder_counts_per_rev
+        cpr = p.encoder_counts_per_rev
+        if cpr > 0:
+            return math.floor(self.angle_rad * p.gear_ratio / TWO_PI * cpr) / cpr  # encoder_counts() / cpr
         return self.angle_rad * p.gear_ratio / TWO_PI
 
     def encoder_angle_rad(self) -> float:
@@ -124,10 +125,12 @@ class Plant:
         """Advance time by dt_s [s]."""
         if dt_s <= 0.0:
             return
-        w_r = self.right.step(dt_s)
-        w_l = self.left.step(dt_s)
-        rim_r = w_r * self.right.params.radius_m * (1.0 - self.right.params.slip_fraction)
-        rim_l = w_l * self.left.params.radius_m * (1.0 - self.left.params.slip_fraction)
+        right, left = self.right, self.left
+        w_r = right.step(dt_s)
+        w_l = left.step(dt_s)
+        p_r, p_l = right.params, left.params
+        rim_r = w_r * p_r.radius_m * (1.0 - p_r.slip_fraction)
+        rim_l = w_l * p_l.radius_m * (1.0 - p_l.slip_fraction)
         if self._ground is not None:
             g = self._ground
             rim_r = g.ground_travel_m("right", rim_r * dt_s, self.t_s, dt_s) / dt_s

@@ -42,6 +42,7 @@ import can
 
 from sim_bus.cia402 import Cia402DriveSim, Cia402Mount
 from sim_bus.delay_queue import DelayQueue
+from sim_bus.device_frame import device_frame as _frame
 from sim_bus.faults import WHEELS, FaultInjector, FaultParams
 from sim_bus.ground import GroundParams
 from sim_bus.odrive import ODRIVE_0_5_ERRORS, AxisErrorBits, AxisMount, AxisSettings, OdriveAxisSim
@@ -55,28 +56,6 @@ log = logging.getLogger(__name__)
 _EPS_S = 1e-9  # a frame due within this of "now" is due now (float rounding of k * period)
 _LOG_INTERVAL_S = 5.0
 _ODRIVE_NAN_ESTIMATES = OdriveAxisSim.encoder_payload(math.nan, math.nan)
-_new_message = can.Message.__new__
-
-
-def _frame(arbitration_id: int, data: bytes, timestamp_s: float) -> can.Message:
-    """A standard-id data frame, as can.Message(timestamp=..., arbitration_id=..., data=...,
-    is_extended_id=False) builds it, with the slots filled directly (one per device frame)."""
-    msg = _new_message(can.Message)
-    msg.timestamp = timestamp_s
-    msg.arbitration_id = arbitration_id
-    msg.is_extended_id = False
-    msg.is_remote_frame = False
-    msg.is_error_frame = False
-    msg.channel = None
-    msg.data = bytearray(data)
-    msg.dlc = len(data)
-    msg.is_fd = False
-    msg.is_rx = True
-    msg.bitrate_switch = False
-    msg.error_state_indicator = False
-    return msg
-
-
 @dataclass(frozen=True, slots=True)
 class SimParams:
     """Everything SimRobot needs, as plain values (the CLI maps the config onto this)."""
@@ -167,6 +146,10 @@ class SimRobot:
         self._cyclic_next_s = 0.0 if self._odrive_axes else math.inf
         self._odrive_list = tuple(self._odrive_axes.values())
         self._has_odrive06 = any(isinstance(a, OdriveAxis06Sim) for a in self._odrive_list)  # replies to take
+        # What _emit_odrive walks for every cyclic frame: (wheel, axis, its sampler, 0.6 replies to take).
+        self._odrive_emitters = tuple((name, axis, self._samplers[name], isinstance(axis, OdriveAxis06Sim))
+                                      for name, axis in self._odrive_axes.items())
+        self._cia402_list = tuple(self._cia402_axes.values())
         # Frames the robot builds are handed over, not copied, where the bus allows it
         # (virtual_fast.FastVirtualBus.send_owned): the robot never touches a frame it sent.
         self._bus_send = getattr(bus, "send_owned", bus.send)
@@ -207,6 +190,11 @@ class SimRobot:
             if self._fixes is not None:
                 self._fixes.moved(self._t_s, self.plant.pose)
 
+    @property
+    def has_fix_source(self) -> bool:
+        """A simulated pose reference is configured (`take_fixes` can return fixes)."""
+        return self._fixes is not None
+
     def take_fixes(self) -> list[SimFix]:
         """The simulated pose fixes that have arrived by now (sim time), oldest arrival first; [] without a source."""
         with self._lock:
@@ -237,23 +225,25 @@ class SimRobot:
             self._take_in()
             self._emit_due()
             max_step = self.params.encoder_period_s
+            plant, right, left, fixes, faults = self.plant, self._right, self._left, self._fixes, self.faults
             while self._t_s < t_s:
                 nxt = min(t_s, self._next_event_s(), self._t_s + max_step)
                 if nxt > t_s - _EPS_S:
                     nxt = t_s  # no sliver step left over from rounding (0.29 + 0.01 < 0.3)
                 elif nxt <= self._t_s:  # cannot happen (due events are > now + _EPS_S); never spin
                     nxt = min(t_s, self._t_s + max_step)
-                self.plant.set_wheel_command(self._right.wheel_command_rad_s, self._left.wheel_command_rad_s)
-                self.plant.step(nxt - self._t_s)
+                plant.set_wheel_command(right.wheel_command_rad_s, left.wheel_command_rad_s)
+                plant.step(nxt - self._t_s)
                 self._t_s = nxt
-                if self._fixes is not None:
-                    self._fixes.observe(nxt, self.plant.pose)
-                for _, axis in self._axis_list:
-                    axis.update(nxt)
-                self._sync_faults()
+                if fixes is not None:
+                    fixes.observe(nxt, plant.pose)
+                right.update(nxt)
+                left.update(nxt)
+                if not faults.quiet or self._faults_in_force:  # (_sync_faults' own first test, without its call)
+                    self._sync_faults()
                 self._emit_due()
             # Hold the command the axes give now until the next step.
-            self.plant.set_wheel_command(self._right.wheel_command_rad_s, self._left.wheel_command_rad_s)
+            plant.set_wheel_command(right.wheel_command_rad_s, left.wheel_command_rad_s)
 
     def _next_event_s(self) -> float:
         nxt = self._cyclic_next_s
@@ -261,12 +251,14 @@ class SimRobot:
             watchdog_s = axis.next_event_s()
             if watchdog_s < nxt:
                 nxt = watchdog_s
-        for cia_axis in self._cia402_axes.values():
+        for cia_axis in self._cia402_list:
             nxt = min(nxt, cia_axis.next_event_s())
         return min(nxt, self._pending.next_due_s()) if self._pending else nxt
 
     def _sync_faults(self) -> None:
         faults = self.faults
+        if faults.quiet and not self._faults_in_force:
+            return  # nothing injected or pending now nor before: nothing to (re)assert or lift
         for name in faults.take_reboots():
             axis = self.axes[name]
             axis.reboot(*self._samplers[name]())  # its position counter restarts where the wheel stands
@@ -285,7 +277,7 @@ class SimRobot:
         faults = self.faults
         counters = self._counters
         recv = self.bus.recv
-        cia_axes = tuple(self._cia402_axes.values())
+        cia_axes = self._cia402_list
         by_node = self._by_node
         while True:
             try:
@@ -304,14 +296,7 @@ class SimRobot:
             if axis is None and not cia_targets:
                 counters["rx_other"] += 1
                 continue
-            if axis is not None and faults.is_deaf(axis.name):
-                self._counters["rx_deaf"] += 1  # its receiver hears nothing: an enabled watchdog expires
-                continue
-            if faults.bus_stopped:
-                counters["rx_stopped"] += 1
-                continue
-            if faults.drop_fraction > 0.0 and faults.should_drop():  # no draw without the fault
-                counters["rx_dropped"] += 1
+            if not faults.quiet and self._refused_in(axis, faults):
                 continue
             counters["rx_frames"] += 1
             data = bytes(msg.data)
@@ -319,16 +304,34 @@ class SimRobot:
                 for cia_axis in cia_targets:  # SYNC and NMT broadcasts reach every CiA 402 drive
                     cia_axis.handle_frame(can_id, data, self._t_s, is_remote_frame=msg.is_remote_frame)
             if axis is not None:
-                axis.handle_frame(can_id, data, self._t_s, is_extended_id=False, is_remote_frame=msg.is_remote_frame)
+                if msg.is_remote_frame:
+                    axis.handle_frame(can_id, data, self._t_s, is_remote_frame=True)
+                else:
+                    axis.handle_frame(can_id, data, self._t_s)  # a standard data frame: the defaults
+
+    def _refused_in(self, axis: OdriveAxisSim | OdriveAxis06Sim | None, faults: FaultInjector) -> bool:
+        """True (and counted) if the faults in force keep this received frame from its device."""
+        counters = self._counters
+        if axis is not None and faults.is_deaf(axis.name):
+            counters["rx_deaf"] += 1  # its receiver hears nothing: an enabled watchdog expires
+            return True
+        if faults.bus_stopped:
+            counters["rx_stopped"] += 1
+            return True
+        if faults.drop_fraction > 0.0 and faults.should_drop():  # no draw without the fault
+            counters["rx_dropped"] += 1
+            return True
+        return False
 
     # --- frames out --------------------------------------------------------------------------
     def _emit_due(self) -> None:
         limit = self._t_s + _EPS_S
         if limit >= self._cyclic_next_s or self._has_odrive06:
             self._emit_odrive(limit)
-        for name, cia_axis in self._cia402_axes.items():
-            for can_id, data, is_feedback in cia_axis.take_frames(limit):
-                self._emit(name, can_id, data, is_encoder=is_feedback, nan_payload=None)
+        if self._cia402_list:
+            for name, cia_axis in self._cia402_axes.items():
+                for can_id, data, is_feedback in cia_axis.take_frames(limit):
+                    self._emit(name, can_id, data, is_encoder=is_feedback, nan_payload=None)
         if self._pending:
             for msg in self._pending.pop_due(limit):
                 if self.faults.bus_stopped:
@@ -341,29 +344,51 @@ class SimRobot:
         estimates, then (0.6) the replies to requests. Every axis has the same two periods, so one
         count of each cyclic frame is due for all of them."""
         p = self.params
-        hb_n = enc_n = 0
-        while (self._hb_k + hb_n) * p.heartbeat_period_s <= limit:
-            hb_n += 1
-        while (self._enc_k + enc_n) * p.encoder_period_s <= limit:
-            enc_n += 1
-        self._hb_k += hb_n
-        self._enc_k += enc_n
-        for name, axis in self._odrive_axes.items():
-            for _ in range(hb_n):
-                self._emit(name, axis.heartbeat_id, axis.heartbeat_payload(), is_encoder=False)
-            for _ in range(enc_n):
-                pos, vel = axis.encoder_estimates(*self._samplers[name]())
-                self._emit(name, axis.encoder_id, axis.encoder_payload(pos, vel), is_encoder=True)
-            if isinstance(axis, OdriveAxis06Sim):
+        hb_period_s, enc_period_s = p.heartbeat_period_s, p.encoder_period_s
+        hb_k = hb_k0 = self._hb_k
+        enc_k = enc_k0 = self._enc_k
+        while hb_k * hb_period_s <= limit:
+            hb_k += 1
+        while enc_k * enc_period_s <= limit:
+            enc_k += 1
+        self._hb_k, self._enc_k = hb_k, enc_k
+        self._cyclic_next_s = min(hb_k * hb_period_s, enc_k * enc_period_s)
+        if self.faults.quiet:  # no fault in force: each frame straight onto the bus (what _emit does then)
+            self._emit_odrive_quiet(hb_k - hb_k0, enc_k - enc_k0)
+            return
+        emit = self._emit
+        for name, axis, sample, is06 in self._odrive_emitters:
+            for _ in range(hb_k - hb_k0):
+                emit(name, axis.heartbeat_id, axis.heartbeat_payload(), is_encoder=False)
+            for _ in range(enc_k - enc_k0):
+                pos, vel = axis.encoder_estimates(*sample())
+                emit(name, axis.encoder_id, axis.encoder_payload(pos, vel), is_encoder=True)
+            if is06:
+                assert isinstance(axis, OdriveAxis06Sim)
                 for can_id, data in axis.take_replies():  # Get_Version, Get_Error, TxSdo answers
-                    self._emit(name, can_id, data, is_encoder=False)
-        self._cyclic_next_s = min(self._hb_k * p.heartbeat_period_s, self._enc_k * p.encoder_period_s)
+                    emit(name, can_id, data, is_encoder=False)
+
+    def _emit_odrive_quiet(self, hb_n: int, enc_n: int) -> None:
+        """_emit_odrive's frames without faults: the same frames in the same order, no fault checks."""
+        send, t_s = self._send, self._t_s
+        for _, axis, sample, is06 in self._odrive_emitters:
+            for _ in range(hb_n):
+                send(_frame(axis.heartbeat_id, axis.heartbeat_payload(), t_s))
+            for _ in range(enc_n):
+                send(_frame(axis.encoder_id, axis.encoder_frame_payload(*sample()), t_s))
+            if is06:
+                assert isinstance(axis, OdriveAxis06Sim)
+                for can_id, data in axis.take_replies():
+                    send(_frame(can_id, data, t_s))
 
     def _emit(self, wheel: str, arbitration_id: int, data: bytes, *, is_encoder: bool,
               nan_payload: bytes | None = _ODRIVE_NAN_ESTIMATES) -> None:
         """Send one device frame through the faults; nan_payload: what "nan" corruption sends
         (None: a frame one byte short, for devices whose feedback has no NaN)."""
         faults = self.faults
+        if faults.quiet:  # no fault in force: every frame goes out as it is, at once
+            self._send(_frame(arbitration_id, data, self._t_s))
+            return
         if faults.bus_stopped:
             self._counters["tx_stopped"] += 1
             return

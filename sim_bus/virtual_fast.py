@@ -33,6 +33,22 @@ __all__ = ["FastVirtualBus", "FrameQueue", "open_virtual"]
 _new_message = can.Message.__new__
 
 
+def _copy(msg: can.Message) -> can.Message:
+    """A new Message with msg's frame fields and its own data bytes (timestamp, channel and
+    is_rx are the sender's to set)."""
+    copy = _new_message(can.Message)
+    copy.arbitration_id = msg.arbitration_id
+    copy.is_extended_id = msg.is_extended_id
+    copy.is_remote_frame = msg.is_remote_frame
+    copy.is_error_frame = msg.is_error_frame
+    copy.dlc = msg.dlc
+    copy.data = bytearray(msg.data)  # each receiver its own bytes
+    copy.is_fd = msg.is_fd
+    copy.bitrate_switch = msg.bitrate_switch
+    copy.error_state_indicator = msg.error_state_indicator
+    return copy
+
+
 class FrameQueue:
     """An unbounded FIFO of frames with `queue.Queue`'s put/get/get_nowait; see the module docstring."""
 
@@ -118,33 +134,40 @@ class FastVirtualBus(VirtualBus):
                 self.queue = fast  # type: ignore[assignment]
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        receivers = tuple(self.channel)  # a snapshot: buses may join or leave from other threads
+        if len(receivers) == 2 and self._open and not self.receive_own_messages and not self.preserve_timestamps:
+            self._hand_over(_copy(msg), receivers, timeout)  # the lock-step case: one copy to the other end
+            return
         self._deliver(msg, timeout, owned=False)
 
     def send_owned(self, msg: can.Message, timeout: float | None = None) -> None:
         """`send`, handing `msg` itself to the first receiver instead of a copy of it (stamped,
         on this channel, is_rx): for a sender that never reads nor changes a frame once sent."""
+        receivers = tuple(self.channel)
+        if len(receivers) == 2 and self._open and not self.receive_own_messages and not self.preserve_timestamps:
+            self._hand_over(msg, receivers, timeout)  # the lock-step case: the simulated robot's every frame
+            return
         self._deliver(msg, timeout, owned=True)
 
+    def _hand_over(self, frame: can.Message, receivers: tuple[Any, ...], timeout: float | None) -> None:
+        """Stamp `frame` (ours to change) and put it into the queue of the one other bus on the channel."""
+        other = receivers[1] if receivers[0] is self.queue else receivers[0]
+        frame.timestamp = time.time()
+        frame.channel = self.channel_id
+        frame.is_rx = True
+        try:
+            other.put(frame, True, timeout)
+        except queue.Full:  # a plain virtual bus with a bounded rx_queue_size
+            raise can.CanOperationError("Could not send message to one or more recipients") from None
+
     def _deliver(self, msg: can.Message, timeout: float | None, *, owned: bool) -> None:
+        """Any number of receivers (send and send_owned take the two-bus case to _hand_over)."""
         if not self._open:
             self._check_if_open()  # raises
         timestamp = msg.timestamp if self.preserve_timestamps else time.time()
         own = self.queue
         receivers = tuple(self.channel)  # a snapshot: buses may join or leave from other threads
-        if owned and len(receivers) == 2 and not self.receive_own_messages:
-            # The lock-step case, a simulator and a daemon: the frame itself to the other end.
-            msg.timestamp = timestamp
-            msg.channel = self.channel_id
-            msg.is_rx = True
-            try:
-                (receivers[1] if receivers[0] is own else receivers[0]).put(msg, True, timeout)
-            except queue.Full:  # a plain virtual bus with a bounded rx_queue_size
-                raise can.CanOperationError("Could not send message to one or more recipients") from None
-            return
-        data = msg.data
-        arbitration_id, is_extended_id = msg.arbitration_id, msg.is_extended_id
-        is_remote_frame, is_error_frame, dlc = msg.is_remote_frame, msg.is_error_frame, msg.dlc
-        is_fd, bitrate_switch, esi = msg.is_fd, msg.bitrate_switch, msg.error_state_indicator
+        source = msg
         channel = self.channel_id
         all_sent = True
         for bus_queue in receivers:
@@ -153,18 +176,9 @@ class FastVirtualBus(VirtualBus):
             if owned and bus_queue is not own:
                 owned = False  # the first receiver gets the frame itself; any other one a copy
                 copy = msg
-                data = bytearray(data)  # the copies' source, no longer the frame handed over
+                source = _copy(msg)  # the copies' source, no longer the frame handed over
             else:
-                copy = _new_message(can.Message)
-                copy.arbitration_id = arbitration_id
-                copy.is_extended_id = is_extended_id
-                copy.is_remote_frame = is_remote_frame
-                copy.is_error_frame = is_error_frame
-                copy.dlc = dlc
-                copy.data = bytearray(data)  # each receiver its own bytes
-                copy.is_fd = is_fd
-                copy.bitrate_switch = bitrate_switch
-                copy.error_state_indicator = esi
+                copy = _copy(source)
             copy.timestamp = timestamp
             copy.channel = channel
             copy.is_rx = bus_queue is not own
@@ -178,10 +192,17 @@ class FastVirtualBus(VirtualBus):
     def recv(self, timeout: float | None = None) -> can.Message | None:
         # The polling case (timeout 0, no filters) without BusABC.recv's timing and filter
         # machinery: this is the lock-step loop's hot path.
-        if timeout == 0 and not self._filters and self._fast is not None:
+        fast = self._fast
+        if timeout == 0 and fast is not None and not self._filters:
             if not self._open:
                 self._check_if_open()  # raises
-            return self._fast.pop_or_none()
+            items = fast._items  # FrameQueue.pop_or_none without its call: every drain of both ends ends here
+            if not items:
+                return None
+            try:
+                return items.popleft()
+            except IndexError:  # another reader took it in between
+                return None
         return super().recv(timeout)
 
 

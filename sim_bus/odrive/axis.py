@@ -43,6 +43,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from sim_bus import mounting
+from sim_bus.mounting import TWO_PI
 from sim_bus.odrive.protocol import (
     CMD_CLEAR_ERRORS,
     CMD_ESTOP,
@@ -102,6 +103,8 @@ class AxisSettings:
 
 
 def _clamp(value: float, limit: float) -> float:
+    if -limit < value < limit:
+        return value  # strictly inside: what max/min give, without the calls (NaN and the edges go below)
     return max(-limit, min(limit, value))
 
 
@@ -113,6 +116,9 @@ class OdriveAxisSim:
         self.mount = mount
         self.settings = settings if settings is not None else AxisSettings()
         self.bits = self.settings.error_bits
+        self._node_id = mount.node_id
+        self._direction, self._gear_ratio = mount.direction, mount.gear_ratio  # read per frame
+        self._watchdog_timeout_s = self.settings.watchdog_timeout_s
         self.heartbeat_id = arbitration_id(mount.node_id, CMD_HEARTBEAT)
         self.encoder_id = arbitration_id(mount.node_id, CMD_GET_ENCODER_ESTIMATES)
         self.axis_state = STATE_IDLE
@@ -161,9 +167,11 @@ class OdriveAxisSim:
     @property
     def wheel_command_rad_s(self) -> float:
         """What the motor drives the wheel at now [wheel rad/s]; 0 unless armed."""
-        if not self.armed:
+        if self.axis_state != STATE_CLOSED_LOOP_CONTROL:  # not armed (`armed`, spelt out: read every step)
             return 0.0
-        return mounting.wheel_speed_rad_s(self.mount, self.vel_setpoint_rev_s)
+        # mounting.wheel_speed_rad_s spelt out, the same operations in the same order (read twice a step;
+        # tests/sim/test_odrive_axis.py pins the equality).
+        return self.vel_setpoint_rev_s * TWO_PI * self._direction / self._gear_ratio
 
     def _disarm(self) -> None:
         self.axis_state = STATE_IDLE
@@ -190,8 +198,8 @@ class OdriveAxisSim:
     # --- time ----------------------------------------------------------------------------
     def next_event_s(self) -> float:
         """When the axis changes by itself next (the watchdog expiry) [s], inf if never."""
-        timeout = self.settings.watchdog_timeout_s
-        if self.armed and timeout > 0.0:
+        timeout = self._watchdog_timeout_s
+        if timeout > 0.0 and self.axis_state == STATE_CLOSED_LOOP_CONTROL:
             return self.last_feed_s + timeout
         return math.inf
 
@@ -201,12 +209,13 @@ class OdriveAxisSim:
         if dt < 0.0:
             return
         self.t_s = t_s
-        timeout = self.settings.watchdog_timeout_s
-        if self.armed and timeout > 0.0 and t_s >= self.last_feed_s + timeout - 1e-12:
+        if self.axis_state != STATE_CLOSED_LOOP_CONTROL:
+            return  # not armed: no watchdog, no ramp
+        timeout = self._watchdog_timeout_s
+        if timeout > 0.0 and t_s >= self.last_feed_s + timeout - 1e-12:
             self.counters["watchdog_trips"] += 1
             self._set_error(self.bits.watchdog_timer_expired)
-        if not self.armed:
-            return
+            return  # now IDLE
         target = _clamp(self.input_vel_rev_s, self.vel_limit_rev_s)
         if self.input_mode == INPUT_MODE_VEL_RAMP:
             step = self.settings.vel_ramp_rate_rev_s2 * dt
@@ -229,7 +238,7 @@ class OdriveAxisSim:
         is_remote_frame: bool = False,
     ) -> bool:
         """Apply one received frame at time t_s [s]; False if it is not addressed to this axis."""
-        if not self.addressed(arbitration_id, is_extended_id):
+        if is_extended_id or (arbitration_id >> 5) != self._node_id:  # `addressed`, spelt out: every frame
             return False
         cmd = arbitration_id & 0x1F
         if is_remote_frame or cmd in DEVICE_TO_HOST_CMDS:
@@ -288,8 +297,8 @@ class OdriveAxisSim:
         if not (math.isfinite(vel) and math.isfinite(torque_ff)):
             self.counters["non_finite"] += 1
             return False
-        self._feed(t_s)
-        if self.armed and self.control_mode == CONTROL_MODE_VELOCITY:
+        self.last_feed_s = t_s  # _feed
+        if self.axis_state == STATE_CLOSED_LOOP_CONTROL and self.control_mode == CONTROL_MODE_VELOCITY:
             self.input_vel_rev_s = vel
             self.input_torque_ff_nm = torque_ff
             if self.input_mode != INPUT_MODE_VEL_RAMP:
@@ -337,6 +346,13 @@ class OdriveAxisSim:
         pos = mounting.motor_position_rev(self.mount, wheel_motor_position_rev) - self._pos_origin_rev
         vel = mounting.motor_speed_rev_s(self.mount, wheel_speed_rad_s)
         return pos, vel
+
+    def encoder_frame_payload(self, wheel_motor_position_rev: float, wheel_speed_rad_s: float) -> bytes:
+        """encoder_payload(*encoder_estimates(...)) in one call (the frame of every encoder period):
+        mounting's conversions spelt out, the same operations in the same order."""
+        direction = self._direction
+        return encode_encoder_estimates(direction * wheel_motor_position_rev - self._pos_origin_rev,
+                                        direction * wheel_speed_rad_s * self._gear_ratio / TWO_PI)
 
     def reboot(self, wheel_motor_position_rev: float, wheel_speed_rad_s: float = 0.0) -> None:
         """Restart as after a power cycle: IDLE, no error, power-up settings, pos_estimate 0 here.
