@@ -51,6 +51,8 @@ class LocalizationConfig(_Section, frozen=True):
     fused_timeout_s: _PositiveSeconds = 1.0  # fused while a fix was accepted within this
     lost_after_rejects: Annotated[int, msgspec.Meta(ge=1, le=1000)] = 10
     reacquire_fixes: Annotated[int, msgspec.Meta(ge=1, le=100)] = 3
+    probe_distance_m: Annotated[float, msgspec.Meta(ge=0.0, le=10.0)] = 0.3  # heading probe after lost; 0: none
+    probe_speed_m_s: Annotated[float, msgspec.Meta(gt=0.0, le=2.0)] = 0.1
     # --- what reaches the controller
     apply_max_sigma_multiplier: _Small = 0.005  # the kinematics take C_r, C_l below this sigma
     apply_max_sigma_track_fraction: _Small = 0.02  # and l_a below this sigma (fraction of l_a)

@@ -117,7 +117,7 @@ def test_stale_and_future_fixes_are_counted_not_applied() -> None:
 
 
 def test_ten_rejections_in_a_row_are_lost_and_consistent_fixes_reacquire_while_parked() -> None:
-    est, drive = _fresh(), Drive(seed=8)
+    est, drive = _fresh(probe_distance_m=0.0), Drive(seed=8)  # no heading probe: the filter's heading kept
     run(est, drive, 20.0)
     sig_before = [est.sigma(i) for i in (CR, CL, LA)]
     outcomes = run(est, drive, 0.2 * 12, lambda t: (0.0, 0.0), fix_every=20, latency_s=0.0,

@@ -136,7 +136,7 @@ def test_the_estimated_geometry_reaches_the_kinematics_only_converged_and_rate_l
 
 
 def test_lost_holds_the_trajectory_and_a_reacquisition_resumes_it() -> None:
-    loop = Loop(seed=3)
+    loop = Loop(seed=3, probe_distance_m=0.0)  # no heading probe (test_localization_probe.py has it)
     loop.track(25.0)
     machine = loop.machine
     loop.track(0.2 * 10, offset_m=1.0)  # ten fixes 1 m off: rejected ten times in a row

@@ -144,6 +144,7 @@ def localization_params_from(cfg: Config, prior: Prior | None = None) -> Localiz
         apply_max_sigma_track_fraction=loc.apply_max_sigma_track_fraction, apply_period_s=loc.apply_period_s,
         apply_max_step_per_s=loc.apply_max_step_per_s, max_correction_m_per_s=loc.max_correction_m_per_s,
         max_correction_rad_per_s=loc.max_correction_rad_per_s,
+        probe_distance_m=loc.probe_distance_m, probe_speed_m_s=loc.probe_speed_m_s,
     )
 
 
@@ -179,4 +180,6 @@ def localization_summary(status: LocalizationStatus | None) -> dict[str, Any] | 
                   "out_of_range": status.out_of_range},
         "clamped": status.clamped,
         "reacquired": status.reacquired,
+        "probes": status.probes,
+        "probe_failures": status.probe_failures,
     }

@@ -252,7 +252,7 @@ class StateMachine:
             err = tracking_errors(x, y, th, ref)
             self._errors = err  # published this step: computed once
             if held:
-                want_r, want_l = 0.0, 0.0  # the limiter decelerates; the trajectory waits
+                want_r, want_l = sm_loc.lost_wheel_speeds(self, now_s)  # zero or the heading probe; it waits
             else:
                 ang_r, ang_l = fb_r.angle_rad, fb_l.angle_rad
                 if self.localizer is not None:  # the controller's wheel travel follows the fused heading

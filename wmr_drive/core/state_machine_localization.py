@@ -6,8 +6,12 @@ before, byte for byte.
 * `localize`: after odometry, the cycle's fixes; a new applied geometry reaches the controller,
   the limiter and the teleop/body-speed kinematics (the raw Odometry keeps the configured one:
   it is the uncalibrated reference published as odom_raw).
-* `hold_while_lost`: in TRACKING, mode `lost` holds the robot (zero target) and stops the
-  trajectory's clock; when the filter re-acquires, the trajectory resumes where it stopped.
+* `hold_while_lost`: in TRACKING, mode `lost` holds the robot and stops the trajectory's clock;
+  when the filter re-acquires, the trajectory resumes where it stopped. A stop's deceleration
+  keeps its clock (zero wheels while lost), so the stop ends in IDLE as any stop does.
+* `lost_wheel_speeds`: what a held robot is given: zero (the limiter decelerates), or, while the
+  filter probes for its heading (heading-less source), the probe's straight run at the motion
+  limits (never while stopping: a stop wins; outside TRACKING nothing asks, so it waits).
 * `controller_wheel_angles`: the wheel angles the controller sees once the fused pose drives it.
   A controller that integrates wheel travel (the proposed one: its compensator's d_1 - d_2 is
   2 l_a times the heading change by the encoders) would otherwise hold the encoder heading
@@ -30,7 +34,7 @@ if TYPE_CHECKING:
     from wmr_drive.core.localization import Localizer
     from wmr_drive.core.state_machine import StateMachine
 
-__all__ = ["fill_localization", "hold_while_lost", "localize"]
+__all__ = ["fill_localization", "hold_while_lost", "localize", "lost_wheel_speeds"]
 
 
 def localize(machine: StateMachine, loc: Localizer, inputs: CycleInputs, dt_s: float) -> None:
@@ -48,13 +52,23 @@ def apply_geometry(machine: StateMachine, geometry: DiffDriveGeometry) -> None:
 def hold_while_lost(machine: StateMachine, loc: Localizer, now_s: float) -> bool:
     """True while the filter is lost: the trajectory's clock stands still (it resumes after)."""
     lost = loc.mode == "lost"
+    freeze = lost and not machine.stopping
     since = machine.lost_since_s
-    if lost and since is None:
+    if freeze and since is None:
         machine.lost_since_s = now_s
-    elif not lost and since is not None:
+    elif not freeze and since is not None:
         machine.trajectory_t0_s += now_s - since  # resume where the reference stopped
         machine.lost_since_s = None
     return lost
+
+
+def lost_wheel_speeds(machine: StateMachine, now_s: float) -> tuple[float, float]:
+    """(right, left) wheel speeds [rad/s] while held lost: zero, or the heading probe's."""
+    loc = machine.localizer
+    if loc is None or machine.stopping:
+        return 0.0, 0.0
+    v_m_s = loc.probe_speed_m_s(now_s, machine.motion.accel_m_s2, machine.params.linear_speed_limit_m_s)
+    return machine.geometry.inverse(v_m_s, 0.0) if v_m_s > 0.0 else (0.0, 0.0)
 
 
 def controller_wheel_angles(machine: StateMachine, loc: Localizer, right_angle_rad: float,

@@ -17,6 +17,10 @@
 * Modes: fused (a fix accepted within fused_timeout_s), dead_reckoning, lost (lost_after_rejects
   rejections in a row): then the fixes are collected until reacquire_fixes of them agree; the
   pose is re-initialised at their mean, the parameter covariance inflated x4 (means kept).
+  Fixes without heading and probe_distance_m > 0: the position alone does not resume; the heading
+  probe (probe.py) runs first, still lost (`probe` set): a straight move, the heading from the fix
+  track, then the re-initialisation; a failed probe stays lost (lost_reason says why) and a new
+  one needs new agreeing fixes, at most _PROBE_MAX_FAILURES in a row (then only set_pose).
 """
 
 from __future__ import annotations
@@ -30,13 +34,16 @@ from wmr_drive.core.localization.ekf import CL, CR, LA, TH, Matrix
 from wmr_drive.core.localization.fix import PoseFix
 from wmr_drive.core.localization.history import Applied, Decision, History, Tick
 from wmr_drive.core.localization.params import LocalizationParams
+from wmr_drive.core.localization.probe import PROBE_MIN_TRACK_FRACTION, Probe, TrackPoint, fit_heading
 
 __all__ = ["MODES", "Estimator"]
 
 MODES = ("fused", "dead_reckoning", "lost")
-_COUNTERS = ("accepted", "rejected", "too_old", "out_of_range", "clamped", "reacquired", "guard_holds", "failed")
+_COUNTERS = ("accepted", "rejected", "too_old", "out_of_range", "clamped", "reacquired", "guard_holds", "failed",
+             "probes", "probe_failures")
 _NIS_RECENT_WEIGHT = 0.05  # exponential average over about the last 20 fixes
 _REACQUIRE_SPREAD_SIGMAS = 3.0
+_PROBE_MAX_FAILURES = 3  # failed heading probes in a row before the robot holds until set_pose
 # What a replay does at the new fix's instant: (x, p) -> the new (x, p), or None to abandon the replay.
 # The last two arguments: wheel travel and encoder turn so far at the fix's instant [m, rad].
 _OnNew = Callable[[list[float], Matrix, float, float, float], tuple[list[float], Matrix] | None]
@@ -59,6 +66,9 @@ class Estimator:
         self.counters = dict.fromkeys(_COUNTERS, 0)
         self.initialized = False  # by a fix: before it, the pose is the odometry frame's
         self.lost = False
+        self.lost_reason: str | None = None  # why lost (a sentence), or the probe's state
+        self.probe: Probe | None = None  # the heading probe under way (lost, heading-less source)
+        self._probe_failures_in_row = 0
         self.epoch_t_s = -math.inf  # the last (re)initialisation: older fixes are too old
         self.last_fix_t_s: float | None = None  # capture time of the newest accepted fix
         self.nis_per_dof = math.nan  # the last accepted fix's d2 / dof
@@ -105,7 +115,7 @@ class Estimator:
     # ------------------------------------------------------------------ fixes
     def apply_fix(self, fix: PoseFix) -> str:
         """Apply one fix; the outcome: initialized, accepted, rejected, too_old, out_of_range,
-        reacquiring or reacquired."""
+        reacquiring, reacquired, probing or probe_failed."""
         if not _finite_fix(fix):
             return self._count("out_of_range")
         hist = self.history
@@ -118,6 +128,8 @@ class Estimator:
         t_s = min(t_s, newest)
         if t_s < newest - self.params.history_s or t_s < self.epoch_t_s or hist.before(t_s) < 0:
             return self._count("too_old")
+        if self.probe is not None:
+            return self._probe_fix(fix, t_s)
         if self.lost:
             return self._collect_for_reacquire(fix, t_s)
         if not self.initialized:
@@ -157,6 +169,7 @@ class Estimator:
             self._rejects_in_row += 1
             if self._rejects_in_row >= prm.lost_after_rejects:
                 self.lost = True
+                self.lost_reason = f"{self._rejects_in_row} fixes rejected in a row"
                 self._reacquire.clear()
             return None
         if big:
@@ -297,9 +310,63 @@ class Estimator:
             mean_heading = math.atan2(sum(math.sin(h) for h in known),
                                       sum(math.cos(h) for h in known)) + prm.yaw_offset_rad
         t_last = max(r[0] for r in self._reacquire)
-        self.lost = False
         self._reacquire.clear()
+        if mean_heading is None and prm.probe_distance_m > 0.0:
+            return self._start_probe()
+        self.lost = False
+        self.lost_reason = None
         self._reset_pose_at(t_last, fix, (mx, my, mean_heading), inflate_params=4.0)
+        self._count("reacquired")
+        return "reacquired"
+
+    # ------------------------------------------------------------------ the heading probe
+    def _start_probe(self) -> str:
+        if self._probe_failures_in_row >= _PROBE_MAX_FAILURES:
+            self.lost_reason = f"{self._probe_failures_in_row} heading probes failed in a row: holding until cmd/pose"
+            return "reacquiring"
+        prm = self.params
+        self.probe = Probe(prm.probe_distance_m, prm.probe_speed_m_s, self.dist_m)
+        self.lost_reason = f"probing: {prm.probe_distance_m:g} m straight ahead to find the heading"
+        self._count("probes")
+        return "probing"
+
+    def _probe_fix(self, fix: PoseFix, t_s: float) -> str:
+        """A fix during the probe: kept with the encoders' pose then; the last one after the drive ends it."""
+        probe = self.probe
+        assert probe is not None
+        px, py, pth = self.history.pose_at(t_s)  # no fix is fused while probing: the encoders' pose
+        probe.add(TrackPoint(t_s, fix.x_m, fix.y_m, fix.std_xy_m, px, py, pth))
+        if probe.done_s is not None and t_s >= probe.done_s:
+            return self.finish_probe()
+        return "probing"
+
+    def tick_probe(self, now_s: float) -> str | None:
+        """Per cycle while probing: done by travel or time; evaluated settle time after (no fix came)."""
+        probe = self.probe
+        if probe is None:
+            return None
+        probe.advance(now_s, self.dist_m)
+        if probe.done_s is not None and now_s >= probe.done_s + self.params.history_s:
+            return self.finish_probe()
+        return None
+
+    def finish_probe(self) -> str:
+        """Evaluate the probe: re-initialise on its heading (reacquired), or stay lost (probe_failed)."""
+        probe, prm = self.probe, self.params
+        assert probe is not None
+        self.probe = None
+        fit = fit_heading(probe.points, prm.lever_arm_m, PROBE_MIN_TRACK_FRACTION * probe.distance_m)
+        if isinstance(fit, str):
+            self._probe_failures_in_row += 1
+            self.lost_reason = fit
+            self._count("probe_failures")
+            return "probe_failed"
+        x, y, theta = fit.pose(self.x[0], self.x[1], self.x[TH])
+        std_xy = max(p.std_xy_m for p in probe.points)
+        now_s = self.history.newest.t_s
+        anchor = PoseFix(x, y, theta + prm.yaw_offset_rad, now_s, std_xy, fit.sigma_rad, "probe")
+        self.lost, self.lost_reason, self._probe_failures_in_row = False, None, 0
+        self._reset_pose_at(now_s, anchor, (x, y, theta + prm.yaw_offset_rad), inflate_params=4.0)
         self._count("reacquired")
         return "reacquired"
 
@@ -310,6 +377,7 @@ class Estimator:
         self.p = [[p[i][k] if i >= CR and k >= CR else 0.0 for k in range(6)] for i in range(6)]
         self.initialized = False
         self.lost = False
+        self.lost_reason, self.probe, self._probe_failures_in_row = None, None, 0
         self.last_fix_t_s = None
         self.history.forget_fixes()
         self.epoch_t_s = self.history.newest.t_s if len(self.history) else -math.inf

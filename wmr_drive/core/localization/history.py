@@ -99,6 +99,13 @@ class History:
         i = bisect.bisect_right(self._times, t_s) - 1
         return self.ticks[i] if i >= 0 else None
 
+    def pose_at(self, t_s: float) -> tuple[float, float, float]:
+        """(x, y, theta) interpolated at t_s, which must be after the oldest tick and not after the newest."""
+        j = self.before(t_s)
+        a, b = self.ticks[j], self.ticks[j + 1]
+        f = (t_s - a.t_s) / (b.t_s - a.t_s) if b.t_s > a.t_s else 1.0
+        return (a.x[0] + f * (b.x[0] - a.x[0]), a.x[1] + f * (b.x[1] - a.x[1]), a.x[2] + f * (b.x[2] - a.x[2]))
+
     def fixes_after(self, t_s: float) -> list[Applied]:
         """Applied fixes captured after t_s, in time order (ties: arrival order)."""
         return sorted((a for a in self.fixes if a.t_s > t_s), key=lambda a: (a.t_s, a.seq))

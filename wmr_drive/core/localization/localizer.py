@@ -61,6 +61,10 @@ class LocalizationStatus:
     last_fix_age_s: float | None  # since the newest accepted fix's capture [s]; None: never
     distance_m: float  # wheel travel since start [m]
     distance_since_fix_m: float  # wheel travel since the newest accepted fix [m]
+    probing: bool = False  # mode lost, the heading probe under way (heading-less source)
+    probes: int = 0  # heading probes started
+    probe_failures: int = 0  # probes that gave no heading (too few fixes, too short a track)
+    lost_reason: str | None = None  # why lost, or what the probe does (None when not lost)
 
 
 class Localizer:
@@ -103,12 +107,17 @@ class Localizer:
                 est.apply_fix(fix)
             except (ArithmeticError, ValueError):  # a degenerate fix must never stop the control loop
                 est.counters["failed"] += 1
+        try:
+            probed = est.tick_probe(now_s) is not None
+        except (ArithmeticError, ValueError):  # as for a fix: dropped (the probe too), the loop runs on
+            est.probe, probed = None, False
+            est.counters["failed"] += 1
         fused = (est.x[0], est.x[1], est.x[2])
         if est.initialized and not self.controls:
             self.controls = True  # from the odometry frame to the fix frame, without a jump
             self._offset = (odometry_pose[0] - fused[0], odometry_pose[1] - fused[1],
                             wrap_to_pi(odometry_pose[2] - fused[2]))
-        elif self.controls and fixes:
+        elif self.controls and (fixes or probed):
             ox, oy, oth = self._offset
             self._offset = (ox - (fused[0] - before[0]), oy - (fused[1] - before[1]), oth - (fused[2] - before[2]))
         self._decay_offset(dt_s)
@@ -122,6 +131,11 @@ class Localizer:
         self.controls = False
         self._offset = (0.0, 0.0, 0.0)
         self.status = dataclasses.replace(self.status, source="odometry", mode=self.estimator.mode(-math.inf))
+
+    def probe_speed_m_s(self, now_s: float, accel_m_s2: float, max_speed_m_s: float) -> float:
+        """The heading probe's forward speed now [m/s]: 0 without a probe or once it is done."""
+        probe = self.estimator.probe
+        return 0.0 if probe is None else probe.speed(now_s, self.estimator.dist_m, accel_m_s2, max_speed_m_s)
 
     # ------------------------------------------------------------------ outputs
     def pose(self, odometry_pose: Pose) -> Pose:
@@ -187,6 +201,8 @@ class Localizer:
             clamped=c["clamped"], reacquired=c["reacquired"], guard_holds=c["guard_holds"], failed=c["failed"],
             last_fix_age_s=None if last is None else now_s - last,
             distance_m=est.dist_m, distance_since_fix_m=est.distance_since_fix_m,
+            probing=est.probe is not None, probes=c["probes"], probe_failures=c["probe_failures"],
+            lost_reason=est.lost_reason if est.lost else None,
         )
 
 

@@ -75,6 +75,8 @@ class LocalizationParams:
     fused_timeout_s: float = 1.0  # fused while a fix was accepted within this; then dead_reckoning
     lost_after_rejects: int = 10
     reacquire_fixes: int = 3  # consistent fixes averaged to re-initialise after `lost`
+    probe_distance_m: float = 0.3  # heading-less fixes: straight probe before resuming (0: none)
+    probe_speed_m_s: float = 0.1
     # --- what reaches the controller
     apply_max_sigma_multiplier: float = 0.005  # C_r, C_l used by the kinematics below this sigma
     apply_max_sigma_track_fraction: float = 0.02  # l_a used below this sigma (fraction of l_a)
@@ -101,6 +103,8 @@ class LocalizationParams:
             raise ValueError(f"localization.track_bounds_fraction: expected 0 < low < high, got {lo, hi}")
         if self.lost_after_rejects < 1 or self.reacquire_fixes < 1:
             raise ValueError("localization: lost_after_rejects and reacquire_fixes must be >= 1")
+        if not (0.0 <= self.probe_distance_m < math.inf and 0.0 < self.probe_speed_m_s < math.inf):
+            raise ValueError("localization: expected probe_distance_m >= 0 and probe_speed_m_s > 0")
 
     @property
     def noise(self) -> ProcessNoise:
