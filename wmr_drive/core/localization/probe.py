@@ -13,9 +13,10 @@ i.e. the encoders' own heading change during the probe is taken out. A fix more 
 PROBE_OUTLIER_SIGMAS off the fitted track is dropped once; fewer than PROBE_MIN_FIXES fixes, or a
 track shorter than PROBE_MIN_TRACK_FRACTION x probe_distance_m, fails: the robot holds, lost.
 
-Phases: waiting (created; nobody drives it: IDLE, a stop, an e-stop), driving (since the state
-machine first asked for its speed), done (travel reached, or given up after give_up_s of
-driving), then it is evaluated at the first fix captured after `done` or settle_s after it.
+Phases: waiting (created; nobody drives it: IDLE), driving (since the state machine first asked
+for its speed), done (travel reached; or the machine stopped asking for _NOT_ASKED_S: a stop, an
+e-stop, a fault; or given up after give_up_s of driving), then it is evaluated at the first fix
+captured after `done`, or history_s after it (the estimator's tick_probe).
 """
 
 from __future__ import annotations
@@ -28,9 +29,10 @@ __all__ = ["PROBE_MIN_FIXES", "Probe", "ProbeFit", "TrackPoint", "fit_heading", 
 PROBE_MIN_FIXES = 3
 PROBE_MIN_TRACK_FRACTION = 0.5  # a fix track shorter than this x probe_distance_m is too short
 PROBE_OUTLIER_SIGMAS = 4.0
-PROBE_MAX_POINTS = 500  # a probe that waits (IDLE) keeps only the newest fixes
+PROBE_MAX_POINTS = 100  # a probe that waits (IDLE) keeps only the newest fixes
 _GIVE_UP_FACTOR = 2.0  # driving gives up after this x the nominal duration, plus _GIVE_UP_EXTRA_S
 _GIVE_UP_EXTRA_S = 2.0
+_NOT_ASKED_S = 0.25  # a probe whose speed nobody asked for this long was stopped: it ends there
 
 
 @dataclass(frozen=True, slots=True)
@@ -74,6 +76,7 @@ class Probe:
     start_travel_m: float
     points: list[TrackPoint] = field(default_factory=list)
     drive_since_s: float | None = None
+    asked_s: float = -math.inf  # the last time its speed was asked for
     done_s: float | None = None
 
     @property
@@ -88,8 +91,9 @@ class Probe:
         """Done once the wheels rolled distance_m (whoever drove them) or driving took too long."""
         if self.done_s is not None:
             return
-        driven_too_long = self.drive_since_s is not None and now_s - self.drive_since_s > self.give_up_s
-        if travel_m - self.start_travel_m >= self.distance_m or driven_too_long:
+        since = self.drive_since_s
+        stopped = since is not None and (now_s - since > self.give_up_s or now_s - self.asked_s > _NOT_ASKED_S)
+        if travel_m - self.start_travel_m >= self.distance_m or stopped:
             self.done_s = now_s
 
     def speed(self, now_s: float, travel_m: float, accel_m_s2: float, max_speed_m_s: float) -> float:
@@ -99,6 +103,7 @@ class Probe:
             return 0.0
         if self.drive_since_s is None:
             self.drive_since_s = now_s
+        self.asked_s = now_s
         left_m = self.distance_m - (travel_m - self.start_travel_m)
         return probe_speed_m_s(left_m, now_s - self.drive_since_s, min(self.speed_m_s, max_speed_m_s), accel_m_s2)
 
@@ -115,14 +120,15 @@ def fit_heading(points: list[TrackPoint], lever_arm_m: tuple[float, float], min_
     if len(points) < PROBE_MIN_FIXES:
         return f"probe failed: {len(points)} fixes during the probe (< {PROBE_MIN_FIXES})"
     used = sorted(points, key=lambda p: p.t_s)  # fixes may arrive out of order
-    fit = _fit(used, 0.0, lever_arm_m)
-    for _ in range(2):  # the lever arm with the corrected heading; then without the outliers
+    fit = _fit(used, _fit(used, 0.0, lever_arm_m).correction_rad, lever_arm_m)  # lever arm: corrected heading
+    while True:  # drop the worst fix while it is an outlier, one at a time (an outlier skews the fit)
+        worst = max(range(len(used)), key=lambda i: _residual(fit, used[i], lever_arm_m) / used[i].std_xy_m)
+        if _residual(fit, used[worst], lever_arm_m) <= PROBE_OUTLIER_SIGMAS * used[worst].std_xy_m:
+            break
+        if len(used) <= PROBE_MIN_FIXES or 2 * (len(used) - 1) < len(points):
+            return f"probe failed: the fixes do not follow the wheels ({len(used)} of {len(points)} left)"
+        used = used[:worst] + used[worst + 1:]
         fit = _fit(used, fit.correction_rad, lever_arm_m)
-        kept = [p for p in used if _residual(fit, p, lever_arm_m) <= PROBE_OUTLIER_SIGMAS * p.std_xy_m]
-        if len(kept) < PROBE_MIN_FIXES or 2 * len(kept) < len(used):
-            return f"probe failed: the fixes do not follow the wheels ({len(kept)} of {len(used)} consistent)"
-        used = kept
-    fit = _fit(used, fit.correction_rad, lever_arm_m)
     if fit.track_m < min_track_m:
         return f"probe failed: fix track {fit.track_m:.3f} m (< {min_track_m:.3f} m)"
     return fit
