@@ -41,7 +41,7 @@ class TurnedRobot:
             x, y, th = robot.truth_pose
             robot.set_pose(x, y, th + math.pi / 2)
         tx, ty, _ = robot.truth_pose
-        if round(t_s * 100) % 20 == 0 and 0.0 < t_s and not TURN_AT_S <= t_s < FIXES_BACK_S:
+        if round(t_s * 100) % 20 == 0 and t_s > 0.0 and not TURN_AT_S <= t_s < FIXES_BACK_S:
             fix = PoseFix(tx + self.rng.gauss(0, 0.01), ty + self.rng.gauss(0, 0.01), None, t_s, 0.01, None, "test")
             self.pending.append((t_s + 0.1, fix))
         while self.pending and self.pending[0][0] <= t_s + 1e-9:
@@ -65,7 +65,7 @@ def test_after_a_loss_with_a_turned_robot_the_probe_finds_the_heading_and_the_ro
     off = robot.cross_track_m(FIXES_BACK_S)
     assert max(abs(c) for c in off) > 0.2  # the turn did drive the true robot off the line
     probing = [t for t, _, _, p, _ in robot.rows if p]
-    assert probing and FIXES_BACK_S < probing[0] and probing[-1] - probing[0] < 6.0  # one probe of a few s
+    assert probing and probing[0] > FIXES_BACK_S and probing[-1] - probing[0] < 6.0  # one probe of a few s
     loc = summary["localization"]
     assert loc["mode"] == "fused" and loc["probes"] == 1 and loc["probe_failures"] == 0 and loc["reacquired"] == 1
     late = robot.cross_track_m(55.0)

@@ -16,7 +16,8 @@ from wmr_drive.core.angles import wrap_to_pi
 from wmr_drive.core.localization import Estimator, PoseFix
 from wmr_drive.core.localization.ekf import TH
 from wmr_drive.core.localization.probe import Probe, ProbeFit, TrackPoint, fit_heading, probe_speed_m_s
-from wmr_drive.core.state_machine import EStop, State, Stop
+from wmr_drive.core.state_machine import EStop, StartTrajectory, State, Stop
+from wmr_drive.runtime.trajectory_specs import parse_trajectory
 
 
 def _track(seed: int, n: int = 16, length_m: float = 0.3, true_heading: float = 1.2, wrong_by: float = -1.5,
@@ -198,6 +199,25 @@ def test_without_the_probe_the_turned_robot_resumes_on_the_wrong_heading_and_is_
     loop.track(45.0)
     status = loop.samples[-1].localization
     assert status is not None and status.probes == 0 and status.reacquired >= 2  # the loop the probe breaks
+    assert status.rejected > 30
+
+
+def test_a_new_trajectory_during_the_probe_starts_after_it() -> None:
+    loop = _probing_loop()
+    loop.track(0.5)
+    loc = loop.machine.localizer
+    assert loc is not None
+    probe = loc.estimator.probe
+    assert probe is not None and probe.drive_since_s is not None
+    loop.step(StartTrajectory(parse_trajectory({"kind": "line", "start": [3, 3], "end": [6, 6], "speed": 0.1})))
+    assert loop.machine.state == State.TRACKING and loc.estimator.probe is probe  # the same probe drives on
+    loop.track(4.0)
+    status = loop.samples[-1].localization
+    assert status is not None and not status.probing and status.probes == 1 and status.reacquired == 1
+    traj = loop.machine.trajectory
+    progress = loop.machine.trajectory_progress()
+    assert traj is not None and progress is not None and progress[0] == "line"
+    assert 0.0 < progress[1] * traj.duration_s < 2.0  # its clock ran only once the probe had ended
 
 
 @pytest.mark.parametrize("command", [Stop(), EStop()])
