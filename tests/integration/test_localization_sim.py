@@ -20,7 +20,7 @@ import pytest
 from wmr_drive.cli.app import CSV_COLUMNS, simulate
 from wmr_drive.config import load
 from wmr_drive.core.localization import PoseFix
-from wmr_drive.runtime.calibration_store import load_calibration
+from wmr_drive.runtime.calibration_store import CalibrationRecord, load_calibration, save_calibration
 
 REPO = Path(__file__).resolve().parents[2]
 DIAGONAL: dict[str, Any] = {"kind": "line", "start": [0, 0], "end": [10, 10], "speed": 0.1}
@@ -118,3 +118,26 @@ def test_state_file_is_written_and_loaded_as_an_inflated_prior(tmp_path: Path) -
     assert json.loads(state.read_text())["saved_unix_s"] == record.saved_unix_s
     third = simulate(_config(), DIAGONAL, 1.0)
     assert third["localization"]["right_radius_multiplier_sigma"] == pytest.approx(0.15, rel=0.01)
+
+
+@pytest.mark.parametrize(("saved_sigma", "applied"), [(0.002, True), (0.02, False)])
+def test_a_saved_calibration_drives_a_robot_without_fixes(tmp_path: Path, saved_sigma: float, applied: bool) -> None:
+    # The state file of an earlier calibration (C_r at the truth) and no fix source at all: with
+    # sigmas below the apply thresholds the robot starts calibrated and dead-reckons the whole
+    # diagonal with them; above them it stays on the configured geometry (metres off, as today).
+    state = tmp_path / "calibration.json"
+    save_calibration(state, CalibrationRecord(
+        robot_id="sim1", wheel_radius_m=0.11, right_radius_multiplier=WORN_RIGHT,
+        right_radius_multiplier_sigma=saved_sigma, left_radius_multiplier=1.0, left_radius_multiplier_sigma=saved_sigma,
+        track_half_width_m=0.32, track_half_width_sigma_m=0.32 * saved_sigma, distance_m=100.0,
+        distance_since_fix_m=0.0, accepted_fixes=500, saved_unix_s=1.0, last_fix_unix_s=1.0))
+    out = simulate(_config(), DIAGONAL, 150.0, state_file=str(state))
+    off_m = math.hypot(out["true_x_m"] - 10.0, out["true_y_m"] - 10.0)
+    loc = out["localization"]
+    assert loc["fixes"]["accepted"] == 0 and loc["mode"] == "dead_reckoning"
+    if applied:
+        assert loc["applied"] == pytest.approx([WORN_RIGHT, 1.0, 0.32], abs=1e-6)
+        assert off_m < 0.05, off_m  # raw odometry on the configured geometry: 17.7 m
+    else:
+        assert loc["applied"] == [1.0, 1.0, 0.32]
+        assert off_m > 5.0, off_m

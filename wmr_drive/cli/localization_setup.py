@@ -63,13 +63,18 @@ def load_prior(cfg: Config, path: Path) -> Prior | None:
             return None
         loc = cfg.localization
         prior = prior_from_record(record, cfg.robot.wheel_radius_m, cfg.robot.track_half_width_m,
-                                  loc.prior_inflation, loc.prior_min_sigma_multiplier)
+                                  loc.prior_inflation, loc.prior_min_sigma_multiplier,
+                                  (loc.apply_max_sigma_multiplier, loc.apply_max_sigma_track_fraction))
     except CalibrationFileError as exc:
         log.warning("localization: %s; starting from the configured geometry", exc)
         return None
     log.info("localization: prior from %s: C_r %.4f ± %.4f, C_l %.4f ± %.4f, l_a %.4f ± %.4f m", path,
              prior.right_radius_multiplier, prior.right_radius_multiplier_sigma, prior.left_radius_multiplier,
              prior.left_radius_multiplier_sigma, prior.track_half_width_m, prior.track_half_width_sigma_m)
+    applied = [name for name, on in (("C_r, C_l", prior.apply_multipliers), ("l_a", prior.apply_track)) if on]
+    log.info("localization: %s", f"{' and '.join(applied)} applied from the start (dead reckoning with them "
+             "until the first fix)" if applied else "the saved sigmas are above the apply thresholds: "
+             "the configured geometry until fixes bring them down")
     return prior
 
 

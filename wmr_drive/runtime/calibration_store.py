@@ -118,10 +118,15 @@ def record_from_status(status: LocalizationStatus, robot_id: str, wheel_radius_m
 
 
 def prior_from_record(record: CalibrationRecord, wheel_radius_m: float, track_half_width_m: float,
-                      inflation: float, min_sigma_fraction: float) -> Prior:
+                      inflation: float, min_sigma_fraction: float,
+                      apply_max_sigma: tuple[float, float] = (0.0, 0.0)) -> Prior:
     """The filter's prior from a saved calibration: sigmas x inflation, at least min_sigma_fraction
     (l_a: that fraction of the configured l_a). Raises CalibrationFileError if it was saved for
-    another nominal wheel radius (its multipliers would mean something else)."""
+    another nominal wheel radius (its multipliers would mean something else).
+
+    apply_max_sigma: the apply thresholds (multipliers [-], l_a as a fraction of the configured
+    l_a); a group whose *saved* sigmas are below them is applied from the start (Prior.apply_*).
+    """
     if not math.isclose(record.wheel_radius_m, wheel_radius_m, rel_tol=1e-9):
         raise CalibrationFileError(
             f"saved for robot.wheel_radius_m {record.wheel_radius_m} m, configured {wheel_radius_m} m: ignored")
@@ -134,6 +139,9 @@ def prior_from_record(record: CalibrationRecord, wheel_radius_m: float, track_ha
         right_radius_multiplier_sigma=max(record.right_radius_multiplier_sigma * inflation, min_c),
         left_radius_multiplier_sigma=max(record.left_radius_multiplier_sigma * inflation, min_c),
         track_half_width_sigma_m=max(record.track_half_width_sigma_m * inflation, min_a),
+        apply_multipliers=max(record.right_radius_multiplier_sigma, record.left_radius_multiplier_sigma)
+        < apply_max_sigma[0],
+        apply_track=record.track_half_width_sigma_m < apply_max_sigma[1] * track_half_width_m,
     )
 
 

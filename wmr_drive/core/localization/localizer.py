@@ -3,7 +3,9 @@
 # spec: calibration.md §1.1, §1.8 (large corrections), §1.9 (publish/apply).
 * The estimator is predicted from the wheel angles of every odometry step and fed the fixes.
 * The controller's pose: the raw odometry until the first fix initialises the filter, then the
-  fused pose. A jump of the fused pose (a fix after an outage, a re-acquisition, the switch from
+  fused pose; with a calibration applied from the start (Prior.apply_*: loaded from the state
+  file with small saved sigmas), the estimator's pose from the start (its dead reckoning with that
+  calibration until the first fix). A jump of the fused pose (a fix after an outage, a re-acquisition, the switch from
   odometry to the fix frame) reaches the controller at most max_correction_m_per_s /
   max_correction_rad_per_s: the jump is held as an offset that decays at those rates.
 * The kinematics' geometry: the configured one until sigma(C_r), sigma(C_l) are below
@@ -70,13 +72,21 @@ class Localizer:
         self.params = params
         self.configured = configured
         self.estimator = Estimator(params, start_pose)
-        self.geometry = configured  # applied to the kinematics
-        self._target = (configured.right_radius_multiplier, configured.left_radius_multiplier,
-                        configured.track_half_width_m)
+        pr = params.prior
+        r = pr.right_radius_multiplier if pr.apply_multipliers else configured.right_radius_multiplier
+        lm = pr.left_radius_multiplier if pr.apply_multipliers else configured.left_radius_multiplier
+        a = pr.track_half_width_m if pr.apply_track else configured.track_half_width_m
+        self.geometry = DiffDriveGeometry(configured.wheel_radius_m, a, r, lm)  # applied to the kinematics
+        self._geometry_pending = self.geometry != configured  # handed to the kinematics at the first step
+        self._target = (r, lm, a)
         self._next_target_s = -math.inf
         self._angles: tuple[float, float] | None = None
         self._offset = (0.0, 0.0, 0.0)  # controller pose minus fused pose [m, m, rad]
-        self.controls = False  # the fused pose drives the controller (since the first fix)
+        # With a calibration applied from the start, the estimator's dead reckoning (its parameters
+        # are that calibration) drives the controller from the start; else the raw odometry until
+        # the first fix, so that without fixes and without a state file nothing changes.
+        self._dead_reckons_at_start = pr.apply_multipliers or pr.apply_track
+        self.controls = self._dead_reckons_at_start  # the estimator's pose drives the controller
         self.status = self._status(0.0, start_pose)
 
     # ------------------------------------------------------------------ inputs
@@ -113,15 +123,19 @@ class Localizer:
             self._offset = (ox - (fused[0] - before[0]), oy - (fused[1] - before[1]), oth - (fused[2] - before[2]))
         self._decay_offset(dt_s)
         changed = self._ramp_geometry(now_s, dt_s) if est.initialized else False
+        if self._geometry_pending:
+            self._geometry_pending, changed = False, True
         self.status = self._status(now_s, odometry_pose)
         return changed
 
     def set_pose(self, x_m: float, y_m: float, theta_rad: float) -> None:
-        """The operator set the pose: the controller is back on odometry until the next fix."""
+        """The operator set the pose: the controller is back on odometry until the next fix (on the
+        estimator's dead reckoning, set to that pose, when a calibration was applied from the start)."""
         self.estimator.set_pose(x_m, y_m, theta_rad)
-        self.controls = False
+        self.controls = self._dead_reckons_at_start
         self._offset = (0.0, 0.0, 0.0)
-        self.status = dataclasses.replace(self.status, source="odometry", mode=self.estimator.mode(-math.inf))
+        self.status = dataclasses.replace(self.status, source="fused" if self.controls else "odometry",
+                                          mode=self.estimator.mode(-math.inf))
 
     # ------------------------------------------------------------------ outputs
     def pose(self, odometry_pose: Pose) -> Pose:

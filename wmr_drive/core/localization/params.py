@@ -25,10 +25,17 @@ class Prior:
     right_radius_multiplier_sigma: float = 0.15
     left_radius_multiplier_sigma: float = 0.15
     track_half_width_sigma_m: float = 0.016  # 5 % of 0.32 m
+    # A calibration loaded from the state file whose *saved* sigmas were below the apply
+    # thresholds: the kinematics take these values from the start, and the controller follows the
+    # estimator's dead reckoning with them before any fix (a calibrated robot starts calibrated).
+    apply_multipliers: bool = False
+    apply_track: bool = False
 
     def __post_init__(self) -> None:
         for name in self.__slots__:
             value = getattr(self, name)
+            if isinstance(value, bool):
+                continue
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"prior.{name}: expected a finite number > 0, got {value!r}")
 
