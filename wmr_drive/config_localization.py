@@ -45,7 +45,8 @@ class LocalizationConfig(_Section, frozen=True):
     guard_off_after_init_s: _Seconds = 20.0
     min_turn_rad: Annotated[float, msgspec.Meta(ge=0.0, le=10.0)] = 0.05  # l_a learnt only when turning ...
     turn_window_s: _PositiveSeconds = 1.0  # ... this much over this window
-    freeze_below_travel_m: Annotated[float, msgspec.Meta(ge=0.0, le=10.0)] = 0.005  # parked: no parameter update
+    freeze_below_travel_m: Annotated[float, msgspec.Meta(ge=0.0, le=10.0)] = 0.005  # parked: no parameter update ...
+    freeze_window_s: Annotated[float, msgspec.Meta(gt=0.0, le=10.0)] = 0.2  # ... if the wheels rolled less in this
     multiplier_bounds: tuple[_Positive, _Positive] = (0.6, 1.4)
     track_bounds_fraction: tuple[_Positive, _Positive] = (0.8, 1.25)
     fused_timeout_s: _PositiveSeconds = 1.0  # fused while a fix was accepted within this

@@ -142,6 +142,7 @@ def localization_params_from(cfg: Config, prior: Prior | None = None) -> Localiz
         guard_probability=loc.guard_probability, guard_hold_s=loc.guard_hold_s,
         guard_off_after_init_s=loc.guard_off_after_init_s, turn_window_s=loc.turn_window_s,
         min_turn_rad=loc.min_turn_rad, freeze_below_travel_m=loc.freeze_below_travel_m,
+        freeze_window_s=loc.freeze_window_s,
         multiplier_bounds=(loc.multiplier_bounds[0], loc.multiplier_bounds[1]),
         track_bounds_fraction=(loc.track_bounds_fraction[0], loc.track_bounds_fraction[1]),
         fused_timeout_s=loc.fused_timeout_s, lost_after_rejects=loc.lost_after_rejects,

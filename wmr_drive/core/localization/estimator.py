@@ -11,7 +11,8 @@
 * l_a turn rule: l_a is updated only if the heading changed by more than min_turn_rad over the
   last turn_window_s, by the encoders (the predicted turn, not the fixes' corrections: only a
   turn the wheels made carries information on l_a); no parameter update at all if the wheels rolled less than
-  freeze_below_travel_m since the previous fix (parked).
+  freeze_below_travel_m over the freeze_window_s before the fix (parked; a time window, so that the
+  rule does not depend on the fix rate).
 * Bounds: C in multiplier_bounds, l_a in track_bounds_fraction x l_a (the mean is clamped and
   counted: a clamp is a fault indicator).
 * Modes: fused (a fix accepted within fused_timeout_s), dead_reckoning, lost (lost_after_rejects
@@ -29,7 +30,7 @@ from wmr_drive.core.localization import ekf
 from wmr_drive.core.localization.ekf import CL, CR, LA, TH, Matrix
 from wmr_drive.core.localization.fix import PoseFix
 from wmr_drive.core.localization.history import Applied, Decision, History, Tick
-from wmr_drive.core.localization.params import LocalizationParams
+from wmr_drive.core.localization.params import GUARD_REFERENCE_INTERVAL_S, LocalizationParams
 
 __all__ = ["MODES", "Estimator"]
 
@@ -37,6 +38,7 @@ MODES = ("fused", "dead_reckoning", "lost")
 _COUNTERS = ("accepted", "rejected", "too_old", "out_of_range", "clamped", "reacquired", "guard_holds", "failed")
 _NIS_RECENT_WEIGHT = 0.05  # exponential average over about the last 20 fixes
 _REACQUIRE_SPREAD_SIGMAS = 3.0
+GUARD_REFERENCE_MS = round(1000 * GUARD_REFERENCE_INTERVAL_S)
 # What a replay does at the new fix's instant: (x, p) -> the new (x, p), or None to abandon the replay.
 # The last two arguments: wheel travel and encoder turn so far at the fix's instant [m, rad].
 _OnNew = Callable[[list[float], Matrix, float, float, float], tuple[list[float], Matrix] | None]
@@ -55,7 +57,7 @@ class Estimator:
         self.p[CR][CR] = pr.right_radius_multiplier_sigma ** 2
         self.p[CL][CL] = pr.left_radius_multiplier_sigma ** 2
         self.p[LA][LA] = pr.track_half_width_sigma_m ** 2
-        self.history = History(params.history_s + params.turn_window_s + 0.1)
+        self.history = History(params.history_s + max(params.turn_window_s, params.freeze_window_s) + 0.1)
         self.counters = dict.fromkeys(_COUNTERS, 0)
         self.initialized = False  # by a fix: before it, the pose is the odometry frame's
         self.lost = False
@@ -73,7 +75,7 @@ class Estimator:
         self._rejects_in_row = 0
         self._reacquire: list[tuple[float, float, float, float | None, float]] = []
         self._gate = {2: params.gate(2), 3: params.gate(3)}
-        self._guard = {2: params.guard_threshold(2), 3: params.guard_threshold(3)}
+        self._guard: dict[tuple[int, int], float] = {}  # (dof, fix interval [ms]) -> threshold
         p_lo, p_hi = params.multiplier_bounds
         a_lo, a_hi = params.track_bounds_m
         self._bounds = ((CR, p_lo, p_hi), (CL, p_lo, p_hi), (LA, a_lo, a_hi))
@@ -146,7 +148,7 @@ class Estimator:
         prm = self.params
         inn = self._innovation(fix, x, p)
         dof = inn.dof
-        big = t_s >= self.epoch_t_s + prm.guard_off_after_init_s and inn.d2 > self._guard[dof]
+        big = t_s >= self.epoch_t_s + prm.guard_off_after_init_s and inn.d2 > self._guard_threshold(dof, t_s)
         boost = big and (self._prev_big or self._prev_rejected)
         if boost:
             p = self._boosted(p)
@@ -164,7 +166,7 @@ class Estimator:
                 self._count("guard_holds")
             self._guard_until_s = max(self._guard_until_s, t_s + prm.guard_hold_s)
         self._prev_big, self._prev_rejected, self._rejects_in_row = big, False, 0
-        parked = abs(dist_m - self._last_fix_dist_m) < prm.freeze_below_travel_m
+        parked = self._parked(t_s, dist_m)
         free = not parked and t_s >= self._guard_until_s
         decision = Decision(free, free and self._turning(t_s, turn_rad), boost)
         x, p = ekf.update(x, p, inn, update_multipliers=decision.update_multipliers,
@@ -331,6 +333,24 @@ class Estimator:
         p[1][1] += prm.guard_boost_m ** 2
         p[TH][TH] += prm.guard_boost_rad ** 2
         return p
+
+    def _guard_threshold(self, dof: int, t_s: float) -> float:
+        """The guard threshold for a fix at t_s: by the interval since the newest accepted fix,
+        in 1 ms steps (cached: the quantile is not computed per fix)."""
+        last = self.last_fix_t_s
+        interval_ms = GUARD_REFERENCE_MS if last is None else round(1000.0 * (t_s - last))
+        interval_ms = min(GUARD_REFERENCE_MS, max(1, interval_ms))
+        key = (dof, interval_ms)
+        threshold = self._guard.get(key)
+        if threshold is None:
+            threshold = self._guard[key] = self.params.guard_threshold(dof, interval_ms / 1000.0)
+        return threshold
+
+    def _parked(self, t_s: float, dist_now_m: float) -> bool:
+        """The wheels rolled less than freeze_below_travel_m over the window before t_s (or the
+        history does not reach back that far yet)."""
+        then = self.history.at_or_before(t_s - self.params.freeze_window_s)
+        return then is None or dist_now_m - then.dist_m < self.params.freeze_below_travel_m
 
     def _turning(self, t_s: float, turn_now_rad: float) -> bool:
         then = self.history.at_or_before(t_s - self.params.turn_window_s)

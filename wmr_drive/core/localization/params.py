@@ -40,6 +40,9 @@ class Prior:
                 raise ValueError(f"prior.{name}: expected a finite number > 0, got {value!r}")
 
 
+GUARD_REFERENCE_INTERVAL_S = 0.2  # guard_probability is per this much time of fixes [s]
+
+
 @dataclass(frozen=True, slots=True)
 class LocalizationParams:
     """Tuning of the estimator and of how its results reach the controller (see docs/calibration.md).
@@ -75,7 +78,10 @@ class LocalizationParams:
     guard_off_after_init_s: float = 20.0
     turn_window_s: float = 1.0  # l_a is updated only if the heading changed over this window ...
     min_turn_rad: float = 0.05  # ... by more than this
-    freeze_below_travel_m: float = 0.005  # no parameter update if the wheels rolled less since the last fix
+    freeze_below_travel_m: float = 0.005  # no parameter update if the wheels rolled less ...
+    # ... over the freeze_window_s before the fix [s]: a window of time, not "since the previous
+    # fix", so that a fast source (mocap at 100 Hz: 1 mm between fixes at 0.1 m/s) still teaches.
+    freeze_window_s: float = 0.2
     multiplier_bounds: tuple[float, float] = (0.6, 1.4)
     track_bounds_fraction: tuple[float, float] = (0.8, 1.25)
     # --- modes
@@ -118,8 +124,16 @@ class LocalizationParams:
         """The chi-square acceptance threshold for a fix with dof components."""
         return chi2_quantile(self.gate_probability, dof)
 
-    def guard_threshold(self, dof: int) -> float:
-        return chi2_quantile(self.guard_probability, dof)
+    def guard_threshold(self, dof: int, interval_s: float = GUARD_REFERENCE_INTERVAL_S) -> float:
+        """The guard's d2 threshold for a fix interval_s [s] after the previous one.
+
+        guard_probability is per GUARD_REFERENCE_INTERVAL_S of fixes (the note's 5 Hz): a faster
+        source gets a proportionally smaller false-alarm probability per fix, so that the guard
+        fires as rarely per second at 100 Hz as at 5 Hz instead of 20 times as often (each false
+        alarm freezes the parameters for guard_hold_s).
+        """
+        share = min(max(interval_s, 1e-3), GUARD_REFERENCE_INTERVAL_S) / GUARD_REFERENCE_INTERVAL_S
+        return chi2_quantile(1.0 - (1.0 - self.guard_probability) * share, dof)
 
     @property
     def track_bounds_m(self) -> tuple[float, float]:
