@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 import queue
 import time
+from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Future, InvalidStateError
 from threading import Event
@@ -57,9 +58,12 @@ from wmr_drive.runtime.wakeups import FanOutEvent, SampleWakeups
 __all__ = ["ControlCore", "CoreParams"]
 
 CommandFuture = Future[dict[str, Any]]
-# A cycle applies at most this many pose fixes (each may replay up to history_s of ticks); more
-# wait for the next cycle, so a burst never makes one cycle late.
+# A cycle applies at most this many pose fixes (each may replay up to history_s of ticks), the
+# newest ones: a burst never makes one cycle late, and a source faster than that (or a flood) never
+# builds a backlog that would turn every later fix into a stale one. The rest are counted
+# (`dropped_fixes`), as are those beyond MAX_QUEUED_FIXES waiting between two cycles.
 MAX_FIXES_PER_CYCLE = 4
+MAX_QUEUED_FIXES = 64
 
 
 class ControlCore:
@@ -92,7 +96,8 @@ class ControlCore:
         self._wakeups = SampleWakeups(self.period_s)  # publishers, each woken at its own rate
         self.stopped = Event()  # set once shutdown has sent zero and IDLE
         self._commands: queue.SimpleQueue[tuple[Command, CommandFuture]] = queue.SimpleQueue()
-        self._fixes: queue.SimpleQueue[PoseFix] = queue.SimpleQueue()
+        self._fixes: deque[PoseFix] = deque(maxlen=MAX_QUEUED_FIXES)  # append/popleft: thread-safe
+        self._fixes_overflowed = 0  # dropped by submit_fix (any thread): the queue was full
         self._next_ticket = 0
         self._waiting: dict[int, CommandFuture] = {}  # pending replies (a reset: until arming ends)
         self._shutdown = Event()
@@ -179,13 +184,19 @@ class ControlCore:
             futures[self._next_ticket] = fut
 
     def _take_fixes(self) -> tuple[PoseFix, ...]:
-        """Up to MAX_FIXES_PER_CYCLE queued fixes, oldest first (the rest wait for the next cycle)."""
+        """The newest MAX_FIXES_PER_CYCLE queued fixes, oldest first; older ones are dropped and counted."""
         queued = self._fixes
-        if queued.empty():  # most cycles: no exception raised and caught to learn that
+        if not queued:  # most cycles
             return ()
-        fixes: list[PoseFix] = []
-        while len(fixes) < MAX_FIXES_PER_CYCLE and not queued.empty():  # the only reader: get_nowait has one
-            fixes.append(queued.get_nowait())
+        excess = len(queued) - MAX_FIXES_PER_CYCLE
+        if excess > 0:
+            for _ in range(excess):  # the only reader: these are there
+                queued.popleft()
+            counters = self.machine.counters
+            counters["dropped_fixes"] = counters.get("dropped_fixes", 0) + excess
+        fixes = []
+        while queued:
+            fixes.append(queued.popleft())
         return tuple(fixes)
 
     def _carry_out(self, out: CycleOutputs, now_s: float) -> list[tuple[int, Reply]]:
@@ -282,7 +293,9 @@ class ControlCore:
         (`localization.enabled: false`) fixes are dropped here.
         """
         if self.params.localization is not None:
-            self._fixes.put(fix)
+            if len(self._fixes) == MAX_QUEUED_FIXES:  # the append below drops the oldest
+                self._fixes_overflowed += 1
+            self._fixes.append(fix)
 
     def localization_status(self) -> LocalizationStatus | None:
         """The latest cycle's localization figures (None without localization or before a cycle)."""
@@ -358,6 +371,8 @@ class ControlCore:
                             "armed": st.armed, "info": st.info, "rebooted": st.rebooted}
         counters = dict(self.counters)
         counters["overruns"] = self.stats.overruns
+        if self._fixes_overflowed:
+            counters["dropped_fixes"] = counters.get("dropped_fixes", 0) + self._fixes_overflowed
         links: list[dict[str, Any]] = []
         for port in self.ports:
             for key, value in port.counters().items():
