@@ -11,16 +11,15 @@
 * l_a turn rule: l_a is updated only if the heading changed by more than min_turn_rad over the
   last turn_window_s, by the encoders (the predicted turn, not the fixes' corrections: only a
   turn the wheels made carries information on l_a); no parameter update at all if the wheels rolled less than
-  freeze_below_travel_m since the previous fix (parked).
+  freeze_below_travel_m over the freeze_window_s before the fix (parked; a time window, so that the
+  rule does not depend on the fix rate).
 * Bounds: C in multiplier_bounds, l_a in track_bounds_fraction x l_a (the mean is clamped and
   counted: a clamp is a fault indicator).
 * Modes: fused (a fix accepted within fused_timeout_s), dead_reckoning, lost (lost_after_rejects
   rejections in a row): then the fixes are collected until reacquire_fixes of them agree; the
   pose is re-initialised at their mean, the parameter covariance inflated x4 (means kept).
-  Fixes without heading and probe_distance_m > 0: the position alone does not resume; the heading
-  probe (probe.py) runs first, still lost (`probe` set): a straight move, the heading from the fix
-  track, then the re-initialisation; a failed probe stays lost (lost_reason says why) and a new
-  one needs new agreeing fixes, at most _PROBE_MAX_FAILURES in a row (then only set_pose).
+  Heading-less fixes (probe_distance_m > 0): first the heading probe (probe.py), still lost; a
+  failed one stays lost (lost_reason), _PROBE_MAX_FAILURES in a row hold until set_pose.
 """
 
 from __future__ import annotations
@@ -33,8 +32,8 @@ from wmr_drive.core.localization import ekf
 from wmr_drive.core.localization.ekf import CL, CR, LA, TH, Matrix
 from wmr_drive.core.localization.fix import PoseFix
 from wmr_drive.core.localization.history import Applied, Decision, History, Tick
-from wmr_drive.core.localization.params import LocalizationParams
-from wmr_drive.core.localization.probe import PROBE_MIN_TRACK_FRACTION, Probe, TrackPoint, fit_heading
+from wmr_drive.core.localization.params import GUARD_REFERENCE_INTERVAL_S, LocalizationParams
+from wmr_drive.core.localization.probe import Probe, TrackPoint
 
 __all__ = ["MODES", "Estimator"]
 
@@ -44,6 +43,7 @@ _COUNTERS = ("accepted", "rejected", "too_old", "out_of_range", "clamped", "reac
 _NIS_RECENT_WEIGHT = 0.05  # exponential average over about the last 20 fixes
 _REACQUIRE_SPREAD_SIGMAS = 3.0
 _PROBE_MAX_FAILURES = 3  # failed heading probes in a row before the robot holds until set_pose
+GUARD_REFERENCE_MS = round(1000 * GUARD_REFERENCE_INTERVAL_S)
 # What a replay does at the new fix's instant: (x, p) -> the new (x, p), or None to abandon the replay.
 # The last two arguments: wheel travel and encoder turn so far at the fix's instant [m, rad].
 _OnNew = Callable[[list[float], Matrix, float, float, float], tuple[list[float], Matrix] | None]
@@ -62,7 +62,7 @@ class Estimator:
         self.p[CR][CR] = pr.right_radius_multiplier_sigma ** 2
         self.p[CL][CL] = pr.left_radius_multiplier_sigma ** 2
         self.p[LA][LA] = pr.track_half_width_sigma_m ** 2
-        self.history = History(params.history_s + params.turn_window_s + 0.1)
+        self.history = History(params.history_s + max(params.turn_window_s, params.freeze_window_s) + 0.1)
         self.counters = dict.fromkeys(_COUNTERS, 0)
         self.initialized = False  # by a fix: before it, the pose is the odometry frame's
         self.lost = False
@@ -83,7 +83,7 @@ class Estimator:
         self._rejects_in_row = 0
         self._reacquire: list[tuple[float, float, float, float | None, float]] = []
         self._gate = {2: params.gate(2), 3: params.gate(3)}
-        self._guard = {2: params.guard_threshold(2), 3: params.guard_threshold(3)}
+        self._guard: dict[tuple[int, int], float] = {}  # (dof, fix interval [ms]) -> threshold
         p_lo, p_hi = params.multiplier_bounds
         a_lo, a_hi = params.track_bounds_m
         self._bounds = ((CR, p_lo, p_hi), (CL, p_lo, p_hi), (LA, a_lo, a_hi))
@@ -158,7 +158,7 @@ class Estimator:
         prm = self.params
         inn = self._innovation(fix, x, p)
         dof = inn.dof
-        big = t_s >= self.epoch_t_s + prm.guard_off_after_init_s and inn.d2 > self._guard[dof]
+        big = t_s >= self.epoch_t_s + prm.guard_off_after_init_s and inn.d2 > self._guard_threshold(dof, t_s)
         boost = big and (self._prev_big or self._prev_rejected)
         if boost:
             p = self._boosted(p)
@@ -177,7 +177,7 @@ class Estimator:
                 self._count("guard_holds")
             self._guard_until_s = max(self._guard_until_s, t_s + prm.guard_hold_s)
         self._prev_big, self._prev_rejected, self._rejects_in_row = big, False, 0
-        parked = abs(dist_m - self._last_fix_dist_m) < prm.freeze_below_travel_m
+        parked = self._parked(t_s, dist_m)
         free = not parked and t_s >= self._guard_until_s
         decision = Decision(free, free and self._turning(t_s, turn_rad), boost)
         x, p = ekf.update(x, p, inn, update_multipliers=decision.update_multipliers,
@@ -313,8 +313,7 @@ class Estimator:
         self._reacquire.clear()
         if mean_heading is None and prm.probe_distance_m > 0.0:
             return self._start_probe()
-        self.lost = False
-        self.lost_reason = None
+        self.lost, self.lost_reason = False, None
         self._reset_pose_at(t_last, fix, (mx, my, mean_heading), inflate_params=4.0)
         self._count("reacquired")
         return "reacquired"
@@ -324,9 +323,9 @@ class Estimator:
         if self._probe_failures_in_row >= _PROBE_MAX_FAILURES:
             self.lost_reason = f"{self._probe_failures_in_row} heading probes failed in a row: holding until cmd/pose"
             return "reacquiring"
-        prm = self.params
-        self.probe = Probe(prm.probe_distance_m, prm.probe_speed_m_s, self.dist_m)
-        self.lost_reason = f"probing: {prm.probe_distance_m:g} m straight ahead to find the heading"
+        distance_m = self.params.probe_distance_m
+        self.probe = Probe(distance_m, self.params.probe_speed_m_s, self.dist_m)
+        self.lost_reason = f"probing: {distance_m:g} m straight ahead to find the heading"
         self._count("probes")
         return "probing"
 
@@ -336,37 +335,28 @@ class Estimator:
         assert probe is not None
         px, py, pth = self.history.pose_at(t_s)  # no fix is fused while probing: the encoders' pose
         probe.add(TrackPoint(t_s, fix.x_m, fix.y_m, fix.std_xy_m, px, py, pth))
-        if probe.done_s is not None and t_s >= probe.done_s:
-            return self.finish_probe()
-        return "probing"
+        return self.finish_probe() if probe.done_s is not None and t_s >= probe.done_s else "probing"
 
     def tick_probe(self, now_s: float) -> str | None:
-        """Per cycle while probing: done by travel or time; evaluated settle time after (no fix came)."""
+        """Per cycle while probing: done by travel or time; evaluated history_s after (no fix came)."""
         probe = self.probe
-        if probe is None:
-            return None
-        probe.advance(now_s, self.dist_m)
-        if probe.done_s is not None and now_s >= probe.done_s + self.params.history_s:
-            return self.finish_probe()
-        return None
+        settled = probe is not None and probe.settled(now_s, self.dist_m, self.params.history_s)
+        return self.finish_probe() if settled else None
 
     def finish_probe(self) -> str:
         """Evaluate the probe: re-initialise on its heading (reacquired), or stay lost (probe_failed)."""
         probe, prm = self.probe, self.params
         assert probe is not None
         self.probe = None
-        fit = fit_heading(probe.points, prm.lever_arm_m, PROBE_MIN_TRACK_FRACTION * probe.distance_m)
-        if isinstance(fit, str):
+        anchor = probe.result((self.x[0], self.x[1], self.x[TH]), self.history.newest.t_s, prm.lever_arm_m,
+                              prm.yaw_offset_rad)
+        if isinstance(anchor, str):
             self._probe_failures_in_row += 1
-            self.lost_reason = fit
+            self.lost_reason = anchor
             self._count("probe_failures")
             return "probe_failed"
-        x, y, theta = fit.pose(self.x[0], self.x[1], self.x[TH])
-        std_xy = max(p.std_xy_m for p in probe.points)
-        now_s = self.history.newest.t_s
-        anchor = PoseFix(x, y, theta + prm.yaw_offset_rad, now_s, std_xy, fit.sigma_rad, "probe")
         self.lost, self.lost_reason, self._probe_failures_in_row = False, None, 0
-        self._reset_pose_at(now_s, anchor, (x, y, theta + prm.yaw_offset_rad), inflate_params=4.0)
+        self._reset_pose_at(anchor.t_capture_s, anchor, (anchor.x_m, anchor.y_m, anchor.theta_rad), inflate_params=4.0)
         self._count("reacquired")
         return "reacquired"
 
@@ -399,6 +389,24 @@ class Estimator:
         p[1][1] += prm.guard_boost_m ** 2
         p[TH][TH] += prm.guard_boost_rad ** 2
         return p
+
+    def _guard_threshold(self, dof: int, t_s: float) -> float:
+        """The guard threshold for a fix at t_s: by the interval since the newest accepted fix,
+        in 1 ms steps (cached: the quantile is not computed per fix)."""
+        last = self.last_fix_t_s
+        interval_ms = GUARD_REFERENCE_MS if last is None else round(1000.0 * (t_s - last))
+        interval_ms = min(GUARD_REFERENCE_MS, max(1, interval_ms))
+        key = (dof, interval_ms)
+        threshold = self._guard.get(key)
+        if threshold is None:
+            threshold = self._guard[key] = self.params.guard_threshold(dof, interval_ms / 1000.0)
+        return threshold
+
+    def _parked(self, t_s: float, dist_now_m: float) -> bool:
+        """The wheels rolled less than freeze_below_travel_m over the window before t_s (or the
+        history does not reach back that far yet)."""
+        then = self.history.at_or_before(t_s - self.params.freeze_window_s)
+        return then is None or dist_now_m - then.dist_m < self.params.freeze_below_travel_m
 
     def _turning(self, t_s: float, turn_now_rad: float) -> bool:
         then = self.history.at_or_before(t_s - self.params.turn_window_s)

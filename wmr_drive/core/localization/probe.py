@@ -24,6 +24,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from wmr_drive.core.localization.fix import PoseFix
+
 __all__ = ["PROBE_MIN_FIXES", "Probe", "ProbeFit", "TrackPoint", "fit_heading", "probe_speed_m_s"]
 
 PROBE_MIN_FIXES = 3
@@ -95,6 +97,22 @@ class Probe:
         stopped = since is not None and (now_s - since > self.give_up_s or now_s - self.asked_s > _NOT_ASKED_S)
         if travel_m - self.start_travel_m >= self.distance_m or stopped:
             self.done_s = now_s
+
+    def settled(self, now_s: float, travel_m: float, settle_s: float) -> bool:
+        """Done (see advance) and settle_s [s] passed since: evaluate without waiting for a fix."""
+        self.advance(now_s, travel_m)
+        return self.done_s is not None and now_s >= self.done_s + settle_s
+
+    def result(self, pose_now: tuple[float, float, float], now_s: float, lever_arm_m: tuple[float, float],
+               yaw_offset_rad: float) -> PoseFix | str:
+        """The re-initialisation: the dead-reckoned pose now [m, m, rad] corrected, as a fix with the heading
+        (in the fix frame, yaw offset added) and its sigma; or why there is none (a sentence)."""
+        fit = fit_heading(self.points, lever_arm_m, PROBE_MIN_TRACK_FRACTION * self.distance_m)
+        if isinstance(fit, str):
+            return fit
+        x, y, theta = fit.pose(*pose_now)
+        std_xy = max(p.std_xy_m for p in self.points)
+        return PoseFix(x, y, theta + yaw_offset_rad, now_s, std_xy, fit.sigma_rad, "probe")
 
     def speed(self, now_s: float, travel_m: float, accel_m_s2: float, max_speed_m_s: float) -> float:
         """The forward speed to drive now [m/s] (0 once done); the first call starts the drive."""
