@@ -7,7 +7,7 @@ and the README's "Localization and online calibration". Units are in the names.
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Literal
 
 import msgspec
 
@@ -32,6 +32,10 @@ class LocalizationConfig(_Section, frozen=True):
     lever_arm_m: tuple[_Length, _Length] = (0.0, 0.0)  # fix point in the robot frame: forward, left
     yaw_offset_rad: Annotated[float, msgspec.Meta(ge=-3.15, le=3.15)] = 0.0  # fix heading minus robot heading
     history_s: Annotated[float, msgspec.Meta(gt=0.0, le=10.0)] = 1.0  # older fixes are dropped (too_old)
+    # the source's t_capture_s: on a clock synchronised with the robot's, or on its own (offset estimated)
+    source_clock: Literal["synchronised", "unsynchronised"] = "synchronised"
+    min_latency_s: Annotated[float, msgspec.Meta(ge=0.0, le=10.0, description="s")] = 0.0  # unsynchronised
+    clock_window_s: Annotated[float, msgspec.Meta(gt=0.0, le=3600.0, description="s")] = 30.0  # unsynchronised
     # --- the filter
     wheel_noise_m: Annotated[float, msgspec.Meta(ge=0.0, le=1.0)] = 2.5e-5  # k_w: variance per metre rolled
     multiplier_walk_per_sqrt_m: _Small = 3.0e-4  # random walk of C_r, C_l per sqrt(metre)

@@ -131,6 +131,7 @@ def localization_params_from(cfg: Config, prior: Prior | None = None) -> Localiz
         wheel_radius_m=r.wheel_radius_m, track_half_width_m=r.track_half_width_m, prior=prior,
         lever_arm_m=(loc.lever_arm_m[0], loc.lever_arm_m[1]), yaw_offset_rad=loc.yaw_offset_rad,
         history_s=loc.history_s, latency_s=loc.latency_s, default_std_xy_m=loc.fix_std_xy_m,
+        source_clock=loc.source_clock, min_latency_s=loc.min_latency_s, clock_window_s=loc.clock_window_s,
         default_std_theta_rad=loc.fix_std_theta_rad, wheel_noise_m=loc.wheel_noise_m,
         multiplier_walk_per_sqrt_m=loc.multiplier_walk_per_sqrt_m, track_walk_m_per_sqrt_m=loc.track_walk_m_per_sqrt_m,
         initial_sigma_theta_rad=loc.initial_sigma_theta_rad, gate_probability=loc.gate_probability,
@@ -179,4 +180,6 @@ def localization_summary(status: LocalizationStatus | None) -> dict[str, Any] | 
                   "out_of_range": status.out_of_range},
         "clamped": status.clamped,
         "reacquired": status.reacquired,
+        "clock_offset_s": _round(status.clock_offset_s),
+        "clock_offset_fixes": status.clock_offset_fixes,
     }

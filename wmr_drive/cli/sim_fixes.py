@@ -4,7 +4,9 @@ Lock-step (`simulate`, calibration and benchmark sessions): after the robot has 
 the fixes that have arrived by t are handed to `ControlCore.submit_fix` (the control thread's
 fix queue), before the cycle at t: the same queue the Zenoh subscriber fills in `run`. The
 loop's clock is simulated time, so the stamp is the source's capture stamp as it is (including
-its clock offset).
+its clock offset). With `localization.source_clock: unsynchronised` the fix also carries its
+arrival instant (the simulated network's, on the same simulated clock), as the Zenoh ingestion
+stamps a real fix's arrival, and the core's localizer estimates the offset from the two.
 
 Real time (`run` with the embedded simulator): `FixPublisher` publishes each arrived fix as JSON
 on `<prefix>/fix` over Zenoh, the key and format of a real source (x_m, y_m, theta_rad,
@@ -40,6 +42,7 @@ class SimFixLike(Protocol):
     std_xy_m: float
     std_theta_rad: float | None
     source: str
+    t_release_s: float  # when it arrives [s, the same clock as t_capture_s without the source's offset]
 
 
 class FixRobot(Protocol):
@@ -48,10 +51,12 @@ class FixRobot(Protocol):
         ...
 
 
-def to_pose_fix(fix: SimFixLike, t_capture_s: float) -> PoseFix:
-    """The estimator's PoseFix for a simulated fix captured at t_capture_s [s, the control loop's clock]."""
+def to_pose_fix(fix: SimFixLike, t_capture_s: float, t_arrival_s: float | None = None) -> PoseFix:
+    """The estimator's PoseFix for a simulated fix captured at t_capture_s [s, the control loop's clock;
+    the source's with t_arrival_s, its arrival on the loop clock, for an unsynchronised source]."""
     return PoseFix(x_m=fix.x_m, y_m=fix.y_m, theta_rad=fix.theta_rad, t_capture_s=t_capture_s,
-                   std_xy_m=fix.std_xy_m, std_theta_rad=fix.std_theta_rad, source=fix.source)
+                   std_xy_m=fix.std_xy_m, std_theta_rad=fix.std_theta_rad, source=fix.source,
+                   t_arrival_s=t_arrival_s)
 
 
 class LockstepFixFeed:
@@ -67,6 +72,8 @@ class LockstepFixFeed:
             take = None  # it would answer [] every cycle (under its lock)
         self._take: Callable[[], list[Any]] | None = take if callable(take) else None
         self._core = core
+        loc = core.params.localization
+        self._unsynchronised = loc is not None and loc.source_clock == "unsynchronised"
         self.delivered = 0
 
     def deliver(self) -> int:
@@ -75,7 +82,8 @@ class LockstepFixFeed:
             return 0
         fixes = self._take()
         for fix in fixes:
-            self._core.submit_fix(to_pose_fix(fix, fix.t_capture_s))
+            arrival = fix.t_release_s if self._unsynchronised else None
+            self._core.submit_fix(to_pose_fix(fix, fix.t_capture_s, arrival))
         self.delivered += len(fixes)
         return len(fixes)
 

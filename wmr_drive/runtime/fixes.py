@@ -3,8 +3,12 @@
 A fix message (`<prefix>/fix`, decoded by the telemetry layer) carries its capture time as UNIX
 time, or none: then it is stamped at arrival minus `localization.latency_s`. The capture time is
 mapped to the loop's clock through the offset between the wall clock and the loop's clock read
-together at arrival (both clocks on this host; the source's clock must be synchronised with it,
-e.g. by chrony or PTP). The control thread applies the fix; nothing here touches its state.
+together at arrival (both clocks on this host). With `localization.source_clock: synchronised`
+(the default) the source's clock must be synchronised with this host's (chrony, PTP) and a stamp
+in the future is rejected. With `unsynchronised` the stamp may be on any clock (ahead, behind, a
+source's own uptime): no future check; the fix also carries its arrival time on the loop clock,
+read here, and the control thread's localizer re-stamps it from the estimated offset
+(core/localization/clock.py). The control thread applies the fix; nothing here touches its state.
 """
 
 from __future__ import annotations
@@ -52,11 +56,14 @@ def fix_from_message(
     if std_theta_rad is not None and not std_theta_rad > 0.0:
         raise CommandError(f"fix: std_theta_rad must be > 0, got {std_theta_rad!r}")
     now_loop_s = loop_clock()
+    t_arrival_s: float | None = None
     if t_capture_unix_s is None:
         t_capture_s = now_loop_s - params.latency_s
     else:
         age_s = wall_clock() - t_capture_unix_s
-        if age_s < -MAX_FIX_FUTURE_S:
+        if params.source_clock == "unsynchronised":
+            t_arrival_s = now_loop_s  # the source's clock may be ahead: its offset is estimated, not checked
+        elif age_s < -MAX_FIX_FUTURE_S:
             raise CommandError(f"fix: t_capture_s is {-age_s:.3f} s in the future (clocks not synchronised?)")
         t_capture_s = now_loop_s - age_s  # too old for the history: counted as too_old by the filter
     heading_std = std_theta_rad if std_theta_rad is not None else params.default_std_theta_rad
@@ -67,5 +74,5 @@ def fix_from_message(
         t_capture_s=t_capture_s,
         std_xy_m=float(std_xy_m) if std_xy_m is not None else params.default_std_xy_m,
         std_theta_rad=float(heading_std) if use_heading and heading_std is not None else None,
-        source=source,
+        source=source, t_arrival_s=t_arrival_s,
     )

@@ -41,6 +41,10 @@ def status_dict(status: LocalizationStatus, configured: DiffDriveGeometry,
         "failed": status.failed,
         "distance_m": status.distance_m,
         "distance_since_fix_m": status.distance_since_fix_m,
+        # localization.source_clock: unsynchronised: the estimated offset (loop clock minus the
+        # source's [s]; null: synchronised, or no fix yet) and how many fixes it is the minimum over.
+        "clock_offset_s": _num(status.clock_offset_s),
+        "clock_offset_fixes": status.clock_offset_fixes,
     }
 
 

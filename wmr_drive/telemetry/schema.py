@@ -24,7 +24,8 @@ P/odom_raw         put        `OdomRaw`, the raw dead reckoning (localization on
 
 With localization on, `P/pose` is the pose the controller uses and says which (`source`:
 ``fused`` or ``odometry``), and `P/status` carries `localization` (mode, geometry configured /
-estimated / applied with sigmas, NIS, fix counts, last fix age).
+estimated / applied with sigmas, NIS, fix counts, last fix age, the estimated clock offset of an
+unsynchronised source).
 
 Replies are ``{"ok": true, ...}``; a rejected command gets an error reply (``Query.reply_err``)
 ``{"ok": false, "error": "<reason>"}`` and changes nothing. `t` is UNIX time in seconds (the
@@ -189,7 +190,8 @@ class FixMessage(_Payload, frozen=True):
     x_m: FiniteCoordinate
     y_m: FiniteCoordinate
     theta_rad: FiniteAngle | None = None  # used only with std_theta_rad or localization.fix_std_theta_rad
-    # UNIX time of the capture; absent: arrival minus localization.latency_s. Must not be in the future.
+    # UNIX time of the capture; absent: arrival minus localization.latency_s. Must not be in the future
+    # unless localization.source_clock is unsynchronised (then any clock: its offset is estimated).
     t_capture_s: Annotated[float, msgspec.Meta(gt=0.0, le=1.0e11, description="s")] | None = None
     std_xy_m: Annotated[float, msgspec.Meta(gt=0.0, le=100.0, description="m")] | None = None
     std_theta_rad: Annotated[float, msgspec.Meta(gt=0.0, le=10.0, description="rad")] | None = None

@@ -8,7 +8,11 @@ offset relative to the axle centre are configured (`localization.lever_arm_m`,
 `t_capture_s` is the instant the measurement describes, on the control loop's clock (monotonic
 seconds in `run`, simulated seconds in `simulate`): whoever builds a PoseFix maps the source's
 stamp to that clock first (the Zenoh ingestion does it for `<prefix>/fix`; a simulated source
-in lock-step stamps it directly).
+in lock-step stamps it directly). Except for a source whose clock is not synchronised with the
+robot's (`localization.source_clock: unsynchronised`): then t_capture_s is the source's stamp as
+it is (in `run` moved by this host's wall-clock-to-loop-clock offset only), `t_arrival_s` the
+instant the fix reached this host on the loop clock, and the localizer re-stamps the fix from the
+two (clock.ClockOffset) before the estimator sees it. t_arrival_s is None for every other fix.
 """
 
 from __future__ import annotations
@@ -33,3 +37,4 @@ class PoseFix:
     std_xy_m: float
     std_theta_rad: float | None
     source: str = ""
+    t_arrival_s: float | None = None  # loop clock; set only for an unsynchronised source's own stamp

@@ -11,6 +11,9 @@
   is re-read at most every apply_period_s and the applied values move toward it at most
   apply_max_step_per_s (l_a: x l_a) per second, so the commands never step. Once applied, a
   value is held (not reverted) while its sigma is above the threshold again.
+* A source whose clock is not synchronised (`source_clock: unsynchronised`): each fix that carries
+  its own stamp and its arrival time is re-stamped on the loop clock (clock.ClockOffset) before
+  the estimator sees it, so lock-step and Zenoh fixes are treated alike.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from dataclasses import dataclass
 
 from wmr_drive.core.angles import wrap_to_pi
 from wmr_drive.core.kinematics import DiffDriveGeometry
+from wmr_drive.core.localization.clock import ClockOffset
 from wmr_drive.core.localization.ekf import CL, CR, LA
 from wmr_drive.core.localization.estimator import Estimator
 from wmr_drive.core.localization.fix import PoseFix
@@ -61,6 +65,8 @@ class LocalizationStatus:
     last_fix_age_s: float | None  # since the newest accepted fix's capture [s]; None: never
     distance_m: float  # wheel travel since start [m]
     distance_since_fix_m: float  # wheel travel since the newest accepted fix [m]
+    clock_offset_s: float | None = None  # unsynchronised source: loop clock minus its clock [s]; None: n/a
+    clock_offset_fixes: int = 0  # the fixes that estimate is the minimum over (its window)
 
 
 class Localizer:
@@ -70,6 +76,8 @@ class Localizer:
         self.params = params
         self.configured = configured
         self.estimator = Estimator(params, start_pose)
+        self.clock = (ClockOffset(params.clock_window_s, params.min_latency_s)
+                      if params.source_clock == "unsynchronised" else None)
         self.geometry = configured  # applied to the kinematics
         self._target = (configured.right_radius_multiplier, configured.left_radius_multiplier,
                         configured.track_half_width_m)
@@ -100,7 +108,7 @@ class Localizer:
         before = (est.x[0], est.x[1], est.x[2])
         for fix in fixes:
             try:
-                est.apply_fix(fix)
+                est.apply_fix(self._on_loop_clock(fix))
             except (ArithmeticError, ValueError):  # a degenerate fix must never stop the control loop
                 est.counters["failed"] += 1
         fused = (est.x[0], est.x[1], est.x[2])
@@ -122,6 +130,14 @@ class Localizer:
         self.controls = False
         self._offset = (0.0, 0.0, 0.0)
         self.status = dataclasses.replace(self.status, source="odometry", mode=self.estimator.mode(-math.inf))
+
+    def _on_loop_clock(self, fix: PoseFix) -> PoseFix:
+        """The fix with its source's stamp moved to the loop clock (unsynchronised source only)."""
+        if self.clock is None or fix.t_arrival_s is None:
+            return fix
+        if not (math.isfinite(fix.t_capture_s) and math.isfinite(fix.t_arrival_s)):
+            return dataclasses.replace(fix, t_capture_s=math.nan)  # the estimator counts it out_of_range
+        return dataclasses.replace(fix, t_capture_s=self.clock.stamp(fix.source, fix.t_capture_s, fix.t_arrival_s))
 
     # ------------------------------------------------------------------ outputs
     def pose(self, odometry_pose: Pose) -> Pose:
@@ -187,6 +203,8 @@ class Localizer:
             clamped=c["clamped"], reacquired=c["reacquired"], guard_holds=c["guard_holds"], failed=c["failed"],
             last_fix_age_s=None if last is None else now_s - last,
             distance_m=est.dist_m, distance_since_fix_m=est.distance_since_fix_m,
+            clock_offset_s=None if self.clock is None else self.clock.offset_s(),
+            clock_offset_fixes=0 if self.clock is None else self.clock.samples(),
         )
 
 

@@ -12,7 +12,9 @@ from dataclasses import dataclass
 
 from wmr_drive.core.localization.ekf import ProcessNoise, chi2_quantile
 
-__all__ = ["LocalizationParams", "Prior"]
+__all__ = ["SOURCE_CLOCKS", "LocalizationParams", "Prior"]
+
+SOURCE_CLOCKS = ("synchronised", "unsynchronised")
 
 
 @dataclass(frozen=True, slots=True)
@@ -53,6 +55,10 @@ class LocalizationParams:
     latency_s: float = 0.1  # a fix without a capture stamp is stamped at arrival minus this
     default_std_xy_m: float = 0.01  # when a fix gives no std_xy_m
     default_std_theta_rad: float | None = None  # when a fix gives theta without std; None: heading ignored
+    # --- the source's clock (calibration.md §1.7 "Clocks"; clock.ClockOffset)
+    source_clock: str = "synchronised"  # synchronised (stamps are on the robot's clock) | unsynchronised
+    min_latency_s: float = 0.0  # unsynchronised: the smallest transport latency expected [s]
+    clock_window_s: float = 30.0  # unsynchronised: the offset is the minimum over this window [s]
     # --- process noise
     wheel_noise_m: float = 2.5e-5  # k_w: wheel travel variance per metre rolled [m^2/m]
     wheel_noise_floor_m: float = 1.0e-5  # s0, a numerical floor per tick
@@ -99,6 +105,11 @@ class LocalizationParams:
         lo, hi = self.track_bounds_fraction
         if not 0.0 < lo < hi:
             raise ValueError(f"localization.track_bounds_fraction: expected 0 < low < high, got {lo, hi}")
+        if self.source_clock not in SOURCE_CLOCKS:
+            raise ValueError(f"localization.source_clock: expected one of {SOURCE_CLOCKS}, got {self.source_clock!r}")
+        if not (math.isfinite(self.min_latency_s) and self.min_latency_s >= 0.0
+                and math.isfinite(self.clock_window_s) and self.clock_window_s > 0.0):
+            raise ValueError("localization: expected min_latency_s >= 0 and clock_window_s > 0")
         if self.lost_after_rejects < 1 or self.reacquire_fixes < 1:
             raise ValueError("localization: lost_after_rejects and reacquire_fixes must be >= 1")
 
