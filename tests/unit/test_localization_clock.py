@@ -4,12 +4,19 @@ from __future__ import annotations
 
 import math
 import random
+from pathlib import Path
 
 import pytest
 
+from wmr_drive.cli.localization_setup import localization_params_from
+from wmr_drive.config import ConfigError, load
 from wmr_drive.core.kinematics import DiffDriveGeometry
 from wmr_drive.core.localization import LocalizationParams, Localizer, PoseFix, Prior
 from wmr_drive.core.localization.clock import MAX_SOURCES, ClockOffset
+from wmr_drive.core.state_machine_types import CommandError
+from wmr_drive.runtime.fixes import fix_from_message
+
+REPO = Path(__file__).resolve().parents[2]
 
 OFFSET_S = 2.0  # the source's clock is 2 s ahead of the loop's
 
@@ -153,3 +160,42 @@ def test_a_synchronised_localizer_takes_the_stamp_as_it_is() -> None:
     loc.step(1.0, 0.01, [ahead], (0.0, 0.0, 0.0))
     assert not loc.estimator.initialized and loc.estimator.counters["out_of_range"] == 1  # in the future
     assert loc.status.clock_offset_s is None and loc.status.clock_offset_fixes == 0
+
+
+# ---------------------------------------------------------------------- ingestion (runtime/fixes.py)
+
+def _params(source_clock: str) -> LocalizationParams:
+    return LocalizationParams(wheel_radius_m=0.11, track_half_width_m=0.32, prior=Prior(1.0, 1.0, 0.32),
+                              source_clock=source_clock)
+
+
+def test_an_unsynchronised_stamp_ahead_of_the_wall_clock_is_taken_with_its_arrival_time() -> None:
+    fix = fix_from_message(_params("unsynchronised"), lambda: 100.0, lambda: 1.7e9, x_m=1.0, y_m=2.0,
+                           t_capture_unix_s=1.7e9 + 1.9, source="mocap")
+    assert fix.t_capture_s == pytest.approx(101.9)  # the source's stamp, moved by the host's wall-to-loop offset
+    assert fix.t_arrival_s == 100.0  # read on the loop clock at arrival
+    stampless = fix_from_message(_params("unsynchronised"), lambda: 100.0, lambda: 1.7e9, x_m=1.0, y_m=2.0)
+    assert stampless.t_arrival_s is None  # stamped here: already on the loop clock
+
+
+def test_a_synchronised_stamp_in_the_future_is_still_refused() -> None:
+    with pytest.raises(CommandError, match="future"):
+        fix_from_message(_params("synchronised"), lambda: 100.0, lambda: 1.7e9, x_m=1.0, y_m=2.0,
+                         t_capture_unix_s=1.7e9 + 1.9)
+    fix = fix_from_message(_params("synchronised"), lambda: 100.0, lambda: 1.7e9, x_m=1.0, y_m=2.0,
+                           t_capture_unix_s=1.7e9 - 0.2)
+    assert fix.t_capture_s == pytest.approx(99.8) and fix.t_arrival_s is None
+
+
+def test_the_config_keys_reach_the_core_and_a_wrong_value_is_refused() -> None:
+    cfg = load(REPO / "config" / "sim.yaml", ["localization.enabled=true", "localization.source_clock=unsynchronised",
+                                              "localization.min_latency_s=0.08", "localization.clock_window_s=12"])
+    params = localization_params_from(cfg)
+    assert params is not None
+    assert (params.source_clock, params.min_latency_s, params.clock_window_s) == ("unsynchronised", 0.08, 12.0)
+    default = localization_params_from(load(REPO / "config" / "sim.yaml", ["localization.enabled=true"]))
+    assert default is not None and (default.source_clock, default.min_latency_s) == ("synchronised", 0.0)
+    with pytest.raises(ConfigError):
+        load(REPO / "config" / "sim.yaml", ["localization.source_clock=ntp"])
+    with pytest.raises(ValueError, match="source_clock"):
+        _params("ntp")

@@ -114,6 +114,11 @@ SCENARIOS: tuple[Scenario, ...] = (
              (*WORN_RIGHT, *KNOWN_GEOMETRY, "sim.pose_fixes.stop_s=60"), outage_from_s=60.0),
     Scenario("latency", "worn right, 200 ms latency, capture-stamped", _worn_right(
         "sim.pose_fixes.latency_s=0.2"), checks=_tracking_checks("right")),
+    # An unsynchronised source (its stamps 50 ms ahead of the robot's clock): the offset estimated
+    # as the running minimum of arrival - capture; 80 ms is the smallest latency the source has.
+    Scenario("clock-offset", "worn right, the source's clock 50 ms ahead, source_clock unsynchronised", _worn_right(
+        "sim.pose_fixes.clock_offset_s=0.05", "localization.source_clock=unsynchronised",
+        "localization.min_latency_s=0.08"), checks=_tracking_checks("right")),
     Scenario("raw-odometry", "worn right, localization off (today's behaviour, for comparison)", _worn_right(
         "localization.enabled=false")),
     Scenario("umbmark", "calibrate umbmark --from-truth, worn right, from the nominal", WORN_RIGHT, kind="umbmark",
