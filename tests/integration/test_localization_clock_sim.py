@@ -52,7 +52,8 @@ def test_an_unsynchronised_source_calibrates_and_tracks_as_a_synchronised_one(
     for key in ("c_worn_err_60s", "c_r_err_end", "c_l_err_end"):
         assert abs(got[key] - ref[key]) < 0.001, key  # the same calibration to 0.1 %
     assert got["c_r_err_end"] < 0.005
-    assert got["cross_rms_m"] <= max(1.25 * ref["cross_rms_m"], ref["cross_rms_m"] + 0.001) and got["cross_rms_m"] < 0.006
+    assert got["cross_rms_m"] <= max(1.25 * ref["cross_rms_m"], ref["cross_rms_m"] + 0.001)
+    assert got["cross_rms_m"] < 0.006
     assert got["cross_max_m"] < 0.020
 
 

@@ -5,7 +5,8 @@ each control tick from the encoder increments, corrected by pose fixes applied a
 time (history buffer and replay), with a chi-square gate, a guard against transients, bounds on
 the parameters and the modes fused / dead_reckoning / lost. Modules: fix (the PoseFix value),
 ekf (the arithmetic), history (ticks and applied fixes), estimator (gate, guard, modes),
-localizer (what reaches the controller), params (tuning and prior).
+localizer (what reaches the controller), params (tuning and prior), clock (the clock offset of
+a source that is not synchronised with the robot).
 """
 
 from __future__ import annotations
