@@ -15,6 +15,7 @@ from wmr_drive.core.localization import LocalizationParams, Localizer, PoseFix, 
 from wmr_drive.core.localization.clock import MAX_SOURCES, ClockOffset
 from wmr_drive.core.state_machine_types import CommandError
 from wmr_drive.runtime.fixes import fix_from_message
+from wmr_drive.runtime.localization_view import status_dict
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -199,3 +200,14 @@ def test_the_config_keys_reach_the_core_and_a_wrong_value_is_refused() -> None:
         load(REPO / "config" / "sim.yaml", ["localization.source_clock=ntp"])
     with pytest.raises(ValueError, match="source_clock"):
         _params("ntp")
+
+
+def test_status_localization_reports_the_offset_and_its_fixes() -> None:
+    loc = _localizer("unsynchronised")
+    loc.step(1.0, 0.01, [PoseFix(1.0, 2.0, None, 0.8 + OFFSET_S, 0.01, None, "mocap", t_arrival_s=0.9)],
+             (0.0, 0.0, 0.0))
+    view = status_dict(loc.status, DiffDriveGeometry(0.11, 0.32), loc.params)
+    assert view["clock_offset_s"] == pytest.approx(-OFFSET_S) and view["clock_offset_fixes"] == 1
+    plain = _localizer("synchronised")
+    view = status_dict(plain.status, DiffDriveGeometry(0.11, 0.32), plain.params)
+    assert view["clock_offset_s"] is None and view["clock_offset_fixes"] == 0
