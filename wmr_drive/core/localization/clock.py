@@ -18,8 +18,9 @@ lands after its arrival minus min_latency_s: never in the future of the loop.
 
 The arrival time is the instant the fix reached this host, read on the loop clock by whoever
 receives it (the Zenoh ingestion in `run`, the simulated network's arrival instant in lock-step),
-not the cycle that dequeues it: that cycle adds 0 to 1 control period of quantisation plus any
-queue backlog, which is not transport latency and would not be common to all fixes.
+not the cycle that dequeues it: that cycle adds 0 to 1 control period of quantisation plus the
+control thread's scheduling delay, which is not transport latency (and, for a source whose rate
+divides the loop's, the same for every fix, so the minimum would not remove it).
 No clock here: every time comes in as an argument (seconds).
 """
 
