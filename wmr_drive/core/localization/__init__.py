@@ -6,7 +6,7 @@ time (history buffer and replay), with a chi-square gate, a guard against transi
 the parameters and the modes fused / dead_reckoning / lost. Modules: fix (the PoseFix value),
 ekf (the arithmetic), history (ticks and applied fixes), estimator (gate, guard, modes),
 probe (the heading probe after a loss), localizer (what reaches the controller), params
-(tuning and prior).
+(tuning and prior), clock (the clock offset of a source that is not synchronised with the robot).
 """
 
 from __future__ import annotations

@@ -13,6 +13,9 @@
   is re-read at most every apply_period_s and the applied values move toward it at most
   apply_max_step_per_s (l_a: x l_a) per second, so the commands never step. Once applied, a
   value is held (not reverted) while its sigma is above the threshold again.
+* A source whose clock is not synchronised (`source_clock: unsynchronised`): each fix that carries
+  its own stamp and its arrival time is re-stamped on the loop clock (clock.ClockOffset) before
+  the estimator sees it, so lock-step and Zenoh fixes are treated alike.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from dataclasses import dataclass
 
 from wmr_drive.core.angles import wrap_to_pi
 from wmr_drive.core.kinematics import DiffDriveGeometry
+from wmr_drive.core.localization.clock import ClockOffset
 from wmr_drive.core.localization.ekf import CL, CR, LA
 from wmr_drive.core.localization.estimator import Estimator
 from wmr_drive.core.localization.fix import PoseFix
@@ -67,6 +71,8 @@ class LocalizationStatus:
     probes: int = 0  # heading probes started
     probe_failures: int = 0  # probes that gave no heading (too few fixes, too short a track)
     lost_reason: str | None = None  # why lost, or what the probe does (None when not lost)
+    clock_offset_s: float | None = None  # unsynchronised source: loop clock minus its clock [s]; None: n/a
+    clock_offset_fixes: int = 0  # the fixes that estimate is the minimum over (its window)
 
 
 class Localizer:
@@ -76,6 +82,8 @@ class Localizer:
         self.params = params
         self.configured = configured
         self.estimator = Estimator(params, start_pose)
+        self.clock = (ClockOffset(params.clock_window_s, params.min_latency_s)
+                      if params.source_clock == "unsynchronised" else None)
         pr = params.prior
         r = pr.right_radius_multiplier if pr.apply_multipliers else configured.right_radius_multiplier
         lm = pr.left_radius_multiplier if pr.apply_multipliers else configured.left_radius_multiplier
@@ -114,7 +122,7 @@ class Localizer:
         before = (est.x[0], est.x[1], est.x[2])
         for fix in fixes:
             try:
-                est.apply_fix(fix)
+                est.apply_fix(self._on_loop_clock(fix))
             except (ArithmeticError, ValueError):  # a degenerate fix must never stop the control loop
                 est.counters["failed"] += 1
         try:
@@ -150,6 +158,14 @@ class Localizer:
         """The heading probe's forward speed now [m/s]: 0 without a probe or once it is done."""
         probe = self.estimator.probe
         return 0.0 if probe is None else probe.speed(now_s, self.estimator.dist_m, accel_m_s2, max_speed_m_s)
+
+    def _on_loop_clock(self, fix: PoseFix) -> PoseFix:
+        """The fix with its source's stamp moved to the loop clock (unsynchronised source only)."""
+        if self.clock is None or fix.t_arrival_s is None:
+            return fix
+        if not (math.isfinite(fix.t_capture_s) and math.isfinite(fix.t_arrival_s)):
+            return dataclasses.replace(fix, t_capture_s=math.nan)  # the estimator counts it out_of_range
+        return dataclasses.replace(fix, t_capture_s=self.clock.stamp(fix.source, fix.t_capture_s, fix.t_arrival_s))
 
     # ------------------------------------------------------------------ outputs
     def pose(self, odometry_pose: Pose) -> Pose:
@@ -217,6 +233,8 @@ class Localizer:
             distance_m=est.dist_m, distance_since_fix_m=est.distance_since_fix_m,
             probing=est.probe is not None, probes=c["probes"], probe_failures=c["probe_failures"],
             lost_reason=est.lost_reason if est.lost else None,
+            clock_offset_s=None if self.clock is None else self.clock.offset_s(),
+            clock_offset_fixes=0 if self.clock is None else self.clock.samples(),
         )
 
 
