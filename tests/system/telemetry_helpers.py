@@ -109,8 +109,12 @@ class FakeDaemon:
                 right_rad_s=1.4, right_angle_rad=seq * 0.014, left_cmd_rad_s=1.25, left_rad_s=1.2,
                 left_angle_rad=seq * 0.012, state=state,
             )
+            self._after_cycle(self._sample, now_s)
             deadline_s += self._period_s
             self._stop.wait(max(0.0, deadline_s - time.monotonic()))
+
+    def _after_cycle(self, sample: CycleSample, now_s: float) -> None:
+        """Where a real loop calls its sample consumers (LoopCallingFakeDaemon)."""
 
     def _set_state(self, state: str) -> None:
         with self._lock:
@@ -189,6 +193,29 @@ class FakeDaemon:
 
     def state_changed_event(self) -> threading.Event:
         return self._event
+
+
+class LoopCallingFakeDaemon(FakeDaemon):
+    """A FakeDaemon that also offers `sample_call`, as the real daemon does: the fake loop thread
+    itself calls each consumer at its rate, after the cycle (so a consumer that blocks shows in
+    the loop's lateness)."""
+
+    def __init__(self, rate_hz: float = LOOP_RATE_HZ) -> None:
+        super().__init__(rate_hz)
+        self._calls: list[list[Any]] = []  # [period_s, next_t_s, consumer]
+
+    def sample_call(self, period_s: float, consumer: Any) -> Any:
+        entry: list[Any] = [period_s, None, consumer]
+        self._calls = [*self._calls, entry]
+        return lambda: setattr(self, "_calls", [c for c in self._calls if c is not entry])
+
+    def _after_cycle(self, sample: CycleSample, now_s: float) -> None:
+        for entry in self._calls:
+            period_s, next_t_s, consumer = entry
+            if next_t_s is not None and now_s < next_t_s - 0.5 * self._period_s:
+                continue
+            entry[1] = (now_s if next_t_s is None or now_s > next_t_s + period_s else next_t_s) + period_s
+            consumer(sample)
 
 
 # --- subprocess management (used by the tests) ---------------------------------------------

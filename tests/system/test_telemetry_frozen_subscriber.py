@@ -15,10 +15,12 @@ from __future__ import annotations
 import os
 import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from wmr_drive.telemetry.server import TelemetryServer
 from wmr_drive.telemetry.session import close_session, open_session
@@ -41,15 +43,19 @@ def _phase(daemon: th.FakeDaemon, server: TelemetryServer) -> tuple[int, float, 
             float(np.percentile(lateness, 99)), float(lateness.max()))
 
 
-def test_a_frozen_subscriber_blocks_neither_the_publisher_nor_the_control_loop() -> None:
+@pytest.mark.parametrize("on_loop", [False, True], ids=["publisher-thread", "control-thread"])
+def test_a_frozen_subscriber_blocks_neither_the_publisher_nor_the_control_loop(on_loop: bool) -> None:
+    # on_loop: the daemon offers sample_call and the loop thread itself publishes (the real daemon).
     port = th.free_port()
     session = open_session({**th.peer_mapping(port), "transport/link/tcp/so_sndbuf": th.SMALL_BUF}, None)
-    daemon = th.FakeDaemon().start()
+    daemon = (th.LoopCallingFakeDaemon() if on_loop else th.FakeDaemon()).start()
     server = TelemetryServer(daemon, session, PREFIX, RATE_HZ, 2.0)
     child = th.spawn("subscribe", "--port", str(port), "--key", f"{PREFIX}/**")
     loader = None
     try:
         server.start()
+        # With sample_call no publisher thread exists: the loop thread does the puts.
+        assert any(t.name == "telemetry-pub" for t in threading.enumerate()) is not on_loop
         th.wait_ready(child)
         time.sleep(0.3)  # the child's subscription reaches this peer
         free = _phase(daemon, server)

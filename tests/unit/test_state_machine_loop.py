@@ -287,6 +287,56 @@ def test_every_cycle_publishes_a_numbered_sample_and_state_changes_are_signalled
     assert loop.core.state_changed.is_set()
 
 
+def test_a_sample_consumer_is_called_with_the_latest_sample_and_its_errors_never_reach_the_loop() -> None:
+    loop = Loop()
+    seen: list[int] = []
+
+    def consumer(sample: Any) -> None:
+        seen.append(sample.seq)
+        if sample.seq == 3:
+            raise RuntimeError("a broken publisher")
+
+    call = CoreCommands(loop.core).sample_call(0.02, consumer)  # 50 Hz of a 100 Hz loop
+    for _ in range(6):
+        loop.cycle()  # lock-step: called inline, after the cycle
+    assert seen == [1, 3, 5]
+    assert loop.core.counters["sample_call_errors"] == 1
+    call()  # ends the calls
+    for _ in range(4):
+        loop.cycle()
+    assert seen == [1, 3, 5]
+
+
+def test_the_realtime_runner_calls_sample_consumers_after_the_cycle_time_is_taken() -> None:
+    from wmr_drive.runtime.runners import RealtimeRunner
+
+    loop = Loop()
+    fake_now = [0.0]
+
+    def clock() -> float:
+        return fake_now[0]
+
+    def sleep(dt_s: float) -> None:
+        fake_now[0] += dt_s
+
+    seen: list[tuple[int, int]] = []
+
+    def slow_consumer(sample: Any) -> None:
+        seen.append((sample.seq, loop.core.stats.cycles))
+        fake_now[0] += 0.003  # 3 ms of puts: after the cycle, so neither its compute nor an overrun
+        if len(seen) == 5:
+            loop.core.request_shutdown()
+
+    loop.core.sample_call(0.02, slow_consumer)
+    runner = RealtimeRunner(loop.core, clock=clock, sleep=sleep)
+    runner._loop()  # on this thread, on the fake clock: until the shutdown's cycle stopped the drives
+    # Each call saw its cycle already recorded (cycles == seq), every second cycle (50 of 100 Hz).
+    assert seen == [(1, 1), (3, 3), (5, 5), (7, 7), (9, 9)]
+    summary = loop.core.stats.summary()
+    assert summary["cycle_p99_us"] == 0.0 and loop.core.stats.overruns == 0
+    assert summary["lateness_max_us"] == 0.0  # 3 ms of a 10 ms period: the next deadline still met
+
+
 def test_the_status_snapshot_names_the_state_drives_and_counters() -> None:
     loop = Loop()
     loop.arm()

@@ -108,3 +108,37 @@ def test_deferred_wakeups_are_noted_by_the_cycle_and_set_only_by_flush() -> None
     wakeups.after_cycle(0.02)
     wakeups.flush()
     assert event.is_set()
+
+
+def test_a_call_consumer_is_called_by_the_cycle_at_its_rate_and_after_the_events_when_deferred() -> None:
+    wakeups = SampleWakeups(LOOP_PERIOD_S)
+    order: list[str] = []
+    event = wakeups.add(0.02)
+    call = wakeups.add_call(0.02, lambda: order.append("call" if event.is_set() else "call-before-event"))
+    wakeups.after_cycle(0.0)  # not deferred (lock-step): called inline
+    assert order == ["call"]
+    event.clear()
+    wakeups.deferred = True
+    for k in range(1, 5):
+        wakeups.after_cycle(k * LOOP_PERIOD_S)
+        assert len(order) == (k + 1) // 2  # noted, not called, until flush
+        wakeups.flush()
+        event.clear()
+    assert order == ["call"] * 3  # at 0, 20 and 40 ms; each after the events were set
+    wakeups.remove(call)
+    wakeups.after_cycle(0.06)
+    wakeups.flush()
+    assert order == ["call"] * 3 and event.is_set()  # removed: the event consumer goes on
+
+
+def test_a_cancelled_call_is_not_made_even_from_a_list_the_cycle_already_holds() -> None:
+    wakeups = SampleWakeups(LOOP_PERIOD_S)
+    calls: list[int] = []
+    call = wakeups.add_call(0.0, lambda: calls.append(1))
+    wakeups.deferred = True
+    wakeups.after_cycle(0.0)  # noted as due
+    wakeups.remove(call)  # e.g. the telemetry stopping between the cycle and the flush
+    wakeups.flush()
+    assert calls == []
+    with pytest.raises(ValueError, match="period_s"):
+        wakeups.add_call(-1.0, lambda: None)

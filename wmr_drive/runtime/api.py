@@ -63,6 +63,9 @@ class DaemonCommands(Protocol):
         publishers poll without it)."""
         ...
 
+    # Optional too: `sample_call(period_s, consumer) -> cancel`, the control thread calling
+    # consumer(sample) itself at that rate, for consumers that never block (runtime.commands).
+
     def state_changed_event(self) -> Any:
         """A threading.Event set on every state change (the status publisher clears it)."""
         ...

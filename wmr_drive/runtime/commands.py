@@ -7,7 +7,7 @@ the start of its next cycle, and the caller waits (bounded) for that cycle's ans
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from concurrent.futures import Future
 from concurrent.futures import TimeoutError as FutureTimeout
 from threading import Event
@@ -99,6 +99,12 @@ class CoreCommands:
 
     def sample_event(self, period_s: float) -> Event:
         return self.core.sample_event(period_s)
+
+    def sample_call(self, period_s: float, consumer: Callable[[CycleSample], None]) -> Callable[[], None]:
+        """Have the control thread call `consumer(sample)` at `1 / period_s` (see
+        `ControlCore.sample_call`); returns the function that ends the calls."""
+        call = self.core.sample_call(period_s, consumer)
+        return lambda: self.core.remove_sample_call(call)
 
     def state_changed_event(self) -> Event:
         return self.core.state_changed

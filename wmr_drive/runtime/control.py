@@ -17,6 +17,7 @@ raising never keeps the other one moving (counted in `stop_errors`).
 
 from __future__ import annotations
 
+import logging
 import math
 import queue
 import time
@@ -52,9 +53,11 @@ from wmr_drive.core.trajectories import Trajectory, TrajectoryError, hold_at
 from wmr_drive.runtime.localization_view import calibration_reply, status_dict
 from wmr_drive.runtime.loop_stats import LoopStats
 from wmr_drive.runtime.trajectory_specs import PrebuiltWaypoints, WaypointsSpec, parse_trajectory
-from wmr_drive.runtime.wakeups import FanOutEvent, SampleWakeups
+from wmr_drive.runtime.wakeups import FanOutEvent, SampleCall, SampleWakeups
 
 __all__ = ["ControlCore", "CoreParams"]
+
+log = logging.getLogger(__name__)
 
 CommandFuture = Future[dict[str, Any]]
 # A cycle applies at most this many pose fixes (each may replay up to history_s of ticks); more
@@ -257,6 +260,30 @@ class ControlCore:
         """A new event the control thread sets after the first cycle at or after each multiple of
         `period_s` [s] of loop time (0: every cycle): a publisher at its own rate waits on it."""
         return self._wakeups.add(period_s)
+
+    def sample_call(self, period_s: float, consumer: Callable[[CycleSample], None]) -> SampleCall:
+        """Have the control thread itself call `consumer(sample)` with the first sample at or after
+        each multiple of `period_s` [s] of loop time, after the cycle (in real time once the
+        cycle's time is taken). For consumers that never block (the Zenoh puts, DROP): no thread to
+        wake. An exception from it is counted (`sample_call_errors`) and logged, never raised into
+        the loop. `remove_sample_call` ends the calls."""
+
+        def call() -> None:
+            sample = self._latest
+            if sample is None:
+                return
+            try:
+                consumer(sample)
+            except Exception:
+                counters = self.machine.counters
+                counters["sample_call_errors"] = counters.get("sample_call_errors", 0) + 1
+                log.exception("sample consumer %r failed", consumer)
+
+        return self._wakeups.add_call(period_s, call)
+
+    def remove_sample_call(self, call: SampleCall) -> None:
+        """No more calls of a `sample_call` consumer (one running now on the control thread finishes)."""
+        self._wakeups.remove(call)
 
     def defer_publisher_wakeups(self) -> None:
         """From now on `cycle` only notes which sample events are due; `wake_publishers` sets them

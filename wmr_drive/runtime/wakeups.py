@@ -4,7 +4,9 @@ A publisher that wants samples at 50 Hz from a 100 Hz loop should wake 50 times 
 100 times to skip every other sample: each wake-up costs the machine a context switch and, on a
 loaded core, can preempt the control thread. So the control thread decides, with one float
 comparison per consumer and cycle, whether this cycle's sample is the one a consumer wants, and
-sets that consumer's event only then.
+sets that consumer's event only then. A consumer that never blocks (the Zenoh telemetry: puts
+with congestion control DROP) need not be a thread at all: `add_call` has the control thread
+call it itself, after the cycle, at its rate: no wake-up, no context switch, no GIL hand-over.
 
 Times are the loop's own (`now_s` of the cycle: monotonic seconds in real time, simulated
 seconds in lock-step).
@@ -13,17 +15,36 @@ seconds in lock-step).
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 
-__all__ = ["FanOutEvent", "SampleWakeups"]
+__all__ = ["FanOutEvent", "SampleCall", "SampleWakeups"]
 
 
 class _Wakeup:
-    __slots__ = ("event", "next_t_s", "period_s")
+    __slots__ = ("fire", "next_t_s", "period_s")
 
-    def __init__(self, period_s: float) -> None:
-        self.event = threading.Event()
+    def __init__(self, period_s: float, fire: Callable[[], None]) -> None:
+        self.fire = fire  # an event's set(), or a SampleCall's call
         self.period_s = period_s
         self.next_t_s: float | None = None  # the loop time of the next wanted sample [s]
+
+
+class SampleCall:
+    """A consumer the control thread calls itself at its rate (`SampleWakeups.add_call`)."""
+
+    __slots__ = ("_fn",)
+
+    def __init__(self, fn: Callable[[], None]) -> None:
+        self._fn: Callable[[], None] | None = fn
+
+    def __call__(self) -> None:
+        fn = self._fn
+        if fn is not None:
+            fn()
+
+    def cancel(self) -> None:
+        """No call from now on (one already running on the control thread finishes)."""
+        self._fn = None
 
 
 class SampleWakeups:
@@ -38,16 +59,33 @@ class SampleWakeups:
         # runner defers them to after its cycle: a woken thread can take the control thread's
         # CPU (and then the GIL) at once, which must not come before the cycle's writes are done.
         self.deferred = False
-        self._due: list[threading.Event] = []
+        self._due: list[Callable[[], None]] = []
 
     def add(self, period_s: float) -> threading.Event:
         """A new event, set after the first cycle at or after each multiple of `period_s` [s] of
         loop time, counted from the first cycle after this call (0: after every cycle)."""
+        event = threading.Event()
+        self._add(period_s, event.set)
+        return event
+
+    def add_call(self, period_s: float, fn: Callable[[], None]) -> SampleCall:
+        """As `add`, but the control thread calls `fn()` itself where it would set the event (after
+        the cycle; in real time once the cycle's time is taken: see `flush`). For consumers that
+        never block; `fn` must not raise (the caller wraps it: an exception would end the loop).
+        `cancel()` on the result stops the calls."""
+        call = SampleCall(fn)
+        self._add(period_s, call)
+        return call
+
+    def remove(self, call: SampleCall) -> None:
+        """Stop calling `call` (at once, even if the control thread still holds the old list)."""
+        call.cancel()
+        self._items = tuple(item for item in self._items if item.fire is not call)
+
+    def _add(self, period_s: float, fire: Callable[[], None]) -> None:
         if not period_s >= 0.0:
             raise ValueError(f"period_s must be >= 0, got {period_s}")
-        item = _Wakeup(period_s)
-        self._items = (*self._items, item)  # replaced, not mutated: the control thread iterates it
-        return item.event
+        self._items = (*self._items, _Wakeup(period_s, fire))  # replaced, not mutated: see add
 
     def after_cycle(self, t_s: float) -> None:
         """Called by the control thread once its cycle at `t_s` [s] has handed its sample over."""
@@ -56,19 +94,27 @@ class SampleWakeups:
             if due is not None and t_s < due - self._tolerance_s:
                 continue
             if self.deferred:
-                self._due.append(item.event)
+                self._due.append(item.fire)
             else:
-                item.event.set()
+                item.fire()
             if due is None or t_s > due + item.period_s:
                 due = t_s  # the first, or after a stall: restart the grid here rather than catch up
             item.next_t_s = due + item.period_s
 
     def flush(self) -> None:
-        """Set the events a deferred after_cycle found due (nothing when not deferred)."""
-        if self._due:
-            for event in self._due:
-                event.set()
-            self._due.clear()
+        """Set the events (and make the calls) a deferred after_cycle found due (nothing when not
+        deferred): events first, so a woken thread never waits for a call's work."""
+        due = self._due
+        if due:
+            try:
+                for fire in due:
+                    if not isinstance(fire, SampleCall):
+                        fire()
+                for fire in due:
+                    if isinstance(fire, SampleCall):
+                        fire()
+            finally:
+                due.clear()
 
 
 class FanOutEvent(threading.Event):

@@ -1,12 +1,16 @@
 """Zenoh telemetry publisher, status publisher, command server and liveliness token of the daemon.
 
-The control thread never waits on the network: it only swaps the reference returned by
-`DaemonCommands.latest_sample()` and, for the cycles whose sample this publisher wants at
-`rate_hz`, sets the event of `DaemonCommands.sample_event(1 / rate_hz)`. The publisher thread
-here wakes on that event (once per publish; without the event it polls the reference on its own
-absolute deadlines), encodes with msgspec and puts with congestion control DROP, so a slow or
-frozen subscriber costs dropped samples, never a blocked put. Key space and payloads:
-`wmr_drive.telemetry.schema`.
+The control thread never waits on the network. With a daemon that offers `sample_call` (the
+real one, runtime.commands.CoreCommands) the control thread itself calls `publish_sample` at
+`rate_hz`, after its cycle's deadline work (no publisher thread, no wake-up): the puts use
+congestion control DROP, so a slow or frozen subscriber costs dropped samples, never a blocked
+loop (zenoh waits at most `wait_before_drop`, 1 ms by default, for room in a full queue before
+dropping; a publish whose put waited that long skips its remaining puts, so the control thread
+loses at most about that much per publish). Without it (test doubles) a publisher thread wakes
+on `DaemonCommands.sample_event(1 / rate_hz)`, or polls `latest_sample()` on its own absolute
+deadlines. Payloads are encoded with msgspec; the publishers are not `express`: the puts of one
+sample leave in one batch, one wake-up of zenoh's transmit thread and one TCP segment instead of
+one per key (measured: lower latency too). Key space and payloads: `wmr_drive.telemetry.schema`.
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ import zenoh
 
 from wmr_drive.runtime.api import CommandError, CycleSample, DaemonCommands
 from wmr_drive.telemetry import schema
+from wmr_drive.telemetry.counters import Counters
 from wmr_drive.telemetry.localization import calibration_handler, fix_callback, localization_of
 from wmr_drive.telemetry.ros2_keys import Ros2Settings, cmd_vel_subscriptions
 from wmr_drive.telemetry.workers import Workers
@@ -32,23 +37,10 @@ log = logging.getLogger(__name__)
 
 JSON = zenoh.Encoding.APPLICATION_JSON
 _LOG_EVERY_S = 5.0  # rejected commands and failed puts are logged at most this often per kind
+# A put that took this long waited for room in a full transmission queue (a stalled subscriber):
+# on the control thread the rest of that sample's puts are skipped (counted as dropped) [s].
+SLOW_PUT_S = 0.0005
 _QueryJob = tuple[Callable[[zenoh.Query], None], zenoh.Query]
-
-
-class _Counters:
-    """Integer counters shared by the publisher threads and zenoh's callback threads."""
-
-    def __init__(self, names: tuple[str, ...]) -> None:
-        self._lock = threading.Lock()
-        self._values = dict.fromkeys(names, 0)
-
-    def add(self, name: str, n: int = 1) -> None:
-        with self._lock:
-            self._values[name] = self._values.get(name, 0) + n
-
-    def snapshot(self) -> dict[str, int]:
-        with self._lock:
-            return dict(self._values)
 
 
 class TelemetryServer:
@@ -82,7 +74,7 @@ class TelemetryServer:
             if any(key == json_key for key, _ in cmd_vel_subscriptions(ros2)):
                 raise ValueError(f"the ROS 2 cmd_vel key {json_key} is also the JSON cmd_vel key: "
                                  "give telemetry.ros2.prefix another namespace than the key prefix")
-        self._counters = _Counters(
+        self._counters = Counters(
             (
                 "rejected_commands", "telemetry_dropped", "telemetry_published",
                 "commands_handled", "commands_ok", "commands_failed",
@@ -99,7 +91,12 @@ class TelemetryServer:
         self._status_seq = 0
         self._last_log_s: dict[str, float] = {}
         self._put_max_s = 0.0
+        self._last_put_s = 0.0  # the latest put's duration [s]
         self._wake_publisher: Callable[[], None] = lambda: None
+        self._end_sample_calls: Callable[[], None] | None = None  # stops the control thread's calls
+        self._on_loop = False  # True: publish_sample runs on the control thread
+        self._last_seq: int | None = None  # the last sample published
+        self._last_t_s = 0.0
         self._started = False
         self._token: zenoh.LivelinessToken | None = None
 
@@ -144,10 +141,17 @@ class TelemetryServer:
             if localization is not None:
                 on_fix = fix_callback(localization, self._counters.add, self._log_limited)
                 self._declared.append(self._session.declare_subscriber(f"{p}/fix", on_fix))
-            for thread_target, name in ((self._publish_loop, "telemetry-pub"), (self._status_loop, "telemetry-status")):
+            sample_call = getattr(self._commands, "sample_call", None)
+            threads: list[tuple[Callable[[], None], str]] = [(self._status_loop, "telemetry-status")]
+            if sample_call is None:
+                threads.append((self._publish_loop, "telemetry-pub"))
+            for thread_target, name in threads:
                 thread = threading.Thread(target=thread_target, name=name, daemon=True)
                 thread.start()
                 self._threads.append(thread)
+            if sample_call is not None:
+                self._on_loop = True
+                self._end_sample_calls = sample_call(self._period_s, self._publish_next)
             # Last: the token says "ready", so it appears only once everything is served.
             self._token = self._session.liveliness().declare_token(f"{p}/alive")
         except Exception:
@@ -156,7 +160,7 @@ class TelemetryServer:
 
     def _declare_publisher(self, key: str, encoding: zenoh.Encoding) -> zenoh.Publisher:
         publisher = self._session.declare_publisher(
-            key, encoding=encoding, congestion_control=zenoh.CongestionControl.DROP, express=True
+            key, encoding=encoding, congestion_control=zenoh.CongestionControl.DROP, express=False
         )
         self._declared.append(publisher)
         return publisher
@@ -165,6 +169,9 @@ class TelemetryServer:
         """Withdraw the token, stop the threads, then undeclare everything else; never raises."""
         self._stop.set()
         self._wake_publisher()
+        if self._end_sample_calls is not None:
+            self._end_sample_calls()
+            self._end_sample_calls = None
         with contextlib.suppress(Exception):
             self._commands.state_changed_event().set()  # wakes the status thread at once
         if self._token is not None:
@@ -214,19 +221,27 @@ class TelemetryServer:
             self._log_limited("put", "telemetry put on %s failed: %s", name, exc)
             return False
         finally:
-            elapsed_s = time.perf_counter() - t0
+            self._last_put_s = elapsed_s = time.perf_counter() - t0
             if elapsed_s > self._put_max_s:
                 self._put_max_s = elapsed_s
         return True
 
     def publish_sample(self, sample: CycleSample) -> None:
-        """Encode and put one cycle's pose, errors, wheels (and the ROS 2 messages when enabled)."""
+        """Encode and put one cycle's pose, errors, wheels (and the ROS 2 messages when enabled).
+
+        On the control thread, a put that waited for room in a full queue (SLOW_PUT_S) ends the
+        sample's publish there: the rest is dropped rather than waited for too."""
         enc = self._encoder.encode
-        ok = self._put("pose", enc(schema.pose_of(sample)))
-        ok = self._put("errors", enc(schema.errors_of(sample))) and ok
-        ok = self._put("wheels", enc(schema.wheels_of(sample))) and ok
+        put = self._put
+        ok = put("pose", enc(schema.pose_of(sample)))
+        if self._on_loop and self._last_put_s > SLOW_PUT_S:
+            # Waited for room in a full queue: the others would wait as long. Dropped, not waited for.
+            self._counters.add("telemetry_dropped")
+            return
+        ok = put("errors", enc(schema.errors_of(sample))) and ok
+        ok = put("wheels", enc(schema.wheels_of(sample))) and ok
         if sample.pose_source is not None and "odom_raw" in self._publishers:  # localization on
-            ok = self._put("odom_raw", enc(schema.odom_raw_of(sample))) and ok
+            ok = put("odom_raw", enc(schema.odom_raw_of(sample))) and ok
         link = self._ros2_link
         if link is not None and not link.publish(sample):
             self._counters.add("telemetry_dropped")
@@ -244,29 +259,34 @@ class TelemetryServer:
     def _event_publish_loop(self, ready: threading.Event) -> None:
         """Publish each sample the control thread hands over at rate_hz (it sets `ready` only for
         the cycles this rate wants): one wake-up per publish, as soon as the sample exists."""
-        period_s = self._period_s
         self._wake_publisher = ready.set  # stop() wakes this thread at once
-        last_seq: int | None = None
-        last_t_s = 0.0
         while not self._stop.is_set():
             if not ready.wait(timeout=0.5):
                 continue
             ready.clear()
-            try:
-                sample = self._commands.latest_sample()
-                if sample is None or (last_seq is not None and sample.seq <= last_seq):
-                    continue
-                if last_seq is not None:
-                    # More than one period since the last publish (a slow put, a stalled process):
-                    # the samples of the periods in between are lost.
-                    missed = int((sample.t_s - last_t_s) / period_s + 0.5) - 1
-                    if missed > 0:
-                        self._counters.add("telemetry_dropped", missed)
-                last_seq, last_t_s = sample.seq, sample.t_s
-                self.publish_sample(sample)
-            except Exception as exc:  # a bad sample must not kill telemetry: count it as dropped
-                self._counters.add("telemetry_dropped")
-                self._log_limited("sample", "telemetry publish failed: %s", exc)
+            sample = self._commands.latest_sample()
+            if sample is not None:
+                self._publish_next(sample)
+
+    def _publish_next(self, sample: CycleSample) -> None:
+        """Publish `sample` unless it is not newer than the last one; count the samples missed in
+        between (more than one period since the last publish: a slow put, a stalled process).
+        Never raises: on the control thread (sample_call) and the publisher thread alike."""
+        if self._stop.is_set():
+            return
+        try:
+            last_seq = self._last_seq
+            if last_seq is not None:
+                if sample.seq <= last_seq:
+                    return
+                missed = int((sample.t_s - self._last_t_s) / self._period_s + 0.5) - 1
+                if missed > 0:
+                    self._counters.add("telemetry_dropped", missed)
+            self._last_seq, self._last_t_s = sample.seq, sample.t_s
+            self.publish_sample(sample)
+        except Exception as exc:  # a bad sample must not kill telemetry: count it as dropped
+            self._counters.add("telemetry_dropped")
+            self._log_limited("sample", "telemetry publish failed: %s", exc)
 
     def _poll_publish_loop(self) -> None:
         last_seq: int | None = None

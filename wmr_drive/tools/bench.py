@@ -156,6 +156,10 @@ def sections(runs: dict[str, dict[str, Any]], transport: dict[str, float]) -> di
         "cycle_p50_us": loop["cycle_p50_us"],
         "cycle_p99_us": loop["cycle_p99_us"],
         "cycle_max_us": loop["cycle_max_us"],
+        # The telemetry's puts, made by the control thread after its cycle (not in cycle compute).
+        "telemetry_on_loop_p50_us": loop.get("telemetry_on_loop_p50_us", math.nan),
+        "telemetry_on_loop_p99_us": loop.get("telemetry_on_loop_p99_us", math.nan),
+        "telemetry_on_loop_max_us": loop.get("telemetry_on_loop_max_us", math.nan),
         "baseline_period_p50_ms": base["period_p50_ms"],
         "baseline_lateness_p50_us": base["lateness_p50_us"],
         "baseline_lateness_p99_us": base["lateness_p99_us"],
@@ -194,6 +198,7 @@ def sections(runs: dict[str, dict[str, Any]], transport: dict[str, float]) -> di
         "lateness_p99_no_subscriber_us": none["loop"]["lateness_p99_us"],
         "lateness_p99_frozen_subscriber_us": frozen["loop"]["lateness_p99_us"],
         "lateness_max_frozen_subscriber_us": frozen["loop"]["lateness_max_us"],
+        "telemetry_on_loop_max_frozen_subscriber_us": frozen["loop"].get("telemetry_on_loop_max_us", math.nan),
         "frozen_minus_none_lateness_p99_us": frozen["loop"]["lateness_p99_us"] - none["loop"]["lateness_p99_us"],
         "baseline_lateness_p99_no_subscriber_us": none["baseline"]["lateness_p99_us"],
         "baseline_lateness_p99_frozen_subscriber_us": frozen["baseline"]["lateness_p99_us"],

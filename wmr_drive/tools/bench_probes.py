@@ -191,11 +191,28 @@ class PhasedLoopStats(LoopStats):
         super().__init__(rate_hz, window)
         self._mark_cycles = 0
         self._mark_overruns = 0
+        # Each call of a sample consumer the control thread makes itself (the telemetry's puts,
+        # after the cycle: not in its compute time) [s], since the mark.
+        self.consumer_s: list[float] = []
 
     def mark(self) -> None:
         """The measured phase starts now."""
         self._mark_cycles = self.cycles
         self._mark_overruns = self.overruns
+        self.consumer_s = []
+
+    def timed_consumer(self, consumer: Any) -> Any:
+        """`consumer`, its calls timed into `consumer_s`."""
+        clock = time.perf_counter
+
+        def timed(sample: Any) -> None:
+            t0 = clock()
+            try:
+                consumer(sample)
+            finally:
+                self.consumer_s.append(clock() - t0)
+
+        return timed
 
     def phase_summary(self) -> dict[str, float]:
         """Lateness, compute time [µs], period [ms] and overruns of the cycles since `mark`
@@ -215,6 +232,8 @@ class PhasedLoopStats(LoopStats):
             **percentiles_us(last(self._compute_s), "cycle"),
             "period_p50_ms": float(np.percentile(per, 50) * 1e3) if per.size else 0.0,
             "window_cycles": float(self._window),
+            **percentiles_us(np.array(self.consumer_s), "telemetry_on_loop"),
+            "telemetry_on_loop_calls": float(len(self.consumer_s)),
         }
 
 
@@ -260,6 +279,8 @@ def _daemon(argv: Sequence[str]) -> int:
             # Swapped before the thread starts: the loop binds core.stats once, at its start.
             core.stats = PhasedLoopStats(core.stats.rate_hz)
             stats.append(core.stats)
+            sample_call, loop_stats = core.sample_call, core.stats
+            core.sample_call = lambda period_s, consumer: sample_call(period_s, loop_stats.timed_consumer(consumer))
             if args.phases:
                 phases.install(core)
             super().__init__(core, **kwargs)
