@@ -10,6 +10,7 @@ every daemon and simulation start about a tenth of a second.
 
 from __future__ import annotations
 
+import bisect
 import math
 from array import array
 from collections.abc import Sequence
@@ -58,7 +59,10 @@ class LoopStats:
     def _recent(self, buf: array[float]) -> list[float]:
         """The recorded values of `buf` (all of the window once it is full), ascending."""
         data = buf.tolist()  # a copy first: the control thread keeps writing
-        return sorted(data[: self.cycles] if self.cycles < self._window else data)
+        if self.cycles < self._window:
+            del data[self.cycles:]
+        data.sort()  # in place: the copy is ours (summary runs 2048 values x 3 at the status rate)
+        return data
 
     def summary(self) -> dict[str, float]:
         """Over the last `window` cycles: percentiles and max in µs (period in ms), plus counts."""
@@ -74,7 +78,8 @@ class LoopStats:
             return out
         lat = self._recent(self._lateness_s)
         comp = self._recent(self._compute_s)
-        per = [p for p in self._recent(self._period_s) if p > 0.0]
+        per = self._recent(self._period_s)
+        del per[: bisect.bisect_right(per, 0.0)]  # ascending: the unset (first) period is at the front
         out["lateness_p50_us"] = percentile(lat, 50) * 1e6
         out["lateness_p99_us"] = percentile(lat, 99) * 1e6
         out["lateness_max_us"] = lat[-1] * 1e6

@@ -61,7 +61,8 @@ RUN_KINDS = ("live", "none", "frozen")
 PHASES_RUN = "none"  # the real-time run that splits its cycles into phases
 SIMULATE_S = 1000.0  # robot time of the simulate run: the diagonal (141.4 s), then holding its end
 PHASE_KEYS = tuple(
-    [f"{name}_{q}_us" for name in ("read", "update", "write", "publish", "python_can") for q in ("p50", "p99")]
+    [f"{name}_{q}_us" for name in ("read", "update", "write", "publish", "python_can", "python_can_recv",
+                                   "python_can_send") for q in ("p50", "p99")]
     + ["python_can_share_pct", "without_python_can_p50_us", "phase_cycles"]
 )
 

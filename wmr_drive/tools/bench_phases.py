@@ -13,7 +13,8 @@ CAN ports. Per cycle it stamps `time.perf_counter()` at the boundaries and recor
 - ``publish``: `_publish` to the end of `cycle` (the sample handed over, publishers woken);
 - ``python_can``: the time spent inside the bus's own `recv` and `send` during the cycle (for
   python-can's socketcand client that is its select, socket calls and ASCII formatting and
-  parsing: what a robot on SocketCAN would not pay in that form).
+  parsing: what a robot on SocketCAN would not pay in that form); ``python_can_recv`` and
+  ``python_can_send`` split it between the two.
 
 The wrappers cost a few perf_counter calls and three extra Python calls per cycle plus one per
 frame (about 1-3 µs on this machine), which the cycle compute of the same run includes.
@@ -29,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-PHASES = ("read", "update", "write", "publish", "python_can")
+PHASES = ("read", "update", "write", "publish", "python_can", "python_can_recv", "python_can_send")
 
 
 class PhaseTimer:
@@ -47,6 +48,7 @@ class PhaseTimer:
         self._t_step1 = math.nan
         self._t_pub0 = math.nan
         self._can_s = 0.0
+        self._can_recv_s = 0.0  # of it in recv (select, socket read, ASCII parsing), the rest in send
         self._in_cycle = False
 
     def mark(self) -> None:
@@ -60,7 +62,7 @@ class PhaseTimer:
 
         def timed_cycle(now_s: float) -> None:
             self._t_step0 = self._t_step1 = self._t_pub0 = math.nan
-            self._can_s = 0.0
+            self._can_s = self._can_recv_s = 0.0
             self._in_cycle = True
             t0 = clock()
             try:
@@ -86,10 +88,10 @@ class PhaseTimer:
         for port in core.ports:
             bus = getattr(port, "bus", None)
             if bus is not None and hasattr(bus, "recv") and hasattr(bus, "send"):
-                bus.recv = self._timed(bus.recv)
-                bus.send = self._timed(bus.send)
+                bus.recv = self._timed(bus.recv, recv=True)
+                bus.send = self._timed(bus.send, recv=False)
 
-    def _timed(self, method: Callable[..., Any]) -> Callable[..., Any]:
+    def _timed(self, method: Callable[..., Any], *, recv: bool) -> Callable[..., Any]:
         clock = self._clock
 
         def timed(*args: Any, **kwargs: Any) -> Any:
@@ -99,7 +101,10 @@ class PhaseTimer:
             try:
                 return method(*args, **kwargs)
             finally:
-                self._can_s += clock() - t0
+                elapsed_s = clock() - t0
+                self._can_s += elapsed_s
+                if recv:
+                    self._can_recv_s += elapsed_s
 
         return timed
 
@@ -113,6 +118,8 @@ class PhaseTimer:
         b["write"][i] = self._t_pub0 - self._t_step1
         b["publish"][i] = t1 - self._t_pub0
         b["python_can"][i] = self._can_s
+        b["python_can_recv"][i] = self._can_recv_s
+        b["python_can_send"][i] = self._can_s - self._can_recv_s
         self._index = (i + 1) % self._window
         self.cycles += 1
 

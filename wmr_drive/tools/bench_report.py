@@ -46,6 +46,8 @@ ROWS: tuple[tuple[str, str, str, str], ...] = (
     ("loop", "write_p50_us", "cycle p50: write (drive calls, end_cycle) [µs]", "{:.0f}"),
     ("loop", "publish_p50_us", "cycle p50: publish (sample hand-over) [µs]", "{:.0f}"),
     ("loop", "python_can_p50_us", "cycle p50: inside python-can [µs]", "{:.0f}"),
+    ("loop", "python_can_recv_p50_us", "  of which recv (select, read, parse) [µs]", "{:.0f}"),
+    ("loop", "python_can_send_p50_us", "  of which send (format, one sendall per frame) [µs]", "{:.0f}"),
     ("loop", "python_can_share_pct", "python-can's share of a cycle, p50 [%]", "{:.0f}"),
     ("loop", "without_python_can_p50_us", "cycle compute p50 without python-can [µs]", "{:.0f}"),
     ("cpu", "daemon_pct_of_one_core", "daemon CPU, live subscriber [% of a core]", "{:.1f}"),
