@@ -14,6 +14,7 @@ from typing import Any
 import pytest
 import zenoh
 
+from wmr_drive.runtime.api import CycleSample
 from wmr_drive.telemetry.session import close_session, open_session
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -268,3 +269,36 @@ def test_liveliness_token_appears_on_start_and_vanishes_within_2_s_of_sigterm() 
             sub.undeclare()
     finally:
         close_session(listener)
+
+
+class _StallingPublisher:
+    """A zenoh publisher stand-in whose put takes `stall_s` (a link with a full queue)."""
+
+    def __init__(self, stall_s: float = 0.0) -> None:
+        self.stall_s = stall_s
+        self.payloads: list[bytes] = []
+
+    def put(self, payload: bytes) -> None:
+        if self.stall_s:
+            time.sleep(self.stall_s)  # at least this long, whatever the machine's load
+        self.payloads.append(payload)
+
+
+@pytest.mark.parametrize("on_loop", [False, True])
+def test_on_the_control_thread_a_put_that_waited_for_a_full_queue_drops_the_rest_of_its_sample(on_loop: bool) -> None:
+    from wmr_drive.telemetry.server import SLOW_PUT_S, TelemetryServer
+
+    server = TelemetryServer(th.FakeDaemon(), None, "wmr/x", 50.0, 2.0)  # type: ignore[arg-type]  # never started
+    publishers = {"pose": _StallingPublisher(2 * SLOW_PUT_S), "errors": _StallingPublisher(),
+                  "wheels": _StallingPublisher()}
+    server._publishers = publishers  # type: ignore[assignment]
+    server._on_loop = on_loop
+    server.publish_sample(CycleSample(seq=1, t_s=0.0, wall_time_s=1.7e9))
+    counters = server.counters()
+    assert len(publishers["pose"].payloads) == 1
+    if on_loop:  # the others would have waited as long: dropped, counted
+        assert publishers["errors"].payloads == publishers["wheels"].payloads == []
+        assert counters["telemetry_dropped"] == 1 and counters["telemetry_published"] == 0
+    else:  # a publisher thread may wait: everything goes out
+        assert len(publishers["errors"].payloads) == len(publishers["wheels"].payloads) == 1
+        assert counters["telemetry_dropped"] == 0 and counters["telemetry_published"] == 1

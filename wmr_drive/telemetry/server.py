@@ -5,8 +5,8 @@ real one, runtime.commands.CoreCommands) the control thread itself calls `publis
 `rate_hz`, after its cycle's deadline work (no publisher thread, no wake-up): the puts use
 congestion control DROP, so a slow or frozen subscriber costs dropped samples, never a blocked
 loop (zenoh waits at most `wait_before_drop`, 1 ms by default, for room in a full queue before
-dropping; a publish whose put waited that long skips its remaining puts, so the control thread
-loses at most about that much per publish). Without it (test doubles) a publisher thread wakes
+dropping; a publish whose first put took that long skips its remaining puts, so the control
+thread loses at most about that much per publish). Without it (test doubles) a publisher thread wakes
 on `DaemonCommands.sample_event(1 / rate_hz)`, or polls `latest_sample()` on its own absolute
 deadlines. Payloads are encoded with msgspec; the publishers are not `express`: the puts of one
 sample leave in one batch, one wake-up of zenoh's transmit thread and one TCP segment instead of
@@ -37,9 +37,10 @@ log = logging.getLogger(__name__)
 
 JSON = zenoh.Encoding.APPLICATION_JSON
 _LOG_EVERY_S = 5.0  # rejected commands and failed puts are logged at most this often per kind
-# A put that took this long waited for room in a full transmission queue (a stalled subscriber):
-# on the control thread the rest of that sample's puts are skipped (counted as dropped) [s].
-SLOW_PUT_S = 0.0005
+# A put that took this long most likely waited for room in a full transmission queue (a stalled
+# subscriber: zenoh waits wait_before_drop, 1 ms by default, before it drops): on the control
+# thread the rest of that sample's puts are skipped (counted as dropped) [s].
+SLOW_PUT_S = 0.0008
 _QueryJob = tuple[Callable[[zenoh.Query], None], zenoh.Query]
 
 
