@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 from wmr_drive.telemetry.server import TelemetryServer
-from wmr_drive.telemetry.session import close_session, open_session
+from wmr_drive.telemetry.session import DAEMON_DEFAULTS, close_session, open_session
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import telemetry_helpers as th
@@ -47,7 +47,9 @@ def _phase(daemon: th.FakeDaemon, server: TelemetryServer) -> tuple[int, float, 
 def test_a_frozen_subscriber_blocks_neither_the_publisher_nor_the_control_loop(on_loop: bool) -> None:
     # on_loop: the daemon offers sample_call and the loop thread itself publishes (the real daemon).
     port = th.free_port()
-    session = open_session({**th.peer_mapping(port), "transport/link/tcp/so_sndbuf": th.SMALL_BUF}, None)
+    # With on_loop, the daemon's own session defaults (a put waits at most 100 µs for a full queue).
+    session = open_session({**th.peer_mapping(port), "transport/link/tcp/so_sndbuf": th.SMALL_BUF}, None,
+                           defaults=DAEMON_DEFAULTS if on_loop else None)
     daemon = (th.LoopCallingFakeDaemon() if on_loop else th.FakeDaemon()).start()
     server = TelemetryServer(daemon, session, PREFIX, RATE_HZ, 2.0)
     child = th.spawn("subscribe", "--port", str(port), "--key", f"{PREFIX}/**")

@@ -14,7 +14,6 @@ from typing import Any
 import pytest
 import zenoh
 
-from wmr_drive.runtime.api import CycleSample
 from wmr_drive.telemetry.session import close_session, open_session
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -271,34 +270,32 @@ def test_liveliness_token_appears_on_start_and_vanishes_within_2_s_of_sigterm() 
         close_session(listener)
 
 
-class _StallingPublisher:
-    """A zenoh publisher stand-in whose put takes `stall_s` (a link with a full queue)."""
 
-    def __init__(self, stall_s: float = 0.0) -> None:
-        self.stall_s = stall_s
-        self.payloads: list[bytes] = []
-
-    def put(self, payload: bytes) -> None:
-        if self.stall_s:
-            time.sleep(self.stall_s)  # at least this long, whatever the machine's load
-        self.payloads.append(payload)
+WAIT_BEFORE_DROP = "transport/link/tx/queue/congestion_control/drop/wait_before_drop"
 
 
-@pytest.mark.parametrize("on_loop", [False, True])
-def test_on_the_control_thread_a_put_that_waited_for_a_full_queue_drops_the_rest_of_its_sample(on_loop: bool) -> None:
-    from wmr_drive.telemetry.server import SLOW_PUT_S, TelemetryServer
+def test_the_daemons_session_waits_at_most_100_us_for_a_full_queue_unless_the_config_says_otherwise(
+    tmp_path: Path,
+) -> None:
+    # The control thread makes the puts: zenoh's own 1 ms per put toward a stalled link is too long.
+    from wmr_drive.telemetry.session import DAEMON_DEFAULTS, load_config
 
-    server = TelemetryServer(th.FakeDaemon(), None, "wmr/x", 50.0, 2.0)  # type: ignore[arg-type]  # never started
-    publishers = {"pose": _StallingPublisher(2 * SLOW_PUT_S), "errors": _StallingPublisher(),
-                  "wheels": _StallingPublisher()}
-    server._publishers = publishers  # type: ignore[assignment]
-    server._on_loop = on_loop
-    server.publish_sample(CycleSample(seq=1, t_s=0.0, wall_time_s=1.7e9))
-    counters = server.counters()
-    assert len(publishers["pose"].payloads) == 1
-    if on_loop:  # the others would have waited as long: dropped, counted
-        assert publishers["errors"].payloads == publishers["wheels"].payloads == []
-        assert counters["telemetry_dropped"] == 1 and counters["telemetry_published"] == 0
-    else:  # a publisher thread may wait: everything goes out
-        assert len(publishers["errors"].payloads) == len(publishers["wheels"].payloads) == 1
-        assert counters["telemetry_dropped"] == 0 and counters["telemetry_published"] == 1
+    def wait_us(config: zenoh.Config) -> int:
+        return int(json.loads(config.get_json(WAIT_BEFORE_DROP)))
+
+    assert wait_us(zenoh.Config()) == 1000  # zenoh's default, which the daemon replaces
+    daemons = load_config({"mode": "peer"}, None, defaults=DAEMON_DEFAULTS)
+    assert wait_us(daemons) == 100
+    fragments_key = WAIT_BEFORE_DROP.replace("wait_before_drop", "max_wait_before_drop_fragments")
+    assert json.loads(daemons.get_json(fragments_key)) == 1000
+    assert wait_us(load_config({"mode": "peer"}, None)) == 1000  # other programs: zenoh's own
+    assert wait_us(load_config({WAIT_BEFORE_DROP: 500}, None, defaults=DAEMON_DEFAULTS)) == 500
+    section = {"drop": {"wait_before_drop": 300, "max_wait_before_drop_fragments": 50000}}
+    assert wait_us(load_config({"transport/link/tx/queue/congestion_control": section}, None,
+                               defaults=DAEMON_DEFAULTS)) == 300  # a whole section replaces it too
+    plain, own = tmp_path / "plain.json5", tmp_path / "own.json5"
+    plain.write_text('{mode: "peer"}')
+    own.write_text('{mode: "peer", transport: {link: {tx: {queue: {congestion_control: '
+                   '{drop: {wait_before_drop: 2000}}}}}}}')
+    assert wait_us(load_config(None, plain, defaults=DAEMON_DEFAULTS)) == 100
+    assert wait_us(load_config(None, own, defaults=DAEMON_DEFAULTS)) == 2000

@@ -262,11 +262,11 @@ def _start_telemetry(cfg: Config, core: ControlCore, stack: ExitStack,
                      sim_fixes: Callable[[], list[Any]] | None = None) -> Any:
     from wmr_drive.runtime.commands import CoreCommands
     from wmr_drive.telemetry.server import TelemetryServer
-    from wmr_drive.telemetry.session import close_session, open_session
+    from wmr_drive.telemetry.session import DAEMON_DEFAULTS, close_session, open_session
 
     t = cfg.telemetry
     try:
-        session = open_session(None if t.zenoh_config_file else t.zenoh, t.zenoh_config_file)
+        session = open_session(None if t.zenoh_config_file else t.zenoh, t.zenoh_config_file, defaults=DAEMON_DEFAULTS)
     except Exception as exc:  # zenoh raises its own ZError for bad configs and busy ports
         raise ConfigError(f"telemetry.zenoh: cannot open the Zenoh session: {exc}") from None
     stack.callback(close_session, session)

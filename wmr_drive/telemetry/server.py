@@ -4,9 +4,9 @@ The control thread never waits on the network. With a daemon that offers `sample
 real one, runtime.commands.CoreCommands) the control thread itself calls `publish_sample` at
 `rate_hz`, after its cycle's deadline work (no publisher thread, no wake-up): the puts use
 congestion control DROP, so a slow or frozen subscriber costs dropped samples, never a blocked
-loop (zenoh waits at most `wait_before_drop`, 1 ms by default, for room in a full queue before
-dropping; a publish whose first put took that long skips its remaining puts, so the control
-thread loses at most about that much per publish). Without it (test doubles) a publisher thread wakes
+loop (toward a link whose queue is full zenoh waits for room before it drops: the daemon's
+session bounds that to 100 µs per put, 1 ms behind a fragmented message, with
+`telemetry.session.DAEMON_DEFAULTS`). Without it (test doubles) a publisher thread wakes
 on `DaemonCommands.sample_event(1 / rate_hz)`, or polls `latest_sample()` on its own absolute
 deadlines. Payloads are encoded with msgspec; the publishers are not `express`: the puts of one
 sample leave in one batch, one wake-up of zenoh's transmit thread and one TCP segment instead of
@@ -37,10 +37,6 @@ log = logging.getLogger(__name__)
 
 JSON = zenoh.Encoding.APPLICATION_JSON
 _LOG_EVERY_S = 5.0  # rejected commands and failed puts are logged at most this often per kind
-# A put that took this long most likely waited for room in a full transmission queue (a stalled
-# subscriber: zenoh waits wait_before_drop, 1 ms by default, before it drops): on the control
-# thread the rest of that sample's puts are skipped (counted as dropped) [s].
-SLOW_PUT_S = 0.0008
 _QueryJob = tuple[Callable[[zenoh.Query], None], zenoh.Query]
 
 
@@ -92,10 +88,8 @@ class TelemetryServer:
         self._status_seq = 0
         self._last_log_s: dict[str, float] = {}
         self._put_max_s = 0.0
-        self._last_put_s = 0.0  # the latest put's duration [s]
         self._wake_publisher: Callable[[], None] = lambda: None
         self._end_sample_calls: Callable[[], None] | None = None  # stops the control thread's calls
-        self._on_loop = False  # True: publish_sample runs on the control thread
         self._last_seq: int | None = None  # the last sample published
         self._last_t_s = 0.0
         self._started = False
@@ -151,7 +145,6 @@ class TelemetryServer:
                 thread.start()
                 self._threads.append(thread)
             if sample_call is not None:
-                self._on_loop = True
                 self._end_sample_calls = sample_call(self._period_s, self._publish_next)
             # Last: the token says "ready", so it appears only once everything is served.
             self._token = self._session.liveliness().declare_token(f"{p}/alive")
@@ -222,23 +215,16 @@ class TelemetryServer:
             self._log_limited("put", "telemetry put on %s failed: %s", name, exc)
             return False
         finally:
-            self._last_put_s = elapsed_s = time.perf_counter() - t0
+            elapsed_s = time.perf_counter() - t0
             if elapsed_s > self._put_max_s:
                 self._put_max_s = elapsed_s
         return True
 
     def publish_sample(self, sample: CycleSample) -> None:
-        """Encode and put one cycle's pose, errors, wheels (and the ROS 2 messages when enabled).
-
-        On the control thread, a put that waited for room in a full queue (SLOW_PUT_S) ends the
-        sample's publish there: the rest is dropped rather than waited for too."""
+        """Encode and put one cycle's pose, errors, wheels (and the ROS 2 messages when enabled)."""
         enc = self._encoder.encode
         put = self._put
         ok = put("pose", enc(schema.pose_of(sample)))
-        if self._on_loop and self._last_put_s > SLOW_PUT_S:
-            # Waited for room in a full queue: the others would wait as long. Dropped, not waited for.
-            self._counters.add("telemetry_dropped")
-            return
         ok = put("errors", enc(schema.errors_of(sample))) and ok
         ok = put("wheels", enc(schema.wheels_of(sample))) and ok
         if sample.pose_source is not None and "odom_raw" in self._publishers:  # localization on

@@ -21,6 +21,19 @@ import zenoh
 log = logging.getLogger(__name__)
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+# The daemon's own defaults under the user's telemetry.zenoh (which wins, key by key). The control
+# thread makes the telemetry puts itself (congestion control DROP). Toward a link whose queue is
+# full (a stalled subscriber) zenoh waits for room before it drops: wait_before_drop per message,
+# 1000 µs by default, and up to max_wait_before_drop_fragments, 50 ms by default, for a message
+# too large for one batch, which it may route through this peer for others (a client's camera
+# frames) while a put of ours waits behind it on the same link. Measured with a frozen subscriber
+# and 64 KiB blobs routed through the daemon's peer: puts of up to 14-28 ms with zenoh's values,
+# at most 3 ms with these (tests/system/test_telemetry_frozen_subscriber.py). A queue still full
+# after them (two 64 KiB batches waiting) is a stalled link, not a burst.
+DAEMON_DEFAULTS: dict[str, Any] = {
+    "transport/link/tx/queue/congestion_control/drop/wait_before_drop": 100,  # µs
+    "transport/link/tx/queue/congestion_control/drop/max_wait_before_drop_fragments": 1000,  # µs
+}
 _DICTIONARY_KEY = "transport/auth/usrpwd/dictionary_file"
 
 
@@ -39,8 +52,12 @@ def load_config(
     zenoh_mapping: Mapping[str, Any] | None = None,
     config_file: str | Path | None = None,
     overrides: Mapping[str, Any] | None = None,
+    defaults: Mapping[str, Any] | None = None,
 ) -> zenoh.Config:
-    """A zenoh.Config from a JSON5 file (if given) or the mapping, then `overrides` on top."""
+    """A zenoh.Config from a JSON5 file (if given) or the mapping, then `overrides` on top.
+
+    `defaults` go under the mapping (inserted first: a key of the mapping, or a section holding
+    it, replaces them); with a file, each applies only where the file left zenoh's own default."""
     if config_file is not None:
         path = Path(config_file)
         try:
@@ -48,13 +65,26 @@ def load_config(
         except Exception as exc:
             raise ZenohConfigError(f"{path}: not a valid Zenoh JSON5 config: {exc}") from None
         _resolve_dictionary_file(config, path)
+        if defaults:
+            stock = zenoh.Config()
+            for key, value in defaults.items():
+                if _get(config, key) == _get(stock, key):
+                    _insert(config, key, value, "default")
     else:
         config = zenoh.Config()
-        for key, value in (zenoh_mapping or {}).items():
+        for key, value in {**(defaults or {}), **(zenoh_mapping or {})}.items():
             _insert(config, key, value, "telemetry.zenoh")
     for key, value in (overrides or {}).items():
         _insert(config, key, value, "override")
     return config
+
+
+def _get(config: zenoh.Config, key: str) -> Any:
+    try:
+        raw = config.get_json(key)
+    except Exception:  # a key this zenoh does not know
+        return None
+    return json.loads(raw) if isinstance(raw, str) else raw
 
 
 def _resolve_dictionary_file(config: zenoh.Config, path: Path) -> None:
@@ -89,9 +119,10 @@ def open_session(
     zenoh_mapping: Mapping[str, Any] | None,
     config_file: str | None,
     overrides: Mapping[str, Any] | None = None,
+    defaults: Mapping[str, Any] | None = None,
 ) -> zenoh.Session:
     """Open the process's session; raises ZenohConfigError for bad config, zenoh.ZError if unreachable."""
-    return zenoh.open(load_config(zenoh_mapping, config_file, overrides))
+    return zenoh.open(load_config(zenoh_mapping, config_file, overrides, defaults))
 
 
 def open_client(
