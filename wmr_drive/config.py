@@ -216,6 +216,9 @@ class TelemetryConfig(_Section, frozen=True):
     key_prefix: str | None = None  # default: wmr/<robot.id>
     rate_hz: Annotated[float, msgspec.Meta(gt=0.0, le=1000.0)] = 50.0
     status_rate_hz: Annotated[float, msgspec.Meta(gt=0.0, le=100.0)] = 2.0
+    # The control thread makes the telemetry puts itself, after each cycle (no publisher thread):
+    # less CPU, but a later loop on a loaded machine (docs/performance.md, second round).
+    publish_on_control_thread: bool = False
     # Inserted key by key into zenoh.Config (keys are Zenoh config paths such as "listen/endpoints").
     zenoh: dict[str, Any] = msgspec.field(default_factory=_default_zenoh)
     zenoh_config_file: str | None = None  # a JSON5 Zenoh config; replaces `zenoh` when set

@@ -51,7 +51,7 @@ def test_a_frozen_subscriber_blocks_neither_the_publisher_nor_the_control_loop(o
     session = open_session({**th.peer_mapping(port), "transport/link/tcp/so_sndbuf": th.SMALL_BUF}, None,
                            defaults=DAEMON_DEFAULTS if on_loop else None)
     daemon = (th.LoopCallingFakeDaemon() if on_loop else th.FakeDaemon()).start()
-    server = TelemetryServer(daemon, session, PREFIX, RATE_HZ, 2.0)
+    server = TelemetryServer(daemon, session, PREFIX, RATE_HZ, 2.0, on_control_thread=on_loop)
     child = th.spawn("subscribe", "--port", str(port), "--key", f"{PREFIX}/**")
     loader = None
     try:

@@ -275,7 +275,8 @@ def _start_telemetry(cfg: Config, core: ControlCore, stack: ExitStack,
 
     commands = CoreCommands(core)
     try:
-        server = TelemetryServer(commands, session, prefix, t.rate_hz, t.status_rate_hz, ros2=ros2_settings_from(t))
+        server = TelemetryServer(commands, session, prefix, t.rate_hz, t.status_rate_hz, ros2=ros2_settings_from(t),
+                                 on_control_thread=t.publish_on_control_thread)
     except ValueError as exc:
         raise ConfigError(f"telemetry.ros2: {exc}") from None
     server.start()

@@ -1,12 +1,13 @@
 """Zenoh telemetry publisher, status publisher, command server and liveliness token of the daemon.
 
-The control thread never waits on the network. With a daemon that offers `sample_call` (the
-real one, runtime.commands.CoreCommands) the control thread itself calls `publish_sample` at
-`rate_hz`, after its cycle's deadline work (no publisher thread, no wake-up): the puts use
+The control thread never waits on the network. With `on_control_thread` and a daemon that
+offers `sample_call` (the real one, runtime.commands.CoreCommands) the control thread itself
+calls `publish_sample` at `rate_hz`, after its cycle's deadline work (no publisher thread, no
+wake-up; less CPU but, measured, a later loop on a loaded machine: off by default): the puts use
 congestion control DROP, so a slow or frozen subscriber costs dropped samples, never a blocked
 loop (toward a link whose queue is full zenoh waits for room before it drops: the daemon's
 session bounds that to 100 µs per put, 1 ms behind a fragmented message, with
-`telemetry.session.DAEMON_DEFAULTS`). Without it (test doubles) a publisher thread wakes
+`telemetry.session.DAEMON_DEFAULTS`). Otherwise a publisher thread wakes
 on `DaemonCommands.sample_event(1 / rate_hz)`, or polls `latest_sample()` on its own absolute
 deadlines. Payloads are encoded with msgspec; the publishers are not `express`: the puts of one
 sample leave in one batch, one wake-up of zenoh's transmit thread and one TCP segment instead of
@@ -56,6 +57,7 @@ class TelemetryServer:
         rate_hz: float,
         status_rate_hz: float,
         ros2: Ros2Settings | None = None,
+        on_control_thread: bool = False,
     ) -> None:
         if not (math.isfinite(rate_hz) and rate_hz > 0 and math.isfinite(status_rate_hz) and status_rate_hz > 0):
             raise ValueError("rate_hz and status_rate_hz must be positive and finite")
@@ -89,6 +91,7 @@ class TelemetryServer:
         self._last_log_s: dict[str, float] = {}
         self._put_max_s = 0.0
         self._wake_publisher: Callable[[], None] = lambda: None
+        self._on_control_thread = on_control_thread
         self._end_sample_calls: Callable[[], None] | None = None  # stops the control thread's calls
         self._last_seq: int | None = None  # the last sample published
         self._last_t_s = 0.0
@@ -136,7 +139,7 @@ class TelemetryServer:
             if localization is not None:
                 on_fix = fix_callback(localization, self._counters.add, self._log_limited)
                 self._declared.append(self._session.declare_subscriber(f"{p}/fix", on_fix))
-            sample_call = getattr(self._commands, "sample_call", None)
+            sample_call = getattr(self._commands, "sample_call", None) if self._on_control_thread else None
             threads: list[tuple[Callable[[], None], str]] = [(self._status_loop, "telemetry-status")]
             if sample_call is None:
                 threads.append((self._publish_loop, "telemetry-pub"))
