@@ -76,7 +76,7 @@ class Ros2Link:
         for topic, type_name, encode in outputs:
             key = keys.topic_key(s, topic, type_name)
             publisher = self._session.declare_publisher(
-                key, encoding=CDR, congestion_control=zenoh.CongestionControl.DROP, express=False
+                key, encoding=CDR, congestion_control=zenoh.CongestionControl.DROP, express=True
             )
             gid = None
             if rmw:

@@ -3,15 +3,15 @@
 The control thread never waits on the network. With `on_control_thread` and a daemon that
 offers `sample_call` (the real one, runtime.commands.CoreCommands) the control thread itself
 calls `publish_sample` at `rate_hz`, after its cycle's deadline work (no publisher thread, no
-wake-up; less CPU but, measured, a later loop on a loaded machine: off by default): the puts use
+wake-up; less CPU but, measured, a later loop on a loaded machine: off by default), its puts
+not `express` (one zenoh batch per sample, one wake-up of zenoh's transmit thread): the puts use
 congestion control DROP, so a slow or frozen subscriber costs dropped samples, never a blocked
 loop (toward a link whose queue is full zenoh waits for room before it drops: the daemon's
 session bounds that to 100 µs per put, 1 ms behind a fragmented message, with
 `telemetry.session.DAEMON_DEFAULTS`). Otherwise a publisher thread wakes
 on `DaemonCommands.sample_event(1 / rate_hz)`, or polls `latest_sample()` on its own absolute
-deadlines. Payloads are encoded with msgspec; the publishers are not `express`: the puts of one
-sample leave in one batch, one wake-up of zenoh's transmit thread and one TCP segment instead of
-one per key (measured: lower latency too). Key space and payloads: `wmr_drive.telemetry.schema`.
+deadlines, with express puts. Payloads are encoded with msgspec. Key space and payloads:
+`wmr_drive.telemetry.schema`.
 """
 
 from __future__ import annotations
@@ -92,6 +92,7 @@ class TelemetryServer:
         self._put_max_s = 0.0
         self._wake_publisher: Callable[[], None] = lambda: None
         self._on_control_thread = on_control_thread
+        self._express = True
         self._end_sample_calls: Callable[[], None] | None = None  # stops the control thread's calls
         self._last_seq: int | None = None  # the last sample published
         self._last_t_s = 0.0
@@ -110,6 +111,11 @@ class TelemetryServer:
             return
         self._started = True
         p = self._prefix
+        sample_call = getattr(self._commands, "sample_call", None) if self._on_control_thread else None
+        # On the control thread the puts of one sample go in one batch (not express: one wake-up of
+        # zenoh's transmit thread); the publisher thread keeps express puts (with it, batching
+        # measured no better: docs/performance.md, second round).
+        self._express = sample_call is None
         try:
             self._pool.start()
             for name in ("pose", "errors", "wheels", "status"):
@@ -139,7 +145,6 @@ class TelemetryServer:
             if localization is not None:
                 on_fix = fix_callback(localization, self._counters.add, self._log_limited)
                 self._declared.append(self._session.declare_subscriber(f"{p}/fix", on_fix))
-            sample_call = getattr(self._commands, "sample_call", None) if self._on_control_thread else None
             threads: list[tuple[Callable[[], None], str]] = [(self._status_loop, "telemetry-status")]
             if sample_call is None:
                 threads.append((self._publish_loop, "telemetry-pub"))
@@ -157,7 +162,7 @@ class TelemetryServer:
 
     def _declare_publisher(self, key: str, encoding: zenoh.Encoding) -> zenoh.Publisher:
         publisher = self._session.declare_publisher(
-            key, encoding=encoding, congestion_control=zenoh.CongestionControl.DROP, express=False
+            key, encoding=encoding, congestion_control=zenoh.CongestionControl.DROP, express=self._express
         )
         self._declared.append(publisher)
         return publisher
