@@ -31,7 +31,7 @@ PREFIX = "wmr/sim1"
 
 
 class Daemon:
-    def __init__(self, port: int) -> None:
+    def __init__(self, port: int, *extra: str) -> None:
         self.port = port
         self.started_s = time.monotonic()
         zenoh_cfg = (f'telemetry.zenoh={{mode: peer, listen/endpoints: ["tcp/127.0.0.1:{port}"], '
@@ -39,7 +39,7 @@ class Daemon:
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "wmr_drive.cli", "run", "--config", str(REPO / "config" / "sim.yaml"),
              "--set", f"bus.channel=wmr-zenoh-{uuid.uuid4().hex[:8]}", "--set", zenoh_cfg,
-             "--set", "safety.cmd_vel_timeout_s=0.5"],
+             "--set", "safety.cmd_vel_timeout_s=0.5", *extra],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=REPO,
             env=dict(os.environ, PYTHONUNBUFFERED="1"),
         )
@@ -105,10 +105,10 @@ class Client:
         close_session(self.session)
 
 
-@pytest.fixture
-def daemon_and_client() -> Iterator[tuple[Daemon, Client]]:
+@pytest.fixture(params=[False, True], ids=["publisher-thread", "control-thread"])
+def daemon_and_client(request: pytest.FixtureRequest) -> Iterator[tuple[Daemon, Client]]:
     port = free_port()
-    daemon = Daemon(port)
+    daemon = Daemon(port, *(["--set", "telemetry.publish_on_control_thread=true"] if request.param else []))
     client = None
     try:
         deadline = time.monotonic() + 15

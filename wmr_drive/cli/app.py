@@ -272,7 +272,6 @@ def _start_telemetry(cfg: Config, core: ControlCore, stack: ExitStack,
     stack.callback(close_session, session)
     prefix = t.prefix(cfg.robot.id)
     from wmr_drive.cli.telemetry_build import ros2_settings_from, start_foxglove
-
     commands = CoreCommands(core)
     try:
         server = TelemetryServer(commands, session, prefix, t.rate_hz, t.status_rate_hz, ros2=ros2_settings_from(t),
