@@ -268,3 +268,34 @@ def test_liveliness_token_appears_on_start_and_vanishes_within_2_s_of_sigterm() 
             sub.undeclare()
     finally:
         close_session(listener)
+
+
+
+WAIT_BEFORE_DROP = "transport/link/tx/queue/congestion_control/drop/wait_before_drop"
+
+
+def test_the_daemons_session_waits_at_most_100_us_for_a_full_queue_unless_the_config_says_otherwise(
+    tmp_path: Path,
+) -> None:
+    # The control thread makes the puts: zenoh's own 1 ms per put toward a stalled link is too long.
+    from wmr_drive.telemetry.session import DAEMON_DEFAULTS, load_config
+
+    def wait_us(config: zenoh.Config) -> int:
+        return int(json.loads(config.get_json(WAIT_BEFORE_DROP)))
+
+    assert wait_us(zenoh.Config()) == 1000  # zenoh's default, which the daemon replaces
+    daemons = load_config({"mode": "peer"}, None, defaults=DAEMON_DEFAULTS)
+    assert wait_us(daemons) == 100
+    fragments_key = WAIT_BEFORE_DROP.replace("wait_before_drop", "max_wait_before_drop_fragments")
+    assert json.loads(daemons.get_json(fragments_key)) == 1000
+    assert wait_us(load_config({"mode": "peer"}, None)) == 1000  # other programs: zenoh's own
+    assert wait_us(load_config({WAIT_BEFORE_DROP: 500}, None, defaults=DAEMON_DEFAULTS)) == 500
+    section = {"drop": {"wait_before_drop": 300, "max_wait_before_drop_fragments": 50000}}
+    assert wait_us(load_config({"transport/link/tx/queue/congestion_control": section}, None,
+                               defaults=DAEMON_DEFAULTS)) == 300  # a whole section replaces it too
+    plain, own = tmp_path / "plain.json5", tmp_path / "own.json5"
+    plain.write_text('{mode: "peer"}')
+    own.write_text('{mode: "peer", transport: {link: {tx: {queue: {congestion_control: '
+                   '{drop: {wait_before_drop: 2000}}}}}}}')
+    assert wait_us(load_config(None, plain, defaults=DAEMON_DEFAULTS)) == 100
+    assert wait_us(load_config(None, own, defaults=DAEMON_DEFAULTS)) == 2000

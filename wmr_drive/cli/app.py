@@ -262,20 +262,20 @@ def start_telemetry(cfg: Config, core: ControlCore, stack: ExitStack,
                     sim_fixes: Callable[[], list[Any]] | None = None) -> tuple[str, Any]:
     from wmr_drive.runtime.commands import CoreCommands
     from wmr_drive.telemetry.server import TelemetryServer
-    from wmr_drive.telemetry.session import close_session, open_session
+    from wmr_drive.telemetry.session import DAEMON_DEFAULTS, close_session, open_session
 
     t = cfg.telemetry
     try:
-        session = open_session(None if t.zenoh_config_file else t.zenoh, t.zenoh_config_file)
+        session = open_session(None if t.zenoh_config_file else t.zenoh, t.zenoh_config_file, defaults=DAEMON_DEFAULTS)
     except Exception as exc:  # zenoh raises its own ZError for bad configs and busy ports
         raise ConfigError(f"telemetry.zenoh: cannot open the Zenoh session: {exc}") from None
     stack.callback(close_session, session)
     prefix = t.prefix(cfg.robot.id)
     from wmr_drive.cli.telemetry_build import ros2_settings_from, start_foxglove
-
     commands = CoreCommands(core)
     try:
-        server = TelemetryServer(commands, session, prefix, t.rate_hz, t.status_rate_hz, ros2=ros2_settings_from(t))
+        server = TelemetryServer(commands, session, prefix, t.rate_hz, t.status_rate_hz, ros2=ros2_settings_from(t),
+                                 on_control_thread=t.publish_on_control_thread)
     except ValueError as exc:
         raise ConfigError(f"telemetry.ros2: {exc}") from None
     server.start()

@@ -61,7 +61,8 @@ RUN_KINDS = ("live", "none", "frozen")
 PHASES_RUN = "none"  # the real-time run that splits its cycles into phases
 SIMULATE_S = 1000.0  # robot time of the simulate run: the diagonal (141.4 s), then holding its end
 PHASE_KEYS = tuple(
-    [f"{name}_{q}_us" for name in ("read", "update", "write", "publish", "python_can") for q in ("p50", "p99")]
+    [f"{name}_{q}_us" for name in ("read", "update", "write", "publish", "python_can", "python_can_recv",
+                                   "python_can_send") for q in ("p50", "p99")]
     + ["python_can_share_pct", "without_python_can_p50_us", "phase_cycles"]
 )
 
@@ -156,6 +157,10 @@ def sections(runs: dict[str, dict[str, Any]], transport: dict[str, float]) -> di
         "cycle_p50_us": loop["cycle_p50_us"],
         "cycle_p99_us": loop["cycle_p99_us"],
         "cycle_max_us": loop["cycle_max_us"],
+        # The telemetry's puts, made by the control thread after its cycle (not in cycle compute).
+        "telemetry_on_loop_p50_us": loop.get("telemetry_on_loop_p50_us", math.nan),
+        "telemetry_on_loop_p99_us": loop.get("telemetry_on_loop_p99_us", math.nan),
+        "telemetry_on_loop_max_us": loop.get("telemetry_on_loop_max_us", math.nan),
         "baseline_period_p50_ms": base["period_p50_ms"],
         "baseline_lateness_p50_us": base["lateness_p50_us"],
         "baseline_lateness_p99_us": base["lateness_p99_us"],
@@ -194,6 +199,7 @@ def sections(runs: dict[str, dict[str, Any]], transport: dict[str, float]) -> di
         "lateness_p99_no_subscriber_us": none["loop"]["lateness_p99_us"],
         "lateness_p99_frozen_subscriber_us": frozen["loop"]["lateness_p99_us"],
         "lateness_max_frozen_subscriber_us": frozen["loop"]["lateness_max_us"],
+        "telemetry_on_loop_max_frozen_subscriber_us": frozen["loop"].get("telemetry_on_loop_max_us", math.nan),
         "frozen_minus_none_lateness_p99_us": frozen["loop"]["lateness_p99_us"] - none["loop"]["lateness_p99_us"],
         "baseline_lateness_p99_no_subscriber_us": none["baseline"]["lateness_p99_us"],
         "baseline_lateness_p99_frozen_subscriber_us": frozen["baseline"]["lateness_p99_us"],
