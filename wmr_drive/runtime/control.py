@@ -197,10 +197,7 @@ class ControlCore:
                 queued.popleft()
             counters = self.machine.counters
             counters["dropped_fixes"] = counters.get("dropped_fixes", 0) + excess
-        fixes = []
-        while queued:
-            fixes.append(queued.popleft())
-        return tuple(fixes)
+        return tuple(queued.popleft() for _ in range(min(len(queued), MAX_FIXES_PER_CYCLE)))
 
     def _carry_out(self, out: CycleOutputs, now_s: float) -> list[tuple[int, Reply]]:
         """The step's drive calls in order, then its wheel speeds; returns replies of resets that failed here."""
