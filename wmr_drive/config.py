@@ -258,6 +258,7 @@ class Config(_Section, frozen=True):
 
 
 _PATH_RE = re.compile(r" - at `\$(.*)`$")
+_KEY_PREFIX_RE = re.compile(r"^([a-z_][a-z0-9_]*): ")  # a section's own rule names its key first
 
 
 _MISSING = object()
@@ -283,6 +284,9 @@ def _format_validation_error(source: str, err: msgspec.ValidationError, raw: Map
     path = m.group(1).lstrip(".")
     path = re.sub(r"\[(\d+)\]", r".\1", path)
     what = text[: m.start()]
+    key = _KEY_PREFIX_RE.match(what)
+    if key is not None and path:  # a __post_init__ rule of the section at `path`: one key path
+        return f"{source}: {path}.{key.group(1)}: {what[key.end():]}"
     if "got" not in what and "Invalid" not in what and path:
         value = _lookup(raw, path.split("."))
         if value is not _MISSING and not isinstance(value, dict):
@@ -296,6 +300,22 @@ def _check_semantics(cfg: Config) -> None:
     if type(r) is not type(lft):
         raise ValueError("drives: both wheels must use the same drive type")
     r.check_pair(lft, cfg.bus)
+    if cfg.localization.enabled:
+        check_localization(cfg)
+
+
+def check_localization(cfg: Config) -> None:
+    """Rules between `localization` and `robot`, applied when localization is on (ValueError names the keys).
+
+    The bounds clamp the estimate, so they must hold the configured geometry it starts from; a
+    tool that switches localization on (`calibrate fixes`) calls this too.
+    """
+    lo, hi = cfg.localization.multiplier_bounds
+    for side in ("right", "left"):
+        value = getattr(cfg.robot, f"{side}_radius_multiplier")
+        if not lo <= value <= hi:
+            raise ValueError(f"localization.multiplier_bounds: expected [low, high] holding "
+                             f"robot.{side}_radius_multiplier ({value}), got {[lo, hi]}")
 
 
 def _set_path(raw: dict[str, Any], dotted: str, value: Any) -> None:

@@ -17,6 +17,7 @@ __all__ = ["LocalizationConfig"]
 
 _Positive = Annotated[float, msgspec.Meta(gt=0.0, le=1.0e3)]
 _Small = Annotated[float, msgspec.Meta(ge=0.0, le=1.0)]
+_Fraction = Annotated[float, msgspec.Meta(gt=0.0, le=1.0)]
 _Probability = Annotated[float, msgspec.Meta(gt=0.5, lt=1.0)]
 _Seconds = Annotated[float, msgspec.Meta(ge=0.0, le=3600.0, description="s")]
 _PositiveSeconds = Annotated[float, msgspec.Meta(gt=0.0, le=3600.0, description="s")]
@@ -41,7 +42,7 @@ class LocalizationConfig(_Section, frozen=True):
     initial_sigma_theta_rad: Annotated[float, msgspec.Meta(gt=0.0, le=3.2)] = 0.05  # heading-less sources
     gate_probability: _Probability = 0.999  # chi-square gate
     guard_probability: _Probability = 0.99  # transient guard threshold
-    guard_hold_s: _Seconds = 3.0  # parameters frozen this long after a large innovation
+    guard_hold_s: _PositiveSeconds = 3.0  # parameters frozen this long after a large innovation
     guard_off_after_init_s: _Seconds = 20.0
     min_turn_rad: Annotated[float, msgspec.Meta(ge=0.0, le=10.0)] = 0.05  # l_a learnt only when turning ...
     turn_window_s: _PositiveSeconds = 1.0  # ... this much over this window
@@ -52,8 +53,8 @@ class LocalizationConfig(_Section, frozen=True):
     lost_after_rejects: Annotated[int, msgspec.Meta(ge=1, le=1000)] = 10
     reacquire_fixes: Annotated[int, msgspec.Meta(ge=1, le=100)] = 3
     # --- what reaches the controller
-    apply_max_sigma_multiplier: _Small = 0.005  # the kinematics take C_r, C_l below this sigma
-    apply_max_sigma_track_fraction: _Small = 0.02  # and l_a below this sigma (fraction of l_a)
+    apply_max_sigma_multiplier: _Fraction = 0.005  # the kinematics take C_r, C_l below this sigma
+    apply_max_sigma_track_fraction: _Fraction = 0.02  # and l_a below this sigma (fraction of l_a)
     apply_period_s: _PositiveSeconds = 1.0  # the applied geometry's target changes at most this often
     apply_max_step_per_s: Annotated[float, msgspec.Meta(gt=0.0, le=1.0)] = 0.01  # rate limit (fraction per s)
     max_correction_m_per_s: _Positive = 0.5  # a fused-pose jump reaches the controller at most this fast
@@ -63,3 +64,17 @@ class LocalizationConfig(_Section, frozen=True):
     save_period_s: _PositiveSeconds = 300.0  # also written on stop
     prior_inflation: Annotated[float, msgspec.Meta(ge=1.0, le=100.0)] = 2.0  # loaded sigma x this ...
     prior_min_sigma_multiplier: _Small = 0.01  # ... and at least this (l_a: this fraction of l_a)
+
+    def __post_init__(self) -> None:
+        # Rules within the section (msgspec reports them as `localization.<key>: ...`); the rule
+        # against robot.*_radius_multiplier is wmr_drive.config.check_localization.
+        lo, hi = self.multiplier_bounds
+        if not lo < hi:
+            raise ValueError(f"multiplier_bounds: expected [low, high] with low < high, got {[lo, hi]}")
+        lo, hi = self.track_bounds_fraction
+        if not (lo < hi and lo <= 1.0 <= hi):
+            raise ValueError(f"track_bounds_fraction: expected [low, high] with low <= 1.0 <= high and low < high "
+                             f"(fractions of robot.track_half_width_m, which must lie inside), got {[lo, hi]}")
+        if not self.guard_probability < self.gate_probability:
+            raise ValueError(f"guard_probability: expected less than gate_probability ({self.gate_probability}), "
+                             f"got {self.guard_probability}")

@@ -49,3 +49,8 @@ class PoseFixesConfig(Section, frozen=True):
     std_xy_m: Annotated[float, msgspec.Meta(gt=0.0, le=100.0)] | None = None  # reported; None: the true
     std_theta_rad: Annotated[float, msgspec.Meta(gt=0.0, le=10.0)] | None = None  # reported; None: the true
     source: Annotated[str, msgspec.Meta(max_length=64)] = "sim"
+
+    def __post_init__(self) -> None:
+        # A window that ends before it starts would give no fix at all, silently.
+        if self.stop_s is not None and not self.start_s < self.stop_s:
+            raise ValueError(f"stop_s: expected more than start_s ({self.start_s}), got {self.stop_s}")

@@ -20,7 +20,7 @@ from typing import Any
 
 import msgspec
 
-from wmr_drive.config import Config, ConfigError
+from wmr_drive.config import Config, ConfigError, check_localization
 from wmr_drive.tools.calibrate_fixes import GuidedOptions, GuidedReport, format_guided, run_guided
 from wmr_drive.tools.calibrate_runs import configured_odometry, simulated_truth
 from wmr_drive.tools.lockstep import LockstepSession
@@ -49,14 +49,20 @@ def add_fixes_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def guided_config(cfg: Config, seed: int | None, *, live: bool = False) -> Config:
-    """`cfg` with localization on and the seed set; ConfigError without simulated fixes (in lock-step)."""
+    """`cfg` with localization on and the seed set; ConfigError without simulated fixes (in lock-step)
+    or when the localization's bounds exclude the configured geometry (checked only with it on)."""
+    on = msgspec.structs.replace(cfg, localization=msgspec.structs.replace(cfg.localization, enabled=True))
+    try:
+        check_localization(on)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
     if live:  # the fixes come from the user's source (or the embedded simulator's sim.pose_fixes)
-        return msgspec.structs.replace(cfg, localization=msgspec.structs.replace(cfg.localization, enabled=True))
+        return on
     if cfg.sim is None or cfg.sim.pose_fixes is None:
         raise ConfigError("sim.pose_fixes: `calibrate fixes` needs the simulated fix source (e.g. "
                           "--set 'sim.pose_fixes={rate_hz: 5, sigma_xy_m: 0.01}')")
     sim = cfg.sim if seed is None else msgspec.structs.replace(cfg.sim, seed=seed)
-    return msgspec.structs.replace(cfg, sim=sim, localization=msgspec.structs.replace(cfg.localization, enabled=True))
+    return msgspec.structs.replace(on, sim=sim)
 
 
 def _options(args: argparse.Namespace) -> GuidedOptions:
