@@ -21,6 +21,7 @@ from wmr_drive.cli import localization_setup as loc_setup
 from wmr_drive.cli.csv_log import CSV_COLUMNS as CSV_COLUMNS  # the log's header, for the CLI's users
 from wmr_drive.cli.csv_log import CsvLog
 from wmr_drive.cli.sim_fixes import LockstepFixFeed, start_fix_publisher, zenoh_fix_publishing
+from wmr_drive.cli.supervise import loop_health, stop_in_time, supervise
 from wmr_drive.config import Config, ConfigError, to_builtins
 from wmr_drive.core.kinematics import DiffDriveGeometry
 from wmr_drive.core.localization import Prior
@@ -31,9 +32,6 @@ from wmr_drive.runtime.process import EXIT_CRASH, ProcessGuard, install_test_hoo
 from wmr_drive.runtime.runners import RealtimeRunner, run_lockstep
 
 log = logging.getLogger("wmr_drive")
-
-_SUPERVISE_MAX_SLEEP_S = 1.0  # the main thread's longest sleep while the loop runs [s]
-
 
 # ---------------------------------------------------------------------------- building blocks
 def geometry_from(cfg: Config) -> DiffDriveGeometry:
@@ -221,41 +219,12 @@ def simulate(
 
 
 # ---------------------------------------------------------------------------- run (real time)
-def _status_line(core: ControlCore) -> str:
-    """One line for sd_notify STATUS= and the console (cheap: no statistics)."""
-    parts: list[str] = [core.state]
-    progress = core.trajectory_progress()
-    if progress is not None:
-        parts.append(f"{progress[0]} {100.0 * progress[1]:.0f}%")
-    s = core.latest_sample()
-    if s is not None:
-        parts.append(f"x={s.x_m:+.3f} m y={s.y_m:+.3f} m theta={s.theta_rad:+.3f} rad")
-        if progress is not None:
-            parts.append(f"along={s.along_track_m * 1e3:+.1f} mm cross={s.cross_track_m * 1e3:+.1f} mm")
-    if core.fault:
-        parts.append(f"fault: {core.fault}")
-    return ", ".join(parts)
-
-
 def _own_command() -> str:
     """How the user ran this program (`.venv/bin/wmr-drive` under make), for hints they can paste."""
     argv0 = sys.argv[0] if sys.argv else ""
     if os.path.basename(argv0) == "wmr-drive":
         return os.path.relpath(argv0) if not os.path.isabs(argv0) or argv0.startswith(os.getcwd()) else argv0
     return "wmr-drive"
-
-
-def _loop_health(core: ControlCore) -> Callable[[], bool]:
-    """True while the loop has cycled since the last call and mostly met its deadlines."""
-    last = [core.stats.cycles, core.stats.overruns]
-
-    def healthy() -> bool:
-        cycles, overruns = core.stats.cycles, core.stats.overruns
-        ran, missed = cycles - last[0], overruns - last[1]
-        last[0], last[1] = cycles, overruns
-        return ran > 0 and missed <= ran // 2 and not core.stopped.is_set()
-
-    return healthy
 
 
 def start_telemetry(cfg: Config, core: ControlCore, stack: ExitStack,
@@ -361,15 +330,15 @@ def _run_guarded(cfg: Config, guard: ProcessGuard, trajectory: Mapping[str, Any]
                      "%s monitor%s --robot %s", prefix, _own_command(), hint, cfg.robot.id)
         runner.start()
         log.info("control loop running at %.0f Hz, controller %s", core.params.rate_hz, core.params.controller)
-        feeder = WatchdogFeeder(notifier, _loop_health(core))
+        feeder = WatchdogFeeder(notifier, loop_health(core))
         try:
-            _supervise(core, runner, notifier, feeder, guard, console_period_s)
+            supervise(core, runner, notifier, feeder, guard, console_period_s)
         except BaseException as exc:  # the main thread itself crashed: the same stop, exit 4
             guard.report_crash(exc)
         finally:
             # Whatever ended the main loop (a signal, a crash, stop_event): the drives stop.
             notifier.stopping()
-            _stop_in_time(core, runner, guard, cfg.safety.stop_timeout_s)
+            stop_in_time(core, runner, guard, cfg.safety.stop_timeout_s)
             feeder.stop()
         if core.startup_failure is not None:
             notifier.status(f"start-up failed: {core.startup_failure}")
@@ -383,66 +352,6 @@ def _run_guarded(cfg: Config, guard: ProcessGuard, trajectory: Mapping[str, Any]
             return EXIT_CRASH
         log.info("stopped: zero velocity sent and both drives disabled")
     return 0
-
-
-def _stop_in_time(core: ControlCore, runner: RealtimeRunner, guard: ProcessGuard, stop_timeout_s: float) -> None:
-    """Zero and IDLE on both drives within stop_timeout_s of the stop request (the signal or the
-    crash), from the control thread or, if it does not manage, from this one."""
-    core.request_shutdown()
-    t0 = guard.stop_requested_s if guard.stop_requested_s is not None else time.monotonic()
-    left_s = max(0.0, stop_timeout_s - (time.monotonic() - t0))
-    if not runner.finished.is_set() and not core.stopped.wait(left_s):
-        log.error("control loop did not stop in %.2f s: sending zero and IDLE from the main thread", stop_timeout_s)
-        core.emergency_stop_from_other_thread(time.monotonic())
-    runner.join(1.0)
-
-
-def _supervise(core: ControlCore, runner: RealtimeRunner, notifier: Any, feeder: Any,
-               guard: ProcessGuard, console_period_s: float) -> None:
-    """The main thread while the loop runs: READY, STATUS=, state-change and console log lines.
-
-    It sleeps until something happens (a state change, the stop request, the control thread's
-    end) or the next console line is due, instead of waking ten times a second to look.
-    """
-    wake = threading.Event()
-    core.state_changed.follow(wake)
-    runner.finished.follow(wake)
-    guard.on_stop(wake.set)
-    stop = guard.stop
-    ready_sent = False
-    last_state = core.state
-    next_console = time.monotonic()
-    while True:
-        # A stop event set directly (run_daemon's stop_event) runs no callback: looked at at least
-        # every _SUPERVISE_MAX_SLEEP_S.
-        now = time.monotonic()
-        sleep_s = _SUPERVISE_MAX_SLEEP_S if console_period_s <= 0 else max(0.0, next_console - now)
-        wake.wait(min(sleep_s, _SUPERVISE_MAX_SLEEP_S))
-        wake.clear()  # before reading the state: a change from now on wakes the next wait
-        if stop.is_set() or runner.finished.is_set():
-            return
-        state = core.state  # read once per pass: READY=1 always precedes the first armed STATUS=
-        # READY once start-up is over: drives armed, or deliberately e-stopped by an operator
-        # (the daemon then waits for reset; systemd must not time it out and restart it armed).
-        if not ready_sent and state in ("IDLE", "TRACKING", "TELEOP", "ESTOP"):
-            ready_sent = True
-            notifier.ready()
-            feeder.start()
-            log.info("drives armed: READY")
-        changed = state != last_state
-        if changed:
-            last_state = state
-            if state in ("FAULT", "ESTOP"):
-                log.error("state %s: %s", state, core.fault)
-            else:
-                log.info("state %s", state)
-        now = time.monotonic()
-        if changed or now >= next_console:
-            line = _status_line(core)
-            notifier.status(line)
-            if now >= next_console and console_period_s > 0:
-                log.info("%s", line)
-                next_console = now + console_period_s
 
 
 def run_sim_server(cfg: Config, stop: threading.Event) -> int:
