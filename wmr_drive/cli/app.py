@@ -301,6 +301,7 @@ def _run_guarded(cfg: Config, guard: ProcessGuard, trajectory: Mapping[str, Any]
         stack.callback(daemon.close)
         core = daemon.core
         loc_setup.start_saver(cfg, core, stack)  # the state file: every save_period_s and after the stop
+        loc_setup.warn_without_fix_input(cfg, telemetry)
         if trajectory is not None:
             try:
                 core.submit(StartTrajectory(core.validate_trajectory(trajectory)))

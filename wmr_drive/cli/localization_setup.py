@@ -37,6 +37,7 @@ __all__ = [
     "simulation_state",
     "start_saver",
     "state_file_path",
+    "warn_without_fix_input",
 ]
 
 log = logging.getLogger("wmr_drive")
@@ -76,6 +77,25 @@ def load_prior(cfg: Config, path: Path) -> Prior | None:
 def run_prior(cfg: Config) -> Prior | None:
     """`run`: the prior from the state file (None: localization off, no file, or a bad one)."""
     return load_prior(cfg, state_file_path(cfg)) if cfg.localization.enabled else None
+
+
+def warn_without_fix_input(cfg: Config, telemetry: bool) -> str | None:
+    """`run`: a WARNING (returned, None if none) when localization is on but no fix can arrive.
+
+    Real-time fixes come only over Zenoh (`<prefix>/fix`); without a session (telemetry.enabled:
+    false or --no-telemetry) nothing subscribes, and the embedded simulator's sim.pose_fixes, which
+    are published there too, go nowhere. Lock-step `simulate` hands its fixes over directly.
+    """
+    if telemetry or not cfg.localization.enabled:
+        return None
+    sim_fixes = cfg.sim is not None and cfg.sim.pose_fixes is not None
+    message = ("localization.enabled: true but telemetry.enabled: false (or --no-telemetry): no Zenoh session, "
+               "so nothing subscribes to <prefix>/fix and no pose fix can arrive"
+               + (" (the embedded simulator's sim.pose_fixes are dropped too)" if sim_fixes else "")
+               + "; the controller tracks the raw odometry with the configured geometry and the calibration "
+                 "is not learnt (lock-step `simulate` is unaffected: it hands its fixes over directly)")
+    log.warning("%s", message)
+    return message
 
 
 def start_saver(cfg: Config, core: ControlCore, stack: ExitStack) -> None:
