@@ -17,7 +17,9 @@ before each run (tools/calibrate_live.py); `fixes --live` drives the guided run 
 time, the fixes arriving on `<prefix>/fix` over Zenoh from the user's source, or from the
 embedded simulator's `sim.pose_fixes` (tools/calibrate_fixes_live.py). Neither may run while the
 daemon does (it owns the bus). Exit codes: 0 done (accepted), 1 not converged (not accepted),
-2 usage or config error, 3 a `fixes --live` run aborted (no fix, estimator lost, drives; stopped).
+2 usage or config error, or the operator's input (stdin) ended before a run's confirmation or
+measurement (every run's daemon is stopped before its measurement is asked for), 3 a
+`fixes --live` run aborted (no fix, estimator lost, drives; stopped).
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from wmr_drive.config import ConfigError, load
 from wmr_drive.tools.calibrate_guided import add_fixes_arguments, run_fixes
 from wmr_drive.tools.calibrate_runs import (
     FileMeasurer,
+    InputEnded,
     SimRunner,
     TruthMeasurer,
     configured_odometry,
@@ -142,7 +145,12 @@ def run(args: argparse.Namespace) -> int:
         if not args.json:
             print(text, file=sys.stderr, flush=True)
 
-    report = run_umbmark(runner, measurer, configured_odometry(cfg), opts, progress)
+    try:
+        report = run_umbmark(runner, measurer, configured_odometry(cfg), opts, progress)
+    except InputEnded as exc:  # every run's daemon is closed (zero, drives disabled) before its measurement
+        stopped = "; the robot is stopped (zero velocity, drives disabled)" if live else ""
+        raise ConfigError(f"calibrate umbmark: {exc}; nothing calibrated{stopped}. Give every measured end in "
+                          "--measurements FILE, or answer at the prompt") from None
     if args.record and truth_measurer is not None:
         write_measurements(args.record, truth_measurer.record)
     truth = simulated_truth(cfg) if args.from_truth else None

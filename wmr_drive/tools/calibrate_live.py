@@ -31,7 +31,7 @@ from wmr_drive.config import Config
 from wmr_drive.core.samples import CycleSample
 from wmr_drive.runtime.control import ControlCore
 from wmr_drive.runtime.runners import RealtimeRunner
-from wmr_drive.tools.calibrate_runs import with_odometry
+from wmr_drive.tools.calibrate_runs import InputEnded, with_odometry
 from wmr_drive.tools.calibrate_umbmark import RunEnd
 from wmr_drive.tools.lockstep import start_trajectory
 from wmr_drive.tools.umbmark import Odometry
@@ -164,5 +164,8 @@ class LiveRunner:
 
 
 def press_enter(label: str, ask: Callable[[str], str] = input) -> None:
-    """The operator puts the robot on the mark."""
-    ask(f"{label}: put the robot on the mark, heading +x, then press Enter ")
+    """The operator puts the robot on the mark; InputEnded when stdin ends first (the run never starts)."""
+    try:
+        ask(f"{label}: put the robot on the mark, heading +x, then press Enter ")
+    except EOFError:
+        raise InputEnded(f"the input ended (EOF) before the robot was confirmed on the mark for {label}") from None

@@ -24,6 +24,10 @@ from wmr_drive.tools.lockstep import LockstepSession
 from wmr_drive.tools.umbmark import Odometry, Point
 
 
+class InputEnded(ConfigError):
+    """The operator's input (stdin) ended before the answer a run waits for: the calibration stops (exit 2)."""
+
+
 def with_odometry(cfg: Config, odometry: Odometry) -> Config:
     """`cfg` with the believed C_r, C_l, l_a replaced (the robot section only; the truth stays)."""
     robot = msgspec.structs.replace(cfg.robot, right_radius_multiplier=odometry.right_radius_multiplier,
@@ -118,6 +122,7 @@ class FileMeasurer:
         if not isinstance(raw, list):
             raise ConfigError(f"--measurements {path}: expected a list of measurements (or {{measurements: [...]}})")
         self._path = path
+        self._used = 0  # entries taken so far
         self._entries: Iterator[tuple[int, Any]] = iter(enumerate(raw))
         self._then = then
 
@@ -126,8 +131,12 @@ class FileMeasurer:
         if item is None:
             if self._then is None:
                 raise ConfigError(f"--measurements {self._path}: no measurement left for {label}")
-            return self._then(label, end)
+            try:
+                return self._then(label, end)
+            except InputEnded as exc:
+                raise InputEnded(f"--measurements {self._path}: ran out ({self._used} given) and then {exc}") from None
         i, entry = item
+        self._used = i + 1
         got_label, point = _point(entry, f"--measurements {self._path}[{i}]")
         if got_label is not None and got_label != label:
             raise ConfigError(f"--measurements {self._path}[{i}]: is for {got_label!r}, the run is {label!r}")
@@ -137,8 +146,11 @@ class FileMeasurer:
 def prompt_measurement(label: str, end: RunEnd, ask: Callable[[str], str] = input) -> Point:
     """Ask the operator for the true end position of a run, in the start frame."""
     while True:
-        text = ask(f"{label}: odometry ended at x {end.odometry[0]:+.3f} y {end.odometry[1]:+.3f} m; "
-                   "measured end `x y` [m] from the mark (x forward, y left): ")
+        try:
+            text = ask(f"{label}: odometry ended at x {end.odometry[0]:+.3f} y {end.odometry[1]:+.3f} m; "
+                       "measured end `x y` [m] from the mark (x forward, y left): ")
+        except EOFError:
+            raise InputEnded(f"the input ended (EOF) before the measured end of {label} was typed") from None
         parts = text.replace(",", " ").split()
         try:
             x, y = (float(p) for p in parts)
