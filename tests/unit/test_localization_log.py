@@ -22,7 +22,7 @@ from wmr_drive.runtime.localization_log import COUNTER_LINES, LocalizationReport
 REPO = Path(__file__).resolve().parents[2]
 
 
-def _status(**changes: Any) -> LocalizationStatus:
+def fake_status(**changes: Any) -> LocalizationStatus:
     base = LocalizationStatus(
         mode="dead_reckoning", source="odometry", right_radius_multiplier=1.0, right_radius_multiplier_sigma=0.15,
         left_radius_multiplier=1.0, left_radius_multiplier_sigma=0.15, track_half_width_m=0.32,
@@ -43,9 +43,9 @@ def test_an_unchanged_status_logs_nothing_however_often_it_is_looked_at(caplog: 
     caplog.set_level(logging.DEBUG, logger="wmr_drive")
     rep = LocalizationReporter()
     for i in range(1000):
-        rep.report(_status(), float(i))
+        rep.report(fake_status(), float(i))
     rep.report(None, 1000.0)
-    steady = _status(mode="fused", accepted=5, last_fix_age_s=0.1)
+    steady = fake_status(mode="fused", accepted=5, last_fix_age_s=0.1)
     rep.report(steady, 1001.0)
     assert len(_messages(caplog)) == 1
     for i in range(100):
@@ -57,11 +57,11 @@ def test_every_mode_change_is_one_line_naming_both_modes(caplog: pytest.LogCaptu
     caplog.set_level(logging.DEBUG, logger="wmr_drive")
     rep = LocalizationReporter()
     stream = [
-        _status(mode="fused", accepted=1, last_fix_age_s=0.1),
-        _status(mode="dead_reckoning", accepted=10, last_fix_age_s=1.4),
-        _status(mode="fused", accepted=11, last_fix_age_s=0.1),
-        _status(mode="lost", accepted=11, rejected=10, last_fix_age_s=2.1),
-        _status(mode="fused", accepted=14, rejected=10, reacquired=1, last_fix_age_s=0.1),
+        fake_status(mode="fused", accepted=1, last_fix_age_s=0.1),
+        fake_status(mode="dead_reckoning", accepted=10, last_fix_age_s=1.4),
+        fake_status(mode="fused", accepted=11, last_fix_age_s=0.1),
+        fake_status(mode="lost", accepted=11, rejected=10, last_fix_age_s=2.1),
+        fake_status(mode="fused", accepted=14, rejected=10, reacquired=1, last_fix_age_s=0.1),
     ]
     lines = []
     for t, s in enumerate(stream):
@@ -88,26 +88,26 @@ def test_a_counter_that_keeps_rising_is_logged_at_most_once_per_interval_with_th
     caplog.set_level(logging.DEBUG, logger="wmr_drive")
     rep = LocalizationReporter(min_interval_s=10.0)
     fused = {"mode": "fused", "accepted": 1}
-    rep.report(_status(**fused), 0.0)
+    rep.report(fake_status(**fused), 0.0)
     _messages(caplog)
     lines: list[tuple[float, int, str]] = []
     for k in range(1, 31):  # the counter rises by one every second for 30 s
-        rep.report(_status(**fused, **{counter: k}), float(k))
+        rep.report(fake_status(**fused, **{counter: k}), float(k))
         lines.extend((float(k), lvl, m) for lvl, m in _messages(caplog))
     assert [(t, m.split(" ")[1]) for t, _, m in lines] == [(1.0, "1"), (11.0, "10"), (21.0, "10")]
     assert all(lvl == COUNTER_LINES[counter].level for _, lvl, _ in lines)
     assert lines[-1][2].endswith("(21 since start)")
     # the stop flushes what the interval still holds
-    rep.report(_status(**fused, **{counter: 30}), 30.5, flush=True)
+    rep.report(fake_status(**fused, **{counter: 30}), 30.5, flush=True)
     assert [m.split(" ")[1] for _, m in _messages(caplog)] == ["9"]
-    rep.report(_status(**fused, **{counter: 30}), 31.0, flush=True)
+    rep.report(fake_status(**fused, **{counter: 30}), 31.0, flush=True)
     assert _messages(caplog) == []
 
 
 def test_clamps_and_too_old_fixes_are_warnings_naming_the_keys(caplog: pytest.LogCaptureFixture) -> None:
     caplog.set_level(logging.DEBUG, logger="wmr_drive")
     rep = LocalizationReporter()
-    rep.report(_status(clamped=2, too_old=3), 0.0)
+    rep.report(fake_status(clamped=2, too_old=3), 0.0)
     lines = dict((m.split(" ")[2], (lvl, m)) for lvl, m in _messages(caplog))
     assert lines["parameter"][0] == logging.WARNING and "localization.multiplier_bounds" in lines["parameter"][1]
     assert lines["fix(es)"][0] == logging.WARNING and "localization.history_s" in lines["fix(es)"][1]

@@ -122,7 +122,21 @@ def run_guided(session: GuidedSession, opts: GuidedOptions,
     return report
 
 
-def format_guided(report: GuidedReport, configured: Odometry, truth: Odometry | None = None) -> str:
+def _sigma_text(i: int, value: float, sigma: float, opts: GuidedOptions | None) -> str:
+    """A sigma in its unit and in % as the thresholds are: multipliers' as a fraction, l_a's of l_a."""
+    if i < 2:
+        pct, limit, unit, of = 100.0 * sigma, None if opts is None else opts.max_sigma_multiplier, "", ""
+    else:
+        pct, unit, of = 100.0 * sigma / value, " m", " of l_a"
+        limit = None if opts is None else opts.max_sigma_track_fraction
+    accept = "" if limit is None else f", accepted below {100.0 * limit:.2f} %"
+    return f"± {sigma:.6f}{unit} ({pct:.3f} %{of}{accept})"
+
+
+def format_guided(report: GuidedReport, configured: Odometry, truth: Odometry | None = None,
+                  opts: GuidedOptions | None = None) -> str:
+    """The result for the operator: each parameter with its sigma in its unit and in % (the unit of
+    the acceptance thresholds, printed when `opts` is given), then the `robot:` snippet."""
     s = report.status
     lines = [f"Guided calibration with fixes: straight leg + {report.loops} figure-8 loop(s), "
              f"{report.duration_s:.0f} s, {s.accepted} fixes accepted, {s.rejected} rejected"]
@@ -135,7 +149,8 @@ def format_guided(report: GuidedReport, configured: Odometry, truth: Odometry | 
         extra = ""
         if truth is not None:
             extra = f"  (truth {truth_of(truth, i):.6f}, error {100 * (value / truth_of(truth, i) - 1):+.3f} %)"
-        lines.append(f"  {name}: configured {was:.6f}, estimated {value:.6f} ± {sigma:.6f}{extra}")
+        lines.append(f"  {name}: configured {was:.6f}, estimated {value:.6f} {_sigma_text(i, value, sigma, opts)}"
+                     f"{extra}")
     lines.append(f"  NIS per dof (recent) {s.nis_per_dof_recent:.2f}; clamps {s.clamped}; mode {s.mode}")
     lines.append("  accepted" if report.accepted else "  NOT accepted: " + "; ".join(report.reasons))
     lines.append("robot:  # paste into the robot config (or let the daemon load the state file)")

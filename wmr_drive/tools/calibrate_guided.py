@@ -145,7 +145,7 @@ def run_fixes(args: argparse.Namespace, cfg: Config, ask: Callable[[str], str] =
                                              strict=True))
         print(json.dumps(out, indent=2))
     else:
-        print(format_guided(report, configured_odometry(cfg), truth))
+        print(format_guided(report, configured_odometry(cfg), truth, opts))
     if report.accepted and (args.yes or (not args.json and _confirm(path, ask))):
         save_state(cfg, report, path)
         if not args.json:
