@@ -23,7 +23,7 @@ FIGURES: tuple[tuple[str, str, float, str], ...] = (
     ("outage_cross_max_m", "true cross-track max, 8 m without fixes [mm]", 1000.0, "{:.0f}"),
     ("umbmark_err_max", "largest parameter error [%]", 100.0, "{:.3f}"),
     ("e_max_before_m", "E_max before [m]", 1.0, "{:.3f}"),
-    ("e_max_after_m", "E_max after [m]", 1.0, "{:.3f}"),
+    ("e_max_after_m", "E_max after (the last pass's parameters, no `--verify`) [m]", 1.0, "{:.3f}"),
     ("passes", "passes", 1.0, "{:.0f}"),
     ("nis_per_dof", "NIS per dof (recent mean)", 1.0, "{:.2f}"),
     ("rejected", "fixes rejected", 1.0, "{:.0f}"),

@@ -71,6 +71,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="at least this many, even when alpha and beta are small earlier (default 3: they are averaged)")
     p.add_argument("--threshold-deg", type=float, default=0.1, help="done when |alpha|, |beta| are below (0.1)")
     p.add_argument("--no-baseline", action="store_true", help="skip the E_max-before pass with the starting values")
+    p.add_argument("--verify", action="store_true",
+                   help="one more UMBmark pass with the result, so E_max after is the result's (2 x --runs runs; "
+                        "without it E_max after is the last pass's, measured with that pass's parameters)")
     p.add_argument("--seed", type=int, default=None, help="simulation: seed of the first run (default sim.seed)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     add_fixes_arguments(sub.add_parser(
@@ -88,7 +91,8 @@ def _options(args: argparse.Namespace) -> UmbmarkOptions:
     return UmbmarkOptions(side_m=args.side, distance_m=args.distance, speed_m_s=args.speed, runs=args.runs,
                           straight_runs=args.straight_runs, max_passes=args.passes,
                           min_passes=min(args.min_passes, args.passes),
-                          threshold_rad=math.radians(args.threshold_deg), baseline=not args.no_baseline)
+                          threshold_rad=math.radians(args.threshold_deg), baseline=not args.no_baseline,
+                          verify=args.verify)
 
 
 class _Prompt:
@@ -104,6 +108,8 @@ def report_json(report: UmbmarkReport) -> dict[str, Any]:
         "averaged_passes": report.averaged,
         "e_max_before_m": report.e_max_before_m,
         "e_max_after_m": report.e_max_after_m,
+        "e_max_after_with_result": report.verification is not None,  # else: the last pass's parameters
+        "e_max_after_parameters": None if report.e_max_after_odometry is None else asdict(report.e_max_after_odometry),
         "passes": [{"straight": {"right_scale": s.right_scale, "left_scale": s.left_scale},
                     "alpha_rad": u.alpha_rad, "beta_rad": u.beta_rad, "e_max_m": u.e_max_m,
                     "estimate": asdict(u.corrected)}

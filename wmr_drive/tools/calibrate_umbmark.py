@@ -85,6 +85,7 @@ class UmbmarkOptions:
     baseline: bool = True
     min_passes: int = 3
     linear_rad: float = math.radians(1.0)
+    verify: bool = False  # one more UMBmark pass with the result, for E_max after (2 x runs more runs)
 
 
 @dataclass
@@ -97,16 +98,30 @@ class UmbmarkReport:
     passes: list[tuple[StraightResult, UmbmarkResult]] = field(default_factory=list)
     converged: bool = False
     averaged: int = 0  # passes in the mean (0: the last pass's estimate)
+    verification: UmbmarkResult | None = None  # the squares driven with the result (opts.verify)
 
     @property
     def e_max_before_m(self) -> float | None:
+        """The baseline's E_max (the starting parameters), else pass 1's (after its straight runs)."""
         if self.baseline is not None:
             return self.baseline.e_max_m
         return self.passes[0][1].e_max_m if self.passes else None
 
     @property
     def e_max_after_m(self) -> float | None:
+        """The verification pass's E_max (the result's parameters), else the last pass's; see
+        `e_max_after_odometry` for the parameters it was measured with."""
+        if self.verification is not None:
+            return self.verification.e_max_m
         return self.passes[-1][1].e_max_m if self.passes else None
+
+    @property
+    def e_max_after_odometry(self) -> Odometry | None:
+        """The parameters the squares of E_max after drove with: the result after a verification
+        pass; without one, the last pass's (its straight runs' correction), not the result."""
+        if self.verification is not None:
+            return self.result
+        return self.passes[-1][0].corrected if self.passes else None
 
 
 def _straight(runner: Runner, measurer: Measurer, odometry: Odometry, opts: UmbmarkOptions,
@@ -171,6 +186,9 @@ def run_umbmark(runner: Runner, measurer: Measurer, start: Odometry, opts: Umbma
             break
     report.result = odometry
     report.averaged = len(estimates)
+    if opts.verify:
+        report.verification = _squares(runner, measurer, odometry, opts, "verify")
+        say(f"verify: E_max {report.verification.e_max_m:.3f} m with the result")
     return report
 
 
@@ -185,9 +203,7 @@ def format_report(report: UmbmarkReport, truth: Odometry | None = None) -> str:
         lines.append(f"  pass {n}: straight E_r {straight.right_scale:.5f} E_l {straight.left_scale:.5f}; "
                      f"alpha {ax:+.3f}/{ay:+.3f} deg, beta {bx:+.3f}/{by:+.3f} deg (x/y-based, "
                      f"+-{math.degrees(squares.alpha_sigma_rad):.3f}), E_max {squares.e_max_m:.4f} m")
-    before, after = report.e_max_before_m, report.e_max_after_m
-    if before is not None and after is not None:
-        lines.append(f"  Borenstein's E_max: before {before:.4f} m, after {after:.4f} m")
+    lines.extend(_e_max_lines(report))
     if not report.converged:
         lines.append("  the last pass's alpha or beta is still above its noise: another pass (--passes) may help; "
                      "check for slip and measuring errors")
@@ -206,6 +222,23 @@ def format_report(report: UmbmarkReport, truth: Odometry | None = None) -> str:
     lines.append("robot:  # paste into the robot config")
     lines.extend(f"  {name}: {value:.6f}" for name, value in zip(names, values, strict=True))
     return "\n".join(lines)
+
+
+def _e_max_lines(report: UmbmarkReport) -> list[str]:
+    """Borenstein's E_max before and after, each saying which parameters its squares drove with."""
+    before, after, used = report.e_max_before_m, report.e_max_after_m, report.e_max_after_odometry
+    if before is None or after is None or used is None:
+        return []
+    how = "the starting parameters" if report.baseline is not None else "pass 1, after its straight runs"
+    lines = [f"  Borenstein's E_max before: {before:.4f} m ({how})"]
+    if report.verification is not None:
+        lines.append(f"  Borenstein's E_max after: {after:.4f} m (verification pass with the result below)")
+        return lines
+    lines.append(f"  Borenstein's E_max after: {after:.4f} m, measured in pass {len(report.passes)}'s squares with "
+                 f"C_r {used.right_radius_multiplier:.6f}, C_l {used.left_radius_multiplier:.6f}, "
+                 f"l_a {used.track_half_width_m:.6f} m: not the result below, which no run has driven "
+                 "(--verify drives the squares once more with it)")
+    return lines
 
 
 def truth_value(odometry: Odometry, index: int) -> float:
