@@ -33,7 +33,8 @@ _PLUGIN_COMMANDS = {
     "bench": ("wmr_drive.tools.bench", "measure loop timing, CPU, telemetry latency and simulation speed"),
     "paper": ("wmr_drive.tools.paper", "rerun the paper's experiments and write a report"),
     "plot": ("wmr_drive.tools.plot", "plot a simulate or record CSV"),
-    "calibrate": ("wmr_drive.tools.calibrate", "calibrate the odometry: UMBmark squares without fixes"),
+    "calibrate": ("wmr_drive.tools.calibrate",
+                  "calibrate the odometry: UMBmark without fixes (umbmark) or a guided run with pose fixes (fixes)"),
 }
 
 
