@@ -85,7 +85,9 @@ def test_the_embedded_simulator_publishes_fixes_the_daemon_fuses(config: str, tm
         assert abs(time.time() - got[-1]["t_capture_s"]) < 1.0
         assert got[-1]["source"] == "sim" and got[-1]["std_xy_m"] == 0.005
         assert last["localization"]["mode"] == "fused"
-        assert last["counters"].get("rejected_fixes", 0) == 0
+        assert last["counters"]["rejected_fixes"] == 0  # present (0) from the start with localization on
+        assert status[0]["counters"]["rejected_fixes"] == 0 and "fixes_received" in status[0]["counters"]
+        assert last["localization"]["fixes"]["too_old"] == 0  # no start-up artefact (a fix before the first tick)
         for sub in subs:
             sub.undeclare()
     finally:

@@ -150,7 +150,7 @@ def test_status_puts_configured_estimated_and_applied_side_by_side() -> None:
     row = view["geometry"]["right_radius_multiplier"]
     assert row == {"configured": 1.0, "estimated": 0.8183, "sigma": 0.0019, "applied": 0.92, "converged": True}
     assert view["geometry"]["track_half_width_m"]["converged"] is False  # 4.3 % > 2 %
-    assert view["fixes"] == {"accepted": 297, "rejected": 1, "too_old": 2, "out_of_range": 0}
+    assert view["fixes"] == {"accepted": 297, "rejected": 1, "too_old": 2, "out_of_range": 0, "before_start": 0}
     assert (view["mode"], view["source"], view["last_fix_age_s"]) == ("fused", "fused", 0.15)
 
 

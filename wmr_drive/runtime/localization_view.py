@@ -32,7 +32,7 @@ def status_dict(status: LocalizationStatus, configured: DiffDriveGeometry,
         "nis_per_dof_recent": _num(status.nis_per_dof_recent),
         "fixes": {
             "accepted": status.accepted, "rejected": status.rejected, "too_old": status.too_old,
-            "out_of_range": status.out_of_range,
+            "out_of_range": status.out_of_range, "before_start": status.before_start,
         },
         "last_fix_age_s": _num(status.last_fix_age_s),
         "clamped": status.clamped,

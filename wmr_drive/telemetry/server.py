@@ -122,6 +122,8 @@ class TelemetryServer:
             localization = localization_of(self._commands)  # None unless localization is on
             if localization is not None:
                 self._publishers["odom_raw"] = self._declare_publisher(f"{p}/odom_raw", JSON)
+                for name in ("fixes_received", "rejected_fixes"):  # in status.counters from the start
+                    self._counters.add(name, 0)
             if self._ros2 is not None:
                 from wmr_drive.telemetry.ros2_link import Ros2Link
 

@@ -34,7 +34,8 @@ from wmr_drive.core.localization.params import LocalizationParams
 __all__ = ["MODES", "Estimator"]
 
 MODES = ("fused", "dead_reckoning", "lost")
-_COUNTERS = ("accepted", "rejected", "too_old", "out_of_range", "clamped", "reacquired", "guard_holds", "failed")
+_COUNTERS = ("accepted", "rejected", "too_old", "out_of_range", "clamped", "reacquired", "guard_holds", "failed",
+             "before_start")
 _NIS_RECENT_WEIGHT = 0.05  # exponential average over about the last 20 fixes
 _REACQUIRE_SPREAD_SIGMAS = 3.0
 # What a replay does at the new fix's instant: (x, p) -> the new (x, p), or None to abandon the replay.
@@ -105,19 +106,26 @@ class Estimator:
     # ------------------------------------------------------------------ fixes
     def apply_fix(self, fix: PoseFix) -> str:
         """Apply one fix; the outcome: initialized, accepted, rejected, too_old, out_of_range,
-        reacquiring or reacquired."""
+        before_start (no wheel reading yet), reacquiring or reacquired."""
         if not _finite_fix(fix):
             return self._count("out_of_range")
         hist = self.history
-        if not len(hist):
-            return self._count("too_old")
+        if not len(hist):  # before the first wheel reading (start-up), not a late fix
+            return self._count("before_start")
         newest = hist.newest.t_s
         t_s = fix.t_capture_s
         if t_s > newest + self.params.future_tolerance_s:
             return self._count("out_of_range")
         t_s = min(t_s, newest)
-        if t_s < newest - self.params.history_s or t_s < self.epoch_t_s or hist.before(t_s) < 0:
+        if t_s < newest - self.params.history_s or t_s < self.epoch_t_s:
             return self._count("too_old")
+        if hist.before(t_s) < 0:  # at or before the oldest tick: no tick before it to replay from
+            if len(hist) < 2 or hist.ticks[0].dist_m != 0.0:
+                return self._count("too_old")
+            # Start-up: captured at or before the first wheel reading (the history's anchor) with no
+            # travel since: the pose then is the anchor's (in lock-step the capture at t = 0 is the
+            # anchor's own instant). Applied just after it rather than counted as too old.
+            t_s = math.nextafter(hist.oldest_t_s, math.inf)
         if self.lost:
             return self._collect_for_reacquire(fix, t_s)
         if not self.initialized:

@@ -61,6 +61,7 @@ class LocalizationStatus:
     last_fix_age_s: float | None  # since the newest accepted fix's capture [s]; None: never
     distance_m: float  # wheel travel since start [m]
     distance_since_fix_m: float  # wheel travel since the newest accepted fix [m]
+    before_start: int = 0  # fixes dropped before the first wheel reading (start-up; not too_old)
 
 
 class Localizer:
@@ -186,7 +187,7 @@ class Localizer:
             accepted=c["accepted"], rejected=c["rejected"], too_old=c["too_old"], out_of_range=c["out_of_range"],
             clamped=c["clamped"], reacquired=c["reacquired"], guard_holds=c["guard_holds"], failed=c["failed"],
             last_fix_age_s=None if last is None else now_s - last,
-            distance_m=est.dist_m, distance_since_fix_m=est.distance_since_fix_m,
+            distance_m=est.dist_m, distance_since_fix_m=est.distance_since_fix_m, before_start=c["before_start"],
         )
 
 
