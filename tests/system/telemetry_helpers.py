@@ -191,6 +191,21 @@ class FakeDaemon:
         return self._event
 
 
+class FakeLocalizationDaemon(FakeDaemon):
+    """FakeDaemon with localization on: the server subscribes to `<prefix>/fix`; fixes are counted (calls_fix)."""
+
+    accepts_fixes = True
+
+    def fix(self, x_m: float, y_m: float, theta_rad: float | None = None, t_capture_s: float | None = None,
+            std_xy_m: float | None = None, std_theta_rad: float | None = None, source: str = "") -> None:
+        with self._lock:
+            self.calls["fix"] += 1
+
+    def calibration(self) -> dict[str, Any]:
+        self.calls["calibration"] += 1
+        return {"configured": {}, "estimated": {}}
+
+
 # --- subprocess management (used by the tests) ---------------------------------------------
 
 
@@ -289,6 +304,7 @@ def _serve(argv: list[str]) -> int:
     p.add_argument("--ros2-layout", default="bridge", choices=("bridge", "rmw_zenoh"))
     p.add_argument("--ros2-cmd-vel-type", default="auto", choices=("twist", "twist_stamped", "auto"))
     p.add_argument("--ros2-no-tf", action="store_true")
+    p.add_argument("--localization", action="store_true", help="a daemon with localization (<prefix>/fix)")
     args = p.parse_args(argv)
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
@@ -300,7 +316,7 @@ def _serve(argv: list[str]) -> int:
         session = open_session(mapping, None)
     else:
         session = open_session(peer_mapping(args.port), None)
-    daemon = FakeDaemon().start()
+    daemon = (FakeLocalizationDaemon() if args.localization else FakeDaemon()).start()
     ros2 = Ros2Settings(prefix=args.ros2_prefix, key_layout=args.ros2_layout, cmd_vel_type=args.ros2_cmd_vel_type,
                         publish_tf=not args.ros2_no_tf) if args.ros2 else None
     server = TelemetryServer(daemon, session, args.prefix, args.rate_hz, args.status_rate_hz, ros2=ros2)
