@@ -17,7 +17,9 @@ before each run (tools/calibrate_live.py); `fixes --live` drives the guided run 
 time, the fixes arriving on `<prefix>/fix` over Zenoh from the user's source, or from the
 embedded simulator's `sim.pose_fixes` (tools/calibrate_fixes_live.py). Neither may run while the
 daemon does (it owns the bus). Exit codes: 0 done (accepted), 1 not converged (not accepted),
-2 usage or config error, 3 a `fixes --live` run aborted (no fix, estimator lost, drives; stopped).
+2 usage or config error, or the operator's input (stdin) ended before a run's confirmation or
+measurement (every run's daemon is stopped before its measurement is asked for), 3 a
+`fixes --live` run aborted (no fix, estimator lost, drives; stopped).
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from wmr_drive.config import ConfigError, load
 from wmr_drive.tools.calibrate_guided import add_fixes_arguments, run_fixes
 from wmr_drive.tools.calibrate_runs import (
     FileMeasurer,
+    InputEnded,
     SimRunner,
     TruthMeasurer,
     configured_odometry,
@@ -68,6 +71,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="at least this many, even when alpha and beta are small earlier (default 3: they are averaged)")
     p.add_argument("--threshold-deg", type=float, default=0.1, help="done when |alpha|, |beta| are below (0.1)")
     p.add_argument("--no-baseline", action="store_true", help="skip the E_max-before pass with the starting values")
+    p.add_argument("--verify", action="store_true",
+                   help="one more UMBmark pass with the result, so E_max after is the result's (2 x --runs runs; "
+                        "without it E_max after is the last pass's, measured with that pass's parameters)")
     p.add_argument("--seed", type=int, default=None, help="simulation: seed of the first run (default sim.seed)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     add_fixes_arguments(sub.add_parser(
@@ -85,7 +91,8 @@ def _options(args: argparse.Namespace) -> UmbmarkOptions:
     return UmbmarkOptions(side_m=args.side, distance_m=args.distance, speed_m_s=args.speed, runs=args.runs,
                           straight_runs=args.straight_runs, max_passes=args.passes,
                           min_passes=min(args.min_passes, args.passes),
-                          threshold_rad=math.radians(args.threshold_deg), baseline=not args.no_baseline)
+                          threshold_rad=math.radians(args.threshold_deg), baseline=not args.no_baseline,
+                          verify=args.verify)
 
 
 class _Prompt:
@@ -101,6 +108,8 @@ def report_json(report: UmbmarkReport) -> dict[str, Any]:
         "averaged_passes": report.averaged,
         "e_max_before_m": report.e_max_before_m,
         "e_max_after_m": report.e_max_after_m,
+        "e_max_after_with_result": report.verification is not None,  # else: the last pass's parameters
+        "e_max_after_parameters": None if report.e_max_after_odometry is None else asdict(report.e_max_after_odometry),
         "passes": [{"straight": {"right_scale": s.right_scale, "left_scale": s.left_scale},
                     "alpha_rad": u.alpha_rad, "beta_rad": u.beta_rad, "e_max_m": u.e_max_m,
                     "estimate": asdict(u.corrected)}
@@ -142,7 +151,12 @@ def run(args: argparse.Namespace) -> int:
         if not args.json:
             print(text, file=sys.stderr, flush=True)
 
-    report = run_umbmark(runner, measurer, configured_odometry(cfg), opts, progress)
+    try:
+        report = run_umbmark(runner, measurer, configured_odometry(cfg), opts, progress)
+    except InputEnded as exc:  # every run's daemon is closed (zero, drives disabled) before its measurement
+        stopped = "; the robot is stopped (zero velocity, drives disabled)" if live else ""
+        raise ConfigError(f"calibrate umbmark: {exc}; nothing calibrated{stopped}. Give every measured end in "
+                          "--measurements FILE, or answer at the prompt") from None
     if args.record and truth_measurer is not None:
         write_measurements(args.record, truth_measurer.record)
     truth = simulated_truth(cfg) if args.from_truth else None

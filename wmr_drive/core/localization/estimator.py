@@ -8,11 +8,10 @@
   (pose-only, Schmidt update) for guard_hold_s; if the previous fix was also above it, or was
   rejected, the pose covariance is boosted first, so the pose re-converges without dragging the
   parameters. The guard is off for guard_off_after_init_s after a (re)initialisation.
-* l_a turn rule: l_a is updated only if the heading changed by more than min_turn_rad over the
-  last turn_window_s, by the encoders (the predicted turn, not the fixes' corrections: only a
-  turn the wheels made carries information on l_a); no parameter update at all if the wheels rolled less than
-  freeze_below_travel_m over the freeze_window_s before the fix (parked; a time window, so that the
-  rule does not depend on the fix rate).
+* l_a turn rule: l_a is updated only if the encoders' heading (not the fixes' corrections: only a
+  turn the wheels made carries information on l_a) changed by more than min_turn_rad over the last
+  turn_window_s; no parameter update at all if the wheels rolled less than freeze_below_travel_m
+  over the freeze_window_s before the fix (parked; a window of time: independent of the fix rate).
 * Bounds: C in multiplier_bounds, l_a in track_bounds_fraction x l_a (the mean is clamped and
   counted: a clamp is a fault indicator).
 * Modes: fused (a fix accepted within fused_timeout_s), dead_reckoning, lost (lost_after_rejects
@@ -39,7 +38,7 @@ __all__ = ["MODES", "Estimator"]
 
 MODES = ("fused", "dead_reckoning", "lost")
 _COUNTERS = ("accepted", "rejected", "too_old", "out_of_range", "clamped", "reacquired", "guard_holds", "failed",
-             "probes", "probe_failures")
+             "probes", "probe_failures", "before_start")
 _NIS_RECENT_WEIGHT = 0.05  # exponential average over about the last 20 fixes
 _REACQUIRE_SPREAD_SIGMAS = 3.0
 _PROBE_MAX_FAILURES = 3  # failed heading probes in a row before the robot holds until set_pose
@@ -115,19 +114,23 @@ class Estimator:
     # ------------------------------------------------------------------ fixes
     def apply_fix(self, fix: PoseFix) -> str:
         """Apply one fix; the outcome: initialized, accepted, rejected, too_old, out_of_range,
-        reacquiring, reacquired, probing or probe_failed."""
+        before_start (no wheel reading yet), reacquiring, reacquired, probing or probe_failed."""
         if not _finite_fix(fix):
             return self._count("out_of_range")
         hist = self.history
-        if not len(hist):
-            return self._count("too_old")
+        if not len(hist):  # before the first wheel reading (start-up), not a late fix
+            return self._count("before_start")
         newest = hist.newest.t_s
         t_s = fix.t_capture_s
         if t_s > newest + self.params.future_tolerance_s:
             return self._count("out_of_range")
         t_s = min(t_s, newest)
-        if t_s < newest - self.params.history_s or t_s < self.epoch_t_s or hist.before(t_s) < 0:
+        if t_s < newest - self.params.history_s or t_s < self.epoch_t_s:
             return self._count("too_old")
+        at_s = hist.replay_instant(t_s)  # None: no tick before it to replay from
+        if at_s is None:
+            return self._count("too_old")
+        t_s = at_s
         if self.probe is not None:
             return self._probe_fix(fix, t_s)
         if self.lost:
@@ -391,15 +394,13 @@ class Estimator:
         return p
 
     def _guard_threshold(self, dof: int, t_s: float) -> float:
-        """The guard threshold for a fix at t_s: by the interval since the newest accepted fix,
-        in 1 ms steps (cached: the quantile is not computed per fix)."""
+        """The guard threshold for a fix at t_s, by the interval since the newest accepted fix (1 ms steps, cached)."""
         last = self.last_fix_t_s
-        interval_ms = GUARD_REFERENCE_MS if last is None else round(1000.0 * (t_s - last))
-        interval_ms = min(GUARD_REFERENCE_MS, max(1, interval_ms))
-        key = (dof, interval_ms)
+        ms = GUARD_REFERENCE_MS if last is None else min(GUARD_REFERENCE_MS, max(1, round(1000.0 * (t_s - last))))
+        key = (dof, ms)
         threshold = self._guard.get(key)
         if threshold is None:
-            threshold = self._guard[key] = self.params.guard_threshold(dof, interval_ms / 1000.0)
+            threshold = self._guard[key] = self.params.guard_threshold(dof, ms / 1000.0)
         return threshold
 
     def _parked(self, t_s: float, dist_now_m: float) -> bool:

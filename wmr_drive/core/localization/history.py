@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import bisect
+import math
 from dataclasses import dataclass
 
 from wmr_drive.core.localization.ekf import Matrix
@@ -93,6 +94,17 @@ class History:
     def before(self, t_s: float) -> int:
         """The index j with ticks[j].t_s < t_s <= ticks[j + 1].t_s, or -1 if t_s is not after the oldest."""
         return bisect.bisect_left(self._times, t_s) - 1
+
+    def replay_instant(self, t_s: float) -> float | None:
+        """Where a fix captured at t_s is applied: t_s when a tick before it exists; None when
+        none does (too old). Start-up: a capture at or before the first tick (the history's anchor)
+        with no wheel travel since is the anchor's pose (in lock-step the capture at t = 0 is the
+        anchor's own instant): applied just after the anchor rather than counted as too old."""
+        if self.before(t_s) >= 0:
+            return t_s
+        if len(self.ticks) < 2 or self.ticks[0].dist_m != 0.0:
+            return None
+        return math.nextafter(self._times[0], math.inf)
 
     def at_or_before(self, t_s: float) -> Tick | None:
         """The last tick at or before t_s, or None."""

@@ -73,6 +73,7 @@ class LocalizationStatus:
     lost_reason: str | None = None  # why lost, or what the probe does (None when not lost)
     clock_offset_s: float | None = None  # unsynchronised source: loop clock minus its clock [s]; None: n/a
     clock_offset_fixes: int = 0  # the fixes that estimate is the minimum over (its window)
+    before_start: int = 0  # fixes dropped before the first wheel reading (start-up; not too_old)
 
 
 class Localizer:
@@ -230,7 +231,7 @@ class Localizer:
             accepted=c["accepted"], rejected=c["rejected"], too_old=c["too_old"], out_of_range=c["out_of_range"],
             clamped=c["clamped"], reacquired=c["reacquired"], guard_holds=c["guard_holds"], failed=c["failed"],
             last_fix_age_s=None if last is None else now_s - last,
-            distance_m=est.dist_m, distance_since_fix_m=est.distance_since_fix_m,
+            distance_m=est.dist_m, distance_since_fix_m=est.distance_since_fix_m, before_start=c["before_start"],
             probing=est.probe is not None, probes=c["probes"], probe_failures=c["probe_failures"],
             lost_reason=est.lost_reason if est.lost else None,
             clock_offset_s=None if self.clock is None else self.clock.offset_s(),
