@@ -108,7 +108,62 @@ def _clamp(value: float, limit: float) -> float:
     return max(-limit, min(limit, value))
 
 
-class OdriveAxisSim:
+class AxisCommon:
+    """What both emulated firmwares (0.5.6 here, 0.6 in axis06) do alike: the encoder frame, and
+    the checks and effects of Set_Input_Vel's and Set_Limits' payloads. Subclasses set mount,
+    counters, the limits and setpoints, _pos_origin_rev, _direction and _gear_ratio."""
+
+    mount: AxisMount
+    counters: dict[str, int]
+    vel_limit_rev_s: float
+    current_limit_a: float
+    vel_setpoint_rev_s: float
+    _pos_origin_rev: float
+    _direction: int
+    _gear_ratio: float
+
+    def _finite_pair(self, data: bytes) -> tuple[float, float] | None:
+        """The two f32 of a payload, or None (counted as non_finite) when one is not finite."""
+        a, b = decode_f32_pair(data)
+        if not (math.isfinite(a) and math.isfinite(b)):
+            self.counters["non_finite"] += 1
+            return None
+        return a, b
+
+    def _apply_limits(self, data: bytes) -> bool:
+        """Set_Limits: vel_limit [rev/s], current_limit [A], both finite and >= 0; clamps the setpoint."""
+        pair = self._finite_pair(data)
+        if pair is None:
+            return False
+        vel_limit, current_limit = pair
+        if vel_limit < 0.0 or current_limit < 0.0:
+            self.counters["bad_value"] += 1
+            return False
+        self.vel_limit_rev_s, self.current_limit_a = vel_limit, current_limit
+        self.vel_setpoint_rev_s = _clamp(self.vel_setpoint_rev_s, vel_limit)
+        return True
+
+    def encoder_estimates(self, wheel_motor_position_rev: float, wheel_speed_rad_s: float) -> tuple[float, float]:
+        """(pos [motor rev], vel [motor rev/s]) from the plant's motor position (gear applied,
+        direction not) and wheel speed [rad/s]."""
+        pos = mounting.motor_position_rev(self.mount, wheel_motor_position_rev) - self._pos_origin_rev
+        vel = mounting.motor_speed_rev_s(self.mount, wheel_speed_rad_s)
+        return pos, vel
+
+    def encoder_frame_payload(self, wheel_motor_position_rev: float, wheel_speed_rad_s: float) -> bytes:
+        """encoder_payload(*encoder_estimates(...)) in one call (the frame of every encoder period):
+        mounting's conversions spelt out, the same operations in the same order."""
+        direction = self._direction
+        return encode_encoder_estimates(direction * wheel_motor_position_rev - self._pos_origin_rev,
+                                        direction * wheel_speed_rad_s * self._gear_ratio / TWO_PI)
+
+    @staticmethod
+    def encoder_payload(pos_rev: float, vel_rev_s: float) -> bytes:
+        """Get_Encoder_Estimates (0x09): f32 pos [rev], f32 vel [rev/s]."""
+        return encode_encoder_estimates(pos_rev, vel_rev_s)
+
+
+class OdriveAxisSim(AxisCommon):
     """The protocol state of one emulated axis."""
 
     def __init__(self, name: str, mount: AxisMount, settings: AxisSettings | None = None) -> None:
@@ -293,10 +348,10 @@ class OdriveAxisSim:
         return True
 
     def _on_set_input_vel(self, data: bytes, t_s: float) -> bool:
-        vel, torque_ff = decode_f32_pair(data)
-        if not (math.isfinite(vel) and math.isfinite(torque_ff)):
-            self.counters["non_finite"] += 1
+        pair = self._finite_pair(data)
+        if pair is None:
             return False
+        vel, torque_ff = pair
         self.last_feed_s = t_s  # _feed
         if self.axis_state == STATE_CLOSED_LOOP_CONTROL and self.control_mode == CONTROL_MODE_VELOCITY:
             self.input_vel_rev_s = vel
@@ -308,17 +363,9 @@ class OdriveAxisSim:
         return True
 
     def _on_set_limits(self, data: bytes, t_s: float) -> bool:
-        vel_limit, current_limit = decode_f32_pair(data)
-        if not (math.isfinite(vel_limit) and math.isfinite(current_limit)):
-            self.counters["non_finite"] += 1
+        if not self._apply_limits(data):
             return False
-        if vel_limit < 0.0 or current_limit < 0.0:
-            self.counters["bad_value"] += 1
-            return False
-        self._feed(t_s)
-        self.vel_limit_rev_s = vel_limit
-        self.current_limit_a = current_limit
-        self.vel_setpoint_rev_s = _clamp(self.vel_setpoint_rev_s, vel_limit)
+        self._feed(t_s)  # 0.5.6 counts Set_Limits as a watchdog feed (0.6 does not)
         return True
 
     def _request_state(self, requested: int) -> None:
@@ -340,20 +387,6 @@ class OdriveAxisSim:
         """Heartbeat (0x01), 8 bytes as the 0.5.6 DBC lays them out."""
         return encode_heartbeat(self.axis_error, self.axis_state, self.motor_error)
 
-    def encoder_estimates(self, wheel_motor_position_rev: float, wheel_speed_rad_s: float) -> tuple[float, float]:
-        """(pos [motor rev], vel [motor rev/s]) from the plant's motor position (gear applied,
-        direction not) and wheel speed [rad/s]."""
-        pos = mounting.motor_position_rev(self.mount, wheel_motor_position_rev) - self._pos_origin_rev
-        vel = mounting.motor_speed_rev_s(self.mount, wheel_speed_rad_s)
-        return pos, vel
-
-    def encoder_frame_payload(self, wheel_motor_position_rev: float, wheel_speed_rad_s: float) -> bytes:
-        """encoder_payload(*encoder_estimates(...)) in one call (the frame of every encoder period):
-        mounting's conversions spelt out, the same operations in the same order."""
-        direction = self._direction
-        return encode_encoder_estimates(direction * wheel_motor_position_rev - self._pos_origin_rev,
-                                        direction * wheel_speed_rad_s * self._gear_ratio / TWO_PI)
-
     def reboot(self, wheel_motor_position_rev: float, wheel_speed_rad_s: float = 0.0) -> None:
         """Restart as after a power cycle: IDLE, no error, power-up settings, pos_estimate 0 here.
 
@@ -371,8 +404,3 @@ class OdriveAxisSim:
         if self._fault_active:
             self.set_fault(True)  # the injected error is still there after the restart
         self._pos_origin_rev = mounting.motor_position_rev(self.mount, wheel_motor_position_rev)
-
-    @staticmethod
-    def encoder_payload(pos_rev: float, vel_rev_s: float) -> bytes:
-        """Get_Encoder_Estimates (0x09): f32 pos [rev], f32 vel [rev/s]."""
-        return encode_encoder_estimates(pos_rev, vel_rev_s)

@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 from sim_bus import mounting
 from sim_bus.odrive import protocol06 as p6
-from sim_bus.odrive.axis import AxisMount, AxisSettings
+from sim_bus.odrive.axis import AxisCommon, AxisMount, AxisSettings
 from sim_bus.odrive.endpoints06 import ENABLE_WATCHDOG, VEL_LIMIT, WATCHDOG_TIMEOUT, SimEndpoint, endpoints_for
 from sim_bus.odrive.protocol import (
     CONTROL_MODE_VELOCITY,
@@ -47,10 +47,8 @@ from sim_bus.odrive.protocol import (
     STATE_IDLE,
     STATE_NAMES,
     arbitration_id,
-    decode_f32_pair,
     decode_u32,
     decode_u32_pair,
-    encode_encoder_estimates,
 )
 
 _Handler = Callable[[bytes, float], bool]
@@ -75,8 +73,10 @@ def _clamp(value: float, limit: float) -> float:
     return max(-limit, min(limit, value))
 
 
-class OdriveAxis06Sim:
+class OdriveAxis06Sim(AxisCommon):
     """The protocol state of one emulated 0.6 axis."""
+
+    mount: Odrive06Mount
 
     def __init__(self, name: str, mount: Odrive06Mount, settings: AxisSettings | None = None,
                  fault_bits: int = p6.OdriveError.DRV_FAULT) -> None:
@@ -84,6 +84,7 @@ class OdriveAxis06Sim:
         self.mount = mount
         self.settings = settings if settings is not None else AxisSettings()
         self.fault_bits = fault_bits
+        self._direction, self._gear_ratio = mount.direction, mount.gear_ratio  # read per encoder frame
         node = mount.node_id
         self.heartbeat_id = arbitration_id(node, p6.CMD_HEARTBEAT)
         self.encoder_id = arbitration_id(node, p6.CMD_GET_ENCODER_ESTIMATES)
@@ -282,10 +283,10 @@ class OdriveAxis06Sim:
         return True
 
     def _on_set_input_vel(self, data: bytes, t_s: float) -> bool:
-        vel, torque_ff = decode_f32_pair(data)
-        if not (math.isfinite(vel) and math.isfinite(torque_ff)):
-            self.counters["non_finite"] += 1
+        pair = self._finite_pair(data)
+        if pair is None:
             return False
+        vel = pair[0]
         self._feed(t_s)
         if self.armed and self.control_mode == CONTROL_MODE_VELOCITY:
             self.input_vel_rev_s = vel
@@ -296,16 +297,7 @@ class OdriveAxis06Sim:
         return True
 
     def _on_set_limits(self, data: bytes, t_s: float) -> bool:
-        vel_limit, current_limit = decode_f32_pair(data)
-        if not (math.isfinite(vel_limit) and math.isfinite(current_limit)):
-            self.counters["non_finite"] += 1
-            return False
-        if vel_limit < 0.0 or current_limit < 0.0:
-            self.counters["bad_value"] += 1
-            return False
-        self.vel_limit_rev_s, self.current_limit_a = vel_limit, current_limit
-        self.vel_setpoint_rev_s = _clamp(self.vel_setpoint_rev_s, vel_limit)
-        return True
+        return self._apply_limits(data)
 
     def _on_rx_sdo(self, data: bytes, t_s: float) -> bool:
         try:
@@ -359,16 +351,6 @@ class OdriveAxis06Sim:
         """Heartbeat (0x01), 8 bytes as the 0.6.10 DBC lays them out."""
         return p6.encode_heartbeat(self.axis_error, self.axis_state, self.procedure_result, True)
 
-    def encoder_estimates(self, wheel_motor_position_rev: float, wheel_speed_rad_s: float) -> tuple[float, float]:
-        """(pos [motor rev], vel [motor rev/s]) from the plant's motor position (gear applied,
-        direction not) and wheel speed [rad/s]."""
-        return (mounting.motor_position_rev(self.mount, wheel_motor_position_rev) - self._pos_origin_rev,
-                mounting.motor_speed_rev_s(self.mount, wheel_speed_rad_s))
-
-    def encoder_frame_payload(self, wheel_motor_position_rev: float, wheel_speed_rad_s: float) -> bytes:
-        """encoder_payload(*encoder_estimates(...)) in one call."""
-        return self.encoder_payload(*self.encoder_estimates(wheel_motor_position_rev, wheel_speed_rad_s))
-
     def reboot(self, wheel_motor_position_rev: float, wheel_speed_rad_s: float = 0.0) -> None:
         """Restart as after a power cycle: IDLE, no active error, no disarm reason, power-up
         settings, pos_estimate 0 here (the plant's motor position now, gear applied, direction not)."""
@@ -386,8 +368,3 @@ class OdriveAxis06Sim:
         if self._fault_active:
             self.set_fault(True)  # the injected error is still there after the restart
         self._pos_origin_rev = mounting.motor_position_rev(self.mount, wheel_motor_position_rev)
-
-    @staticmethod
-    def encoder_payload(pos_rev: float, vel_rev_s: float) -> bytes:
-        """Get_Encoder_Estimates (0x09): f32 pos [rev], f32 vel [rev/s]."""
-        return encode_encoder_estimates(pos_rev, vel_rev_s)
