@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 # The pure core: no I/O, no clock. mypy --strict runs on exactly these files.
 CORE := wmr_drive/core
 
-.PHONY: venv run test lint typecheck clean paper acceptance
+.PHONY: venv run test lint typecheck clean paper acceptance fast
 
 venv: $(VENV)/.installed
 
@@ -41,6 +41,11 @@ test: venv lint typecheck
 acceptance: venv
 	WMR_DRIVE_ACCEPTANCE=1 $(BIN)/python -m pytest -q -m acceptance tests/integration
 
+# Opt-in: a copy of the packages with the hot path compiled by mypyc, in build/compiled/
+# (about 3 min; docs/performance.md). Run it as build/compiled/wmr-drive ...
+fast: venv
+	$(BIN)/python -m wmr_drive.tools.compiled_build --out build/compiled
+
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .mypy_cache .ruff_cache
 
@@ -61,10 +66,17 @@ DOCDIR ?= $(PREFIX)/share/doc/wmr-drive
 PIP_INSTALL_ARGS ?=
 STAGED_VENV = $(DESTDIR)$(INSTALL_VENV)
 
+# FAST=1: also the C extensions of `make fast` (built here, by the development venv, for the same
+# Python version as INSTALL_PYTHON), beside the installed sources.
 .PHONY: install
-install:
+install: $(if $(FAST),fast)
 	test -x $(STAGED_VENV)/bin/python || $(INSTALL_PYTHON) -m venv $(STAGED_VENV)
 	$(STAGED_VENV)/bin/python -m pip install --quiet --no-compile --upgrade $(PIP_INSTALL_ARGS) .
+# Extensions of an earlier FAST=1 install would shadow the sources just installed: always drop them.
+	find $(STAGED_VENV)/lib -path '*/site-packages/*' \( -path '*/site-packages/wmr_drive/*' \
+		-o -path '*/site-packages/drivers/*' -o -path '*/site-packages/sim_bus/*' -o -name '*__mypyc.*' \) \
+		-name '*.so' -delete
+	$(if $(FAST),$(BIN)/python -m wmr_drive.tools.compiled_build --out build/compiled --install-into $(STAGED_VENV))
 # Staged: scripts' #! lines, activate and pyvenv.cfg name the staging path; point them home.
 	$(if $(DESTDIR),grep -rlIF '$(STAGED_VENV)' $(STAGED_VENV)/bin $(STAGED_VENV)/pyvenv.cfg \
 		| xargs -r sed -i 's|$(STAGED_VENV)|$(INSTALL_VENV)|g')

@@ -108,6 +108,10 @@ class CanPort:
         self._handlers: dict[int, FrameHandler] = {}
         self._cycle_hooks: list[Callable[[float], None]] = []
         self._unclaimed_observers: list[FrameHandler] = []
+        # Objects the drives of this port share (one CANopen watch, one CiA 402 SYNC source),
+        # by name: kept on the port rather than in a weak-keyed map, so that the port also
+        # compiles to a native class (`make fast`; those have no weak references).
+        self.shared: dict[str, object] = {}
         self._closed = False
         # Plain int attributes (not a dict) keep the per-frame path cheap.
         self.rx_frames = 0

@@ -8,7 +8,6 @@ see a hung daemon. TPDOs answering a SYNC are taken in by the next `poll`.
 
 from __future__ import annotations
 
-import weakref
 from typing import Final, Protocol
 
 from drivers.can_port import CanPort
@@ -48,14 +47,15 @@ class Cia402Link:
         self.syncs += 1
 
 
-_LINKS: weakref.WeakKeyDictionary[CanPort, Cia402Link] = weakref.WeakKeyDictionary()
+_SHARED_KEY: Final = "cia402.link"
 
 
 def link_for(port: CanPort, master_node_id: int) -> Cia402Link:
     """The link of `port` (made on first use); ValueError if its drives disagree on master_node_id."""
-    link = _LINKS.get(port)
-    if link is None:
-        link = _LINKS[port] = Cia402Link(port, master_node_id)
+    link = port.shared.get(_SHARED_KEY)
+    if not isinstance(link, Cia402Link):
+        link = Cia402Link(port, master_node_id)
+        port.shared[_SHARED_KEY] = link
     elif link.master_node_id != master_node_id:
         raise ValueError(f"the drives of one port must share master_node_id ({link.master_node_id})")
     return link

@@ -12,7 +12,6 @@ the firmware by hand on such a bus.
 
 from __future__ import annotations
 
-import weakref
 from typing import Final
 
 import can
@@ -47,12 +46,13 @@ class CanopenWatch:
             self.seen = canopen_frame(msg.arbitration_id, msg.data)
 
 
-_WATCHES: weakref.WeakKeyDictionary[CanPort, CanopenWatch] = weakref.WeakKeyDictionary()
+_SHARED_KEY: Final = "odrive.canopen_watch"
 
 
 def watch_for(port: CanPort) -> CanopenWatch:
     """The watch of `port`, made on first use (one per port, shared by its axes)."""
-    watch = _WATCHES.get(port)
-    if watch is None:
-        watch = _WATCHES[port] = CanopenWatch(port)
+    watch = port.shared.get(_SHARED_KEY)
+    if not isinstance(watch, CanopenWatch):
+        watch = CanopenWatch(port)
+        port.shared[_SHARED_KEY] = watch
     return watch

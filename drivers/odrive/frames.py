@@ -147,7 +147,7 @@ class InputMode(IntEnum):
 AXIS_STATE_NAMES: Final[dict[int, str]] = {state.value: state.name for state in AxisState}
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(init=False, frozen=True, slots=True)
 class Heartbeat:
     """One decoded Heartbeat (0x01).
 
@@ -162,6 +162,15 @@ class Heartbeat:
     procedure_result: int | None
     trajectory_done: bool
     error_flags: int = 0
+
+    def __init__(self, axis_error: int, axis_state: int, procedure_result: int | None, trajectory_done: bool,
+                 error_flags: int = 0) -> None:
+        # Spelt out: mypyc (`make fast`) leaves a dataclass-made __init__ interpreted, at 5-40x.
+        object.__setattr__(self, "axis_error", axis_error)
+        object.__setattr__(self, "axis_state", axis_state)
+        object.__setattr__(self, "procedure_result", procedure_result)
+        object.__setattr__(self, "trajectory_done", trajectory_done)
+        object.__setattr__(self, "error_flags", error_flags)
 
 
 class Codec(Protocol):

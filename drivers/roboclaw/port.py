@@ -108,7 +108,7 @@ class RoboclawPort(LinkReporting):
         self._reads = 0
         self._sync_now_s = 0.0
         self._closed = False
-        self._thread: threading.Thread | None = None
+        self._worker: threading.Thread | None = None
         self._io_failed = False  # the I/O thread died of an exception
         self._wake = threading.Event()
         self._stop = threading.Event()
@@ -136,7 +136,7 @@ class RoboclawPort(LinkReporting):
 
     # --- wiring (before use) ---------------------------------------------------------------
     def _attach(self, motor: RoboclawMotor) -> Controller:
-        if self._thread is not None:
+        if self._worker is not None:
             raise RuntimeError("attach every motor before the port is used")
         ctl = self._controllers.get(motor.address)
         if ctl is None:
@@ -186,9 +186,9 @@ class RoboclawPort(LinkReporting):
             # thread from now on, so that the zero and disarm of the stop that follows go out.
             self._run_sync(self._write_phase)
             return
-        if self._thread is None:
-            self._thread = threading.Thread(target=self._io_thread, name=f"{self.name}-io", daemon=True)
-            self._thread.start()
+        if self._worker is None:
+            self._worker = threading.Thread(target=self._io_thread, name=f"{self.name}-io", daemon=True)
+            self._worker.start()
         self._wake.set()
 
     def counters(self) -> dict[str, int]:
@@ -229,8 +229,8 @@ class RoboclawPort(LinkReporting):
         self._closed = True
         self._stop.set()
         self._wake.set()
-        if self._thread is not None:
-            self._thread.join(2.0)
+        if self._worker is not None:
+            self._worker.join(2.0)
         if self._transport.is_open:
             for ctl in self._controllers.values():
                 try:
@@ -395,8 +395,9 @@ class RoboclawPort(LinkReporting):
             with self._lock:
                 cmd, epoch, ctl.cmd = ctl.cmd, ctl.cmd_epoch, None
                 wanted, done = ctl.bringup_requested, ctl.bringup_done
-                if ctl.version is None:
-                    continue  # not identified since the latest open: nothing but Read Version goes to it
+                identified = ctl.version is not None
+            if not identified:
+                continue  # not identified since the latest open: nothing but Read Version goes to it
             if cmd is not None and epoch != self._epoch:
                 self.stale_commands += 1
                 cmd = None

@@ -9,6 +9,7 @@ drive runs only when the simulator calls it and fault injection sees every frame
 from __future__ import annotations
 
 import logging
+from collections.abc import Iterable
 from typing import Final, cast
 
 import canopen
@@ -39,7 +40,7 @@ class _InertTask:
     def stop(self) -> None:
         pass
 
-    def update(self, data: bytes) -> None:
+    def update(self, data: object) -> None:
         pass
 
 
@@ -50,10 +51,12 @@ class CaptureNetwork(canopen.Network):
         super().__init__(None)
         self.outbox: list[tuple[int, bytes]] = []
 
-    def send_message(self, can_id: int, data: bytes, remote: bool = False) -> None:
+    def send_message(self, can_id: int, data: Iterable[int], remote: bool = False) -> None:
         self.outbox.append((can_id, bytes(data)))
 
-    def send_periodic(self, can_id: int, data: bytes, period: float, remote: bool = False) -> PeriodicMessageTask:
+    # canopen hands over bytes, bytearrays or lists of ints (its heartbeat): typed as loosely,
+    # since the compiled build (`make fast`) checks argument types at run time.
+    def send_periodic(self, can_id: int, data: object, period: float, remote: bool = False) -> PeriodicMessageTask:
         return cast(PeriodicMessageTask, _InertTask())
 
 

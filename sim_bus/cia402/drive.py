@@ -217,7 +217,8 @@ class Cia402DriveSim:
             return True
         return COB_HEARTBEAT < arbitration_id <= COB_HEARTBEAT + 127 and arbitration_id == self._consumer.cob_id()
 
-    def handle_frame(self, arbitration_id: int, data: bytes, t_s: float, *, is_remote_frame: bool = False) -> bool:
+    def handle_frame(self, arbitration_id: int, data: bytes | bytearray, t_s: float, *,
+                     is_remote_frame: bool = False) -> bool:
         """Apply one received frame at t_s [s]; False if this drive does not listen to its id."""
         if not self.accepts(arbitration_id):
             return False
@@ -249,7 +250,7 @@ class Cia402DriveSim:
         self._collect()
         return True
 
-    def _on_nmt(self, data: bytes) -> None:
+    def _on_nmt(self, data: bytes | bytearray) -> None:
         if len(data) != 2 or data[1] not in (0, self.mount.node_id):
             self.counters["ignored"] += 1
             return
@@ -315,7 +316,7 @@ class Cia402DriveSim:
         if self.state not in DRIVING:
             self.demand_counts_s = 0.0
 
-    def _on_write(self, *, index: int, subindex: int, od: ODVariable, data: bytes) -> None:
+    def _on_write(self, *, index: int, subindex: int, od: ODVariable, data: bytes | bytearray) -> None:
         """Called by canopen before a write is stored; SdoAbortedError refuses it."""
         refused = self.refuse_writes.get((index, subindex))
         if refused is not None:

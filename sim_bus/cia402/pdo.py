@@ -44,7 +44,7 @@ def is_pdo_mapping(index: int) -> bool:
     return 0x1600 <= index <= 0x17FF or 0x1A00 <= index <= 0x1BFF
 
 
-def check_mapping_write(node: canopen.LocalNode, index: int, subindex: int, data: bytes) -> None:
+def check_mapping_write(node: canopen.LocalNode, index: int, subindex: int, data: bytes | bytearray) -> None:
     """Refuse (SdoAbortedError) a write to mapping parameter index:subindex that CiA 301 forbids."""
     comm = index - 0x200  # 0x1600 -> 0x1400, 0x1A00 -> 0x1800
     if not stored_u32(node, comm, 1) & PDO_NOT_VALID:

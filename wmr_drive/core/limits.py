@@ -30,7 +30,7 @@ __all__ = ["LimitResult", "Limiter", "measurement_fault"]
 _SAT_TOL = 1.0e-12
 
 
-@dataclass(slots=True)
+@dataclass(init=False, slots=True)
 class LimitResult:
     """The commands to send [rad/s]; `saturated` if any limit changed them; `fault` text or None."""
 
@@ -38,6 +38,14 @@ class LimitResult:
     left_rad_s: float
     saturated: bool = False
     fault: str | None = None
+
+    def __init__(self, right_rad_s: float, left_rad_s: float, saturated: bool = False,
+                 fault: str | None = None) -> None:
+        # Spelt out: mypyc (`make fast`) leaves a dataclass-made __init__ interpreted, at 5-40x.
+        self.right_rad_s = right_rad_s
+        self.left_rad_s = left_rad_s
+        self.saturated = saturated
+        self.fault = fault
 
 
 def measurement_fault(

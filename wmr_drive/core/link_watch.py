@@ -34,13 +34,19 @@ def link_text(status: LinkStatus) -> str:
     return f"link {status.name} {status.state}{error}"
 
 
-@dataclass(slots=True)
+@dataclass(init=False, slots=True)
 class LinkEvents:
     """What changed on the links in one step."""
 
     cause: str | None = None  # fault now, for this reason
     came_back: bool = False  # a link is connected again: re-synchronise the drives
     rebooted: bool = False  # a drive newly reports a reboot: re-seed the odometry
+
+    def __init__(self, cause: str | None = None, came_back: bool = False, rebooted: bool = False) -> None:
+        # Spelt out: mypyc (`make fast`) leaves a dataclass-made __init__ interpreted, at 5-40x.
+        self.cause = cause
+        self.came_back = came_back
+        self.rebooted = rebooted
 
 
 @dataclass(slots=True)

@@ -18,7 +18,7 @@ from wmr_drive.core.localization.localizer import LocalizationStatus
 __all__ = ["CycleSample", "StatusSnapshot"]
 
 
-@dataclass(slots=True)
+@dataclass(init=False, slots=True)
 class CycleSample:
     """One control cycle's outcome."""
 
@@ -57,6 +57,47 @@ class CycleSample:
     odom_y_m: float = 0.0
     odom_theta_rad: float = 0.0
     localization: LocalizationStatus | None = None
+
+    def __init__(self, seq: int = 0, t_s: float = 0.0, wall_time_s: float = 0.0, x_m: float = 0.0,
+                 y_m: float = 0.0, theta_rad: float = 0.0, v_m_s: float = 0.0, omega_rad_s: float = 0.0,
+                 x_ref_m: float = 0.0, y_ref_m: float = 0.0, theta_ref_rad: float = 0.0,
+                 v_ref_m_s: float = 0.0, omega_ref_rad_s: float = 0.0, along_track_m: float = 0.0,
+                 cross_track_m: float = 0.0, distance_m: float = 0.0, heading_rad: float = 0.0,
+                 right_cmd_rad_s: float = 0.0, right_rad_s: float = 0.0, right_angle_rad: float = 0.0,
+                 left_cmd_rad_s: float = 0.0, left_rad_s: float = 0.0, left_angle_rad: float = 0.0,
+                 state: str = "STARTING", pose_source: str | None = None, odom_x_m: float = 0.0,
+                 odom_y_m: float = 0.0, odom_theta_rad: float = 0.0,
+                 localization: LocalizationStatus | None = None) -> None:
+        # Spelt out: mypyc (`make fast`) leaves a dataclass-made __init__ interpreted, at 5-40x.
+        self.seq = seq
+        self.t_s = t_s
+        self.wall_time_s = wall_time_s
+        self.x_m = x_m
+        self.y_m = y_m
+        self.theta_rad = theta_rad
+        self.v_m_s = v_m_s
+        self.omega_rad_s = omega_rad_s
+        self.x_ref_m = x_ref_m
+        self.y_ref_m = y_ref_m
+        self.theta_ref_rad = theta_ref_rad
+        self.v_ref_m_s = v_ref_m_s
+        self.omega_ref_rad_s = omega_ref_rad_s
+        self.along_track_m = along_track_m
+        self.cross_track_m = cross_track_m
+        self.distance_m = distance_m
+        self.heading_rad = heading_rad
+        self.right_cmd_rad_s = right_cmd_rad_s
+        self.right_rad_s = right_rad_s
+        self.right_angle_rad = right_angle_rad
+        self.left_cmd_rad_s = left_cmd_rad_s
+        self.left_rad_s = left_rad_s
+        self.left_angle_rad = left_angle_rad
+        self.state = state
+        self.pose_source = pose_source
+        self.odom_x_m = odom_x_m
+        self.odom_y_m = odom_y_m
+        self.odom_theta_rad = odom_theta_rad
+        self.localization = localization
 
 
 @dataclass(slots=True)

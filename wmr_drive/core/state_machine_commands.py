@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 
 from wmr_drive.core.state_machine_types import (
     ARMED_STATES,
+    COMMAND_NAMES,
     Accepted,
     CmdVel,
     CommandError,
@@ -49,7 +50,7 @@ def apply_command(machine: StateMachine, queued: QueuedCommand, inputs: CycleInp
         if queued.ticket == machine.arming_ticket:
             machine.arming_ticket = None
             machine.arming_since_s = None
-        name = getattr(command, "name", type(command).__name__)
+        name = COMMAND_NAMES.get(type(command), type(command).__name__)
         return Rejected(f"{name}: {type(exc).__name__}: {exc}")
 
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import StrEnum
-from typing import Any, ClassVar, Protocol
+from typing import Any, Final, Protocol
 
 from drivers.base import DriveStatus, LinkStatus, WheelFeedback
 from wmr_drive.core.localization.fix import PoseFix
@@ -117,7 +117,6 @@ class PrebuiltTrajectory:
 class StartTrajectory:
     """Track the trajectory built from the pose at the cycle that applies it (queued during STARTING)."""
 
-    name: ClassVar[str] = "trajectory"
     source: TrajectorySource
 
 
@@ -126,28 +125,21 @@ class Stop:
     """Decelerate to rest at the motion limits along the path being followed (TRACKING) or along
     the current arc (TELEOP), then IDLE; also drops a trajectory queued during start-up."""
 
-    name: ClassVar[str] = "stop"
-
 
 @dataclass(frozen=True, slots=True)
 class EStop:
     """Zero now, drives IDLE, state ESTOP until reset."""
-
-    name: ClassVar[str] = "estop"
 
 
 @dataclass(frozen=True, slots=True)
 class Reset:
     """Leave FAULT/ESTOP by re-arming, once the cause is gone; answered when arming ends."""
 
-    name: ClassVar[str] = "reset"
-
 
 @dataclass(frozen=True, slots=True)
 class SetPose:
     """Set the odometry pose [m, m, rad] (refused while TRACKING, TELEOP or STARTING)."""
 
-    name: ClassVar[str] = "pose"
     x_m: float
     y_m: float
     theta_rad: float
@@ -157,13 +149,18 @@ class SetPose:
 class CmdVel:
     """A teleop setpoint [m/s, rad/s], stamped on arrival [s, loop clock] for the cmd_vel timeout."""
 
-    name: ClassVar[str] = "cmd_vel"
     v_m_s: float
     omega_rad_s: float
     stamp_s: float
 
 
 Command = StartTrajectory | Stop | EStop | Reset | SetPose | CmdVel
+# The commands' names in replies and logs (a table, not ClassVars: mypyc's dataclasses, `make
+# fast`, take a ClassVar for a field).
+COMMAND_NAMES: Final[dict[type, str]] = {
+    StartTrajectory: "trajectory", Stop: "stop", EStop: "estop", Reset: "reset", SetPose: "pose",
+    CmdVel: "cmd_vel",
+}
 
 
 @dataclass(frozen=True, slots=True)
@@ -215,7 +212,7 @@ class DriveCall:
     ticket: int | None = None
 
 
-@dataclass(slots=True)
+@dataclass(init=False, slots=True)
 class CycleInputs:
     """What the loop read this cycle: feedback and status are each drive's latest.
 
@@ -233,8 +230,22 @@ class CycleInputs:
     fixes: tuple[PoseFix, ...] = ()  # pose fixes taken from the queue this cycle (localization)
     links: tuple[LinkStatus, ...] = ()  # every port's link, in the loop's port order
 
+    def __init__(self, now_s: float, gap_s: float | None, right_feedback: WheelFeedback | None,
+                 left_feedback: WheelFeedback | None, right_status: DriveStatus, left_status: DriveStatus,
+                 shutdown: bool = False, fixes: tuple[PoseFix, ...] = (), links: tuple[LinkStatus, ...] = ()) -> None:
+        # Spelt out: mypyc (`make fast`) leaves a dataclass-made __init__ interpreted, at 5-40x.
+        self.now_s = now_s
+        self.gap_s = gap_s
+        self.right_feedback = right_feedback
+        self.left_feedback = left_feedback
+        self.right_status = right_status
+        self.left_status = left_status
+        self.shutdown = shutdown
+        self.fixes = fixes
+        self.links = links
 
-@dataclass(slots=True)
+
+@dataclass(init=False, slots=True)
 class CycleOutputs:
     """What the loop must do, in order: `calls`, then `wheel_speeds_rad_s`, then answer and publish."""
 
@@ -244,3 +255,15 @@ class CycleOutputs:
     sample: CycleSample = field(default_factory=CycleSample)  # seq and wall_time_s are the loop's
     state_changed: bool = False  # the state changed at least once in this step
     stopped: bool = False  # shutdown done: zero and disable are in `calls`
+
+    def __init__(self, calls: list[DriveCall] | None = None,
+                 wheel_speeds_rad_s: tuple[float, float] | None = None,
+                 replies: list[tuple[int, Reply]] | None = None, sample: CycleSample | None = None,
+                 state_changed: bool = False, stopped: bool = False) -> None:
+        # Spelt out: mypyc (`make fast`) leaves a dataclass-made __init__ interpreted, at 5-40x.
+        self.calls = [] if calls is None else calls
+        self.wheel_speeds_rad_s = wheel_speeds_rad_s
+        self.replies = [] if replies is None else replies
+        self.sample = CycleSample() if sample is None else sample
+        self.state_changed = state_changed
+        self.stopped = stopped

@@ -18,7 +18,7 @@ from wmr_drive.core.trajectories import Reference
 __all__ = ["TrackingErrors", "tracking_errors"]
 
 
-@dataclass(slots=True)
+@dataclass(init=False, slots=True)
 class TrackingErrors:
     """Errors of the pose against the reference [m, m, m, rad]."""
 
@@ -26,6 +26,14 @@ class TrackingErrors:
     cross_track_m: float = 0.0
     distance_m: float = 0.0
     heading_rad: float = 0.0
+
+    def __init__(self, along_track_m: float = 0.0, cross_track_m: float = 0.0, distance_m: float = 0.0,
+                 heading_rad: float = 0.0) -> None:
+        # Spelt out: mypyc (`make fast`) leaves a dataclass-made __init__ interpreted, at 5-40x.
+        self.along_track_m = along_track_m
+        self.cross_track_m = cross_track_m
+        self.distance_m = distance_m
+        self.heading_rad = heading_rad
 
 
 def tracking_errors(

@@ -43,7 +43,7 @@ class TrajectoryError(ValueError):
     """An invalid trajectory; the message starts with the offending field, e.g. `speed: ...`."""
 
 
-@dataclass(slots=True)
+@dataclass(init=False, slots=True)
 class Reference:
     """The reference at one instant: pose [m, m, rad] (theta unwrapped), velocity [m/s, rad/s]
     and acceleration [m/s^2, rad/s^2]."""
@@ -55,6 +55,17 @@ class Reference:
     omega_rad_s: float = 0.0
     a_m_s2: float = 0.0
     alpha_rad_s2: float = 0.0
+
+    def __init__(self, x_m: float = 0.0, y_m: float = 0.0, theta_rad: float = 0.0, v_m_s: float = 0.0,
+                 omega_rad_s: float = 0.0, a_m_s2: float = 0.0, alpha_rad_s2: float = 0.0) -> None:
+        # Spelt out: mypyc (`make fast`) leaves a dataclass-made __init__ interpreted, at 5-40x.
+        self.x_m = x_m
+        self.y_m = y_m
+        self.theta_rad = theta_rad
+        self.v_m_s = v_m_s
+        self.omega_rad_s = omega_rad_s
+        self.a_m_s2 = a_m_s2
+        self.alpha_rad_s2 = alpha_rad_s2
 
 
 @dataclass(frozen=True, slots=True)

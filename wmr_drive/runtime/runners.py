@@ -34,17 +34,17 @@ class RealtimeRunner:
         self._clock = clock
         self._sleep = sleep
         self._on_start = on_start  # runs first on the control thread (e.g. realtime priority)
-        self._thread = threading.Thread(target=self._run, name="wmr-control", daemon=True)
+        self._control_thread = threading.Thread(target=self._run, name="wmr-control", daemon=True)
         self.finished = FanOutEvent()  # set when the control thread ends, however it ends
         self.error: BaseException | None = None
         self.stall_s = 0.0  # test hook: the next cycle blocks this long (proves the watchdog stops)
 
     def start(self) -> None:
-        self._thread.start()
+        self._control_thread.start()
 
     def join(self, timeout_s: float | None = None) -> bool:
-        self._thread.join(timeout_s)
-        return not self._thread.is_alive()
+        self._control_thread.join(timeout_s)
+        return not self._control_thread.is_alive()
 
     @property
     def cycles(self) -> int:

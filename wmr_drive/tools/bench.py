@@ -35,9 +35,10 @@ import threading
 import time
 from collections.abc import Iterator
 from contextlib import ExitStack
+from pathlib import Path
 from typing import Any
 
-from wmr_drive.tools import bench_report
+from wmr_drive.tools import bench_procs, bench_report, compiled_build
 from wmr_drive.tools.bench_procs import (
     REPO,
     RESULT_TAG,
@@ -52,6 +53,7 @@ from wmr_drive.tools.bench_procs import (
 
 HUB_CONFIG = REPO / "config" / "sim-hub.yaml"
 SIM_CONFIG = REPO / "config" / "sim.yaml"
+COMPILED_TREE = REPO / "build" / "compiled"  # where `make fast` puts the compiled copy
 DIAGONAL = {"kind": "line", "start": [0.0, 0.0], "end": [10.0, 10.0], "speed": 0.1}
 LOOP_RATE_HZ = 100.0
 TELEMETRY_RATE_HZ = 50.0
@@ -72,6 +74,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="length of each measured phase [s] (default 10; three real-time runs)")
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
     parser.add_argument("--repeat", type=int, default=1, help="run the whole bench this many times; report medians")
+    parser.add_argument("--compiled", nargs="?", const=str(COMPILED_TREE), default=None, metavar="DIR",
+                        help="run the daemon, the simulator and simulate on the mypyc-compiled copy that "
+                             "`make fast` builds (default DIR: build/compiled); simulate is also timed "
+                             "on the pure sources in the same run")
     parser.add_argument("--calibration", action="store_true",
                         help="instead: the calibration acceptance benchmark (issue 14), lock-step, per scenario x seed")
     parser.add_argument("--seeds", type=int, default=20, help="with --calibration: seeds per scenario (default 20)")
@@ -89,7 +95,16 @@ def run(args: argparse.Namespace) -> int:
     if args.repeat < 1:
         print("bench: --repeat must be >= 1", file=sys.stderr)
         return 2
-    repeats = [measure(seconds, progress=None if args.json else _progress) for _ in range(args.repeat)]
+    compiled = None
+    if args.compiled is not None:
+        compiled = Path(args.compiled).resolve()
+        stale = compiled_build.stale_source(compiled)
+        if stale is not None:
+            print(f"bench: the compiled build in {compiled} is missing or older than {stale}: "
+                  "run 'make fast' first", file=sys.stderr)
+            return 2
+    repeats = [measure(seconds, progress=None if args.json else _progress, compiled=compiled)
+               for _ in range(args.repeat)]
     results = repeats[0] if len(repeats) == 1 else bench_report.median_results(repeats)
     if args.json:
         print(json.dumps(results, indent=2))
@@ -124,16 +139,31 @@ def _progress(text: str) -> None:
     print(f"bench: {text}", file=sys.stderr, flush=True)
 
 
-def measure(seconds: float, progress: Any = None) -> dict[str, Any]:
-    """Every section's numbers (see the module docstring); times carry their unit in the key."""
+def measure(seconds: float, progress: Any = None, compiled: Path | None = None) -> dict[str, Any]:
+    """Every section's numbers (see the module docstring); times carry their unit in the key.
+    `compiled`: the tree of `make fast` that every child runs on (None: the pure sources)."""
     say = progress or (lambda text: None)
-    results: dict[str, Any] = {"machine": bench_report.machine_info(), "seconds": seconds}
+    results: dict[str, Any] = {"machine": bench_report.machine_info(), "seconds": seconds,
+                               "build": "compiled" if compiled else "pure"}
     say(f"simulate: the diagonal, {SIMULATE_S:g} s of robot time")
-    results["simulate"] = simulate_speed()
-    runs: dict[str, dict[str, Any]] = {}
-    for kind in RUN_KINDS:
-        say(f"real-time run '{kind}': {seconds:g} s measured")
-        runs[kind] = realtime_run(kind, seconds)
+    if compiled is not None:
+        pure = simulate_speed()  # the pure sources, in the same run: the compiled copy's ratio
+    bench_procs.use_compiled(compiled)
+    try:
+        results["simulate"] = simulate_speed()
+        if compiled is not None:
+            results["simulate"]["pure_process_real_time_factor"] = pure["process_real_time_factor"]
+            results["simulate"]["speed_up_over_pure"] = pure["process_wall_time_s"] / results["simulate"][
+                "process_wall_time_s"]
+        runs: dict[str, dict[str, Any]] = {}
+        for kind in RUN_KINDS:
+            say(f"real-time run '{kind}': {seconds:g} s measured")
+            # The cycle split wraps methods on the instances, which compiled classes do not allow:
+            # a compiled daemon gives python-can's share only.
+            split = ("" if kind != PHASES_RUN else "--phases" if compiled is None else "--can-share")
+            runs[kind] = realtime_run(kind, seconds, split)
+    finally:
+        bench_procs.use_compiled(None)
     say("telemetry transport alone: bare publisher -> subscriber")
     transport = transport_latency(min(seconds, 5.0))
     results.update(sections(runs, transport))
@@ -224,10 +254,11 @@ def _ratio(a: float, b: float) -> float:
 def simulate_speed(duration_s: float = SIMULATE_S) -> dict[str, float]:
     """`wmr-drive simulate` of the diagonal in a fresh process: wall time and real-time factor,
     of the loop alone and of the whole process (interpreter start, imports, build, loop, exit)."""
-    argv = [sys.executable, "-m", "wmr_drive.cli", "simulate", "--config", str(SIM_CONFIG),
-            "--trajectory", json.dumps(DIAGONAL), "--duration", f"{duration_s:.2f}", "--json"]
+    argv, env = bench_procs.child_command(["-m", "wmr_drive.cli", "simulate", "--config", str(SIM_CONFIG),
+                                           "--trajectory", json.dumps(DIAGONAL), "--duration",
+                                           f"{duration_s:.2f}", "--json"])
     t0_s = time.monotonic()
-    done = subprocess.run(argv, capture_output=True, text=True, cwd=REPO, timeout=600)
+    done = subprocess.run(argv, capture_output=True, text=True, cwd=REPO, env=env, timeout=600)
     process_s = time.monotonic() - t0_s
     if done.returncode != 0:
         raise RuntimeError(f"simulate failed ({done.returncode}):\n{done.stdout}\n{done.stderr}")
@@ -295,8 +326,10 @@ def _temp_path(suffix: str) -> Iterator[str]:
             os.unlink(path)
 
 
-def realtime_run(kind: str, seconds: float) -> dict[str, Any]:
-    """One sim + daemon pair; `kind` is live, none or frozen (the telemetry subscriber)."""
+def realtime_run(kind: str, seconds: float, split: str = "") -> dict[str, Any]:
+    """One sim + daemon pair; `kind` is live, none or frozen (the telemetry subscriber);
+    `split`: "--phases" (the daemon's cycles cut into read / update / write / publish and
+    python-can), "--can-share" (python-can only) or "" (none)."""
     with ExitStack() as stack:
         hub_port, zenoh_port = free_port(), free_port()
         endpoint = f"tcp/127.0.0.1:{zenoh_port}"
@@ -309,9 +342,9 @@ def realtime_run(kind: str, seconds: float) -> dict[str, Any]:
         stats_path = stack.enter_context(_temp_path(".json"))
         # The cycle split's wrappers cost each cycle a few µs: only the run without a subscriber
         # carries them, so the live run's cycle compute is the daemon's own.
-        phases = ["--phases"] if kind == PHASES_RUN else []
         daemon = Child(
-            ["-m", "wmr_drive.tools.bench_probes", "daemon", "--stats-out", stats_path, *phases, "--",
+            ["-m", "wmr_drive.tools.bench_probes", "daemon", "--stats-out", stats_path,
+             *([split] if split else []), "--",
              "run", "--config", str(HUB_CONFIG), "--set", f"bus.port={hub_port}",
              "--set", _zenoh_override(zenoh_port), "--set", f"telemetry.rate_hz={TELEMETRY_RATE_HZ:g}",
              "--set", f"control.rate_hz={LOOP_RATE_HZ:g}", "--trajectory", json.dumps(DIAGONAL)],

@@ -50,6 +50,7 @@ class PhaseTimer:
         self._can_s = 0.0
         self._can_recv_s = 0.0  # of it in recv (select, socket read, ASCII parsing), the rest in send
         self._in_cycle = False
+        self._bus_only = False  # install_bus_only: cycles end at end_cycle, no phase boundaries
 
     def mark(self) -> None:
         """The measured phase starts now."""
@@ -90,6 +91,35 @@ class PhaseTimer:
             if bus is not None and hasattr(bus, "recv") and hasattr(bus, "send"):
                 bus.recv = self._timed(bus.recv, recv=True)
                 bus.send = self._timed(bus.send, recv=False)
+
+    def install_bus_only(self, core: Any) -> None:
+        """Only python-can's share, for a compiled `ControlCore` (`make fast`), whose methods
+        cannot be wrapped: each CAN port's bus (a python-can object) is, and `end_cycle(compute_s)`,
+        called with each cycle's compute time (the loop statistics' `record`), closes the cycle.
+        The read / update / write / publish split is then not measured (NaN)."""
+        self._bus_only = True
+        self._in_cycle = True
+        for port in core.ports:
+            bus = getattr(port, "bus", None)
+            if bus is not None and hasattr(bus, "recv") and hasattr(bus, "send"):
+                bus.recv = self._timed(bus.recv, recv=True)
+                bus.send = self._timed(bus.send, recv=False)
+
+    def end_cycle(self, compute_s: float) -> None:
+        """Bus-only mode: the cycle that just ended computed for `compute_s` [s]."""
+        if not self._bus_only:
+            return
+        i = self._index
+        b = self._buffers
+        for name in ("read", "update", "write"):
+            b[name][i] = math.nan
+        b["publish"][i] = compute_s  # the whole cycle, so that the totals below stay right
+        b["python_can"][i] = self._can_s
+        b["python_can_recv"][i] = self._can_recv_s
+        b["python_can_send"][i] = self._can_s - self._can_recv_s
+        self._can_s = self._can_recv_s = 0.0
+        self._index = (i + 1) % self._window
+        self.cycles += 1
 
     def _timed(self, method: Callable[..., Any], *, recv: bool) -> Callable[..., Any]:
         clock = self._clock
@@ -138,7 +168,12 @@ class PhaseTimer:
             p50, p99 = np.percentile(values, [50, 99])
             out[f"{name}_p50_us"] = float(p50 * 1e6)
             out[f"{name}_p99_us"] = float(p99 * 1e6)
-        total = data["read"] + data["update"] + data["write"] + data["publish"]
+        if self._bus_only:
+            for name in ("read", "update", "write", "publish"):
+                out[f"{name}_p50_us"] = out[f"{name}_p99_us"] = math.nan
+            total = data["publish"]
+        else:
+            total = data["read"] + data["update"] + data["write"] + data["publish"]
         share = data["python_can"] / np.where(total > 0, total, np.inf)
         out["python_can_share_pct"] = float(np.percentile(share, 50) * 100.0)
         out["without_python_can_p50_us"] = float(np.percentile(total - data["python_can"], 50) * 1e6)

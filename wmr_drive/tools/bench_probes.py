@@ -19,6 +19,7 @@ Results are one line `BENCH-RESULT {json}` on stdout; times in the JSON carry th
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import signal
@@ -26,7 +27,7 @@ import sys
 import threading
 import time
 from array import array
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -237,6 +238,19 @@ class PhasedLoopStats(LoopStats):
         }
 
 
+class CanShareLoopStats(PhasedLoopStats):
+    """PhasedLoopStats that also hands each cycle's compute time to `cycle_hook` (the bus-only
+    PhaseTimer of a compiled daemon: the end of each cycle)."""
+
+    def __init__(self, rate_hz: float, cycle_hook: Callable[[float], None]) -> None:
+        super().__init__(rate_hz)
+        self.cycle_hook = cycle_hook
+
+    def record(self, lateness_s: float, compute_s: float, period_s: float) -> None:
+        super().record(lateness_s, compute_s, period_s)
+        self.cycle_hook(compute_s)
+
+
 def name_os_threads() -> None:
     """Give every Python thread started from now on its name at the OS level too (15 bytes, comm),
     so that /proc/<pid>/task/*/stat tells the control thread from the telemetry threads."""
@@ -268,34 +282,45 @@ def _daemon(argv: Sequence[str]) -> int:
     p.add_argument("--stats-out", required=True)
     p.add_argument("--phases", action="store_true",
                    help="split each cycle into read/update/write/publish (costs the cycle a few µs)")
+    p.add_argument("--can-share", action="store_true",
+                   help="only python-can's time per cycle (for a compiled daemon, whose methods cannot be wrapped)")
     p.add_argument("cli_args", nargs=argparse.REMAINDER)
     args = p.parse_args(argv)
     cli_args = args.cli_args[1:] if args.cli_args[:1] == ["--"] else args.cli_args
     stats: list[PhasedLoopStats] = []
     phases = PhaseTimer()
 
-    class PhasedRunner(RealtimeRunner):
-        def __init__(self, core: Any, **kwargs: Any) -> None:
-            # Swapped before the thread starts: the loop binds core.stats once, at its start.
-            core.stats = PhasedLoopStats(core.stats.rate_hz)
-            stats.append(core.stats)
-            sample_call, loop_stats = core.sample_call, core.stats
-            core.sample_call = lambda period_s, consumer: sample_call(period_s, loop_stats.timed_consumer(consumer))
-            if args.phases:
-                phases.install(core)
-            super().__init__(core, **kwargs)
+    # A factory in RealtimeRunner's place, not a subclass: compiled classes (`make fast`) cannot
+    # have interpreted subclasses.
+    def phased_runner(core: Any, **kwargs: Any) -> RealtimeRunner:
+        # Swapped before the thread starts: the loop binds core.stats once, at its start.
+        core.stats = (CanShareLoopStats(core.stats.rate_hz, phases.end_cycle) if args.can_share and not args.phases
+                      else PhasedLoopStats(core.stats.rate_hz))
+        stats.append(core.stats)
+        sample_call, loop_stats = core.sample_call, core.stats
+        # A compiled ControlCore has no instance attributes to put a wrapper in: its telemetry on
+        # the control thread then goes untimed (0 calls reported).
+        with contextlib.suppress(AttributeError, TypeError):
+            core.sample_call = lambda period_s, consumer: sample_call(
+                period_s, loop_stats.timed_consumer(consumer))
+        if args.phases:
+            phases.install(core)
+        elif args.can_share:
+            phases.install_bus_only(core)
+        return RealtimeRunner(core, **kwargs)
 
     def mark(*_: Any) -> None:
         if stats:
             stats[-1].mark()
             phases.mark()
 
-    app.RealtimeRunner = PhasedRunner  # type: ignore[attr-defined]  # run_daemon looks it up per call
+    app.RealtimeRunner = phased_runner  # type: ignore[attr-defined,assignment]  # run_daemon looks it up per call
     signal.signal(signal.SIGUSR2, mark)
     try:
         rc = cli.main(cli_args)
     finally:
-        result = {**stats[-1].phase_summary(), **(phases.phase_summary() if args.phases else {})} if stats else {}
+        split = phases.phase_summary() if args.phases or args.can_share else {}
+        result = {**stats[-1].phase_summary(), **split} if stats else {}
         with open(args.stats_out, "w", encoding="utf-8") as fh:
             json.dump(result, fh)
     return rc

@@ -24,6 +24,27 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[2]
 RESULT_TAG = "BENCH-RESULT "  # a child's result line: the tag, then one JSON object
 CLOCK_TICKS_PER_S = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+# How children start: this interpreter, and with `use_compiled` the compiled copy of `make fast`
+# first on PYTHONPATH (-P: the working directory, the repository root, must not come first).
+_child_python: list[str] = [sys.executable]
+_child_env: dict[str, str] = {}
+
+
+def use_compiled(tree: Path | None) -> None:
+    """Start every later child (and `child_command`) on the compiled copy in `tree` (None: the
+    pure-Python sources)."""
+    global _child_python, _child_env
+    if tree is None:
+        _child_python, _child_env = [sys.executable], {}
+        return
+    path = os.environ.get("PYTHONPATH")
+    _child_python = [sys.executable, "-P"]
+    _child_env = {"PYTHONPATH": str(tree) + (os.pathsep + path if path else "")}
+
+
+def child_command(argv: Sequence[str]) -> tuple[list[str], dict[str, str]]:
+    """The argv and environment of a child running `python argv...` the way `use_compiled` set."""
+    return [*_child_python, *argv], {**os.environ, **_child_env}
 
 
 def free_port() -> int:
@@ -37,10 +58,11 @@ class Child:
     """A child process with its combined stdout/stderr collected by a reader thread."""
 
     def __init__(self, argv: Sequence[str], env: Mapping[str, str] | None = None) -> None:
+        command, base_env = child_command(argv)
         self.started_s = time.monotonic()  # just before spawning [s, monotonic]
         self.proc = subprocess.Popen(
-            [sys.executable, *argv], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-            env={**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}, cwd=REPO, start_new_session=True,
+            command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+            env={**base_env, "PYTHONUNBUFFERED": "1", **(env or {})}, cwd=REPO, start_new_session=True,
         )
         self.lines: list[str] = []
         self._cond = threading.Condition()

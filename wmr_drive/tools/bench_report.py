@@ -73,6 +73,8 @@ ROWS: tuple[tuple[str, str, str, str], ...] = (
     ("simulate", "real_time_factor", "simulate 1000 s, loop alone [x real time]", "{:.0f}"),
     ("simulate", "process_wall_time_s", "simulate 1000 s, process wall time [s]", "{:.2f}"),
     ("simulate", "wall_time_s", "simulate 1000 s, loop wall time [s]", "{:.2f}"),
+    ("simulate", "pure_process_real_time_factor", "simulate, pure sources, same run [x] (--compiled)", "{:.0f}"),
+    ("simulate", "speed_up_over_pure", "compiled / pure speed, whole process [x] (--compiled)", "{:.2f}"),
     ("startup", "start_to_ready_s", "start -> READY, median [s]", "{:.2f}"),
     ("startup", "start_to_ready_max_s", "start -> READY, max [s]", "{:.2f}"),
 )
@@ -118,7 +120,8 @@ def evaluate_targets(results: dict[str, Any]) -> list[dict[str, Any]]:
 def median_results(repeats: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """Per-number medians of the sections over repeated benches; targets re-evaluated on them."""
     first = repeats[0]
-    merged: dict[str, Any] = {"machine": first["machine"], "seconds": first["seconds"], "repeats": len(repeats)}
+    merged: dict[str, Any] = {"machine": first["machine"], "seconds": first["seconds"], "repeats": len(repeats),
+                              "build": first.get("build", "pure")}
     for section in SECTIONS:
         merged[section] = {}
         for key, value in first[section].items():
@@ -149,7 +152,7 @@ def render_table(results: dict[str, Any]) -> str:
         f"wmr-drive bench — {m['date']}",
         f"machine: {m['cpu_model']}, {m['cores']} cores, {m['implementation']} {m['python']}, "
         f"Linux {m['kernel']}, load avg {m['load_avg_1m_at_start']:.2f} at start",
-        f"phase {results['seconds']:g} s per real-time run"
+        f"build: {results.get('build', 'pure')} sources; phase {results['seconds']:g} s per real-time run"
         + (f", medians of {repeats} repeats" if repeats > 1 else ""),
         "",
     ]
