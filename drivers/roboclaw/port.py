@@ -394,8 +394,7 @@ class RoboclawPort(LinkReporting):
         for ctl in self._controllers.values():
             with self._lock:
                 cmd, epoch, ctl.cmd = ctl.cmd, ctl.cmd_epoch, None
-                wanted, done = ctl.bringup_requested, ctl.bringup_done
-                identified = ctl.version is not None
+                wanted, done, identified = ctl.bringup_requested, ctl.bringup_done, ctl.version is not None
             if not identified:
                 continue  # not identified since the latest open: nothing but Read Version goes to it
             if cmd is not None and epoch != self._epoch:

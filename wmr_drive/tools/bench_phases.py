@@ -86,11 +86,7 @@ class PhaseTimer:
         core.cycle = timed_cycle
         core.machine.step = timed_step
         core._publish = timed_publish
-        for port in core.ports:
-            bus = getattr(port, "bus", None)
-            if bus is not None and hasattr(bus, "recv") and hasattr(bus, "send"):
-                bus.recv = self._timed(bus.recv, recv=True)
-                bus.send = self._timed(bus.send, recv=False)
+        self._wrap_buses(core)
 
     def install_bus_only(self, core: Any) -> None:
         """Only python-can's share, for a compiled `ControlCore` (`make fast`), whose methods
@@ -99,6 +95,10 @@ class PhaseTimer:
         The read / update / write / publish split is then not measured (NaN)."""
         self._bus_only = True
         self._in_cycle = True
+        self._wrap_buses(core)
+
+    def _wrap_buses(self, core: Any) -> None:
+        """Time the `recv` and `send` of the python-can bus under each of `core`'s CAN ports."""
         for port in core.ports:
             bus = getattr(port, "bus", None)
             if bus is not None and hasattr(bus, "recv") and hasattr(bus, "send"):
