@@ -1,7 +1,7 @@
 """The simulated robot's physics: two driven wheels on a rigid body, with ground truth.
 
-Each wheel has its own true radius (a worn wheel is one value), an optional first-order motor
-velocity lag, a gear ratio and an encoder with finite counts per motor revolution, optional
+Each wheel has its own true radius (a worn wheel is one value), an optional dead time and
+first-order motor velocity lag, a gear ratio and an encoder with finite counts per motor revolution, optional
 slip and a constant speed loss (the paper's "external error"). Commands are held constant over
 a step (zero-order hold) and the body moves along the exact arc of that step.
 
@@ -10,11 +10,17 @@ Wheel motion is integrated exactly (exponential solution of the lag) and the bod
 exact arc for the step's mean wheel speeds. The track half-width is the true one (it may differ
 from what the robot's config believes). An optional `Ground` (sim_bus.ground) adds random slip
 noise and timed slip events between the rim and the ground; the encoders never see it.
+
+Dead time (`motor_delay_s`): the wheel responds to the command given `motor_delay_s` earlier (a
+pure transport delay before the lag). A command change at plant time t takes effect at exactly
+t + motor_delay_s: the step that holds that instant is split there. 0 (the default) keeps the
+undelayed path bit for bit.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 from sim_bus.ground import Ground, GroundParams
@@ -32,19 +38,66 @@ class WheelParams:
     encoder_counts_per_rev: int = 0  # counts per motor revolution; 0: exact (unquantised)
     slip_fraction: float = 0.0  # 0..1: share of the rim speed lost to slip on the ground
     speed_loss_rad_s: float = 0.0  # constant loss of wheel speed toward zero (a drag disturbance)
+    motor_delay_s: float = 0.0  # dead time between a command and the wheel's first response [s]
+
+
+_DUE_EPS_S = 1e-9  # a delayed command due within this of a step boundary takes effect there
 
 
 class _Wheel:
-    __slots__ = ("angle_rad", "command_rad_s", "params", "speed_rad_s")
+    __slots__ = ("_delayed", "_last_queued_rad_s", "angle_rad", "command_rad_s", "params", "speed_rad_s")
 
     def __init__(self, params: WheelParams) -> None:
+        if not (math.isfinite(params.motor_delay_s) and params.motor_delay_s >= 0.0):
+            raise ValueError(f"motor_delay_s must be >= 0, got {params.motor_delay_s}")
         self.params = params
         self.angle_rad = 0.0
         self.speed_rad_s = 0.0
-        self.command_rad_s = 0.0
+        self.command_rad_s = 0.0  # the command the wheel follows now (with a dead time: the delayed one)
+        # With a dead time: (due time [s], command [rad/s]) of every change not yet in effect, oldest first.
+        self._delayed: deque[tuple[float, float]] = deque()
+        self._last_queued_rad_s = 0.0
+
+    def command(self, wheel_rad_s: float, t_s: float) -> None:
+        """The command given at plant time t_s [s]: in effect now, or motor_delay_s later."""
+        delay_s = self.params.motor_delay_s
+        if delay_s <= 0.0:
+            self.command_rad_s = wheel_rad_s
+            return
+        if wheel_rad_s == self._last_queued_rad_s:
+            return
+        due_s = t_s + delay_s
+        queue = self._delayed
+        if queue and queue[-1][0] >= due_s - _DUE_EPS_S:
+            queue.pop()  # given again at the same instant: the last word counts
+        queue.append((due_s, wheel_rad_s))
+        self._last_queued_rad_s = wheel_rad_s
+
+    def advance(self, t_s: float, dt_s: float) -> float:
+        """Advance from plant time t_s by dt_s, applying the delayed commands that fall due on the way;
+        return the mean wheel speed over the step [rad/s]."""
+        queue = self._delayed
+        if not queue:
+            return self.step(dt_s)
+        end_s = t_s + dt_s
+        now_s = t_s
+        travelled_rad = 0.0
+        while queue and queue[0][0] <= now_s + _DUE_EPS_S:
+            self.command_rad_s = queue.popleft()[1]
+        while queue and queue[0][0] < end_s - _DUE_EPS_S:
+            due_s, value = queue.popleft()
+            travelled_rad += self.step(due_s - now_s) * (due_s - now_s)
+            now_s = due_s
+            self.command_rad_s = value
+            while queue and queue[0][0] <= now_s + _DUE_EPS_S:
+                self.command_rad_s = queue.popleft()[1]
+        travelled_rad += self.step(end_s - now_s) * (end_s - now_s)
+        return travelled_rad / dt_s
 
     def step(self, dt_s: float) -> float:
         """Advance the wheel by dt_s; return the mean wheel speed over the step [rad/s]."""
+        if dt_s <= 0.0:
+            return self.speed_rad_s
         p = self.params
         # The speed loss pulls the steady speed toward zero by at most its size.
         cmd = self.command_rad_s
@@ -117,17 +170,17 @@ class Plant:
         self.x_m, self.y_m, self.theta_rad = x_m, y_m, theta_rad
 
     def set_wheel_command(self, right_rad_s: float, left_rad_s: float) -> None:
-        """Wheel speed commands [rad/s], held until the next call."""
-        self.right.command_rad_s = right_rad_s
-        self.left.command_rad_s = left_rad_s
+        """Wheel speed commands [rad/s] given now, held until the next call (each in effect after its dead time)."""
+        self.right.command(right_rad_s, self.t_s)
+        self.left.command(left_rad_s, self.t_s)
 
     def step(self, dt_s: float) -> None:
         """Advance time by dt_s [s]."""
         if dt_s <= 0.0:
             return
         right, left = self.right, self.left
-        w_r = right.step(dt_s)
-        w_l = left.step(dt_s)
+        w_r = right.advance(self.t_s, dt_s)
+        w_l = left.advance(self.t_s, dt_s)
         p_r, p_l = right.params, left.params
         rim_r = w_r * p_r.radius_m * (1.0 - p_r.slip_fraction)
         rim_l = w_l * p_l.radius_m * (1.0 - p_l.slip_fraction)

@@ -30,7 +30,7 @@ from wmr_drive.config_base import DriveSection
 from wmr_drive.config_base import Section as _Section
 from wmr_drive.config_base import WheelName as WheelName
 from wmr_drive.config_localization import LocalizationConfig
-from wmr_drive.config_sim import PoseFixesConfig, SlipEventConfig
+from wmr_drive.config_sim import PoseFixesConfig, SlipEventConfig, WiringConfig, wiring_truth
 
 # Bounded types: an upper bound also rejects inf; every comparison rejects NaN.
 PositiveLength = Annotated[float, msgspec.Meta(gt=0.0, le=100.0, description="m")]
@@ -43,6 +43,7 @@ Coordinate = Annotated[float, msgspec.Meta(ge=-1.0e6, le=1.0e6)]
 Port = Annotated[int, msgspec.Meta(ge=1, le=65535)]
 Byte = Annotated[int, msgspec.Meta(ge=0, le=255)]
 SimFirmware = Literal["0.5", "0.6"]
+DeadTime = Annotated[float, msgspec.Meta(ge=0.0, le=10.0, description="s")]
 
 ControllerName = Literal["conventional", "position_orientation", "proposed", "kanayama"]
 
@@ -150,6 +151,11 @@ class SimConfig(_Section, frozen=True):
     right_wheel_radius_m: PositiveLength = 0.11  # true radii; a worn wheel is one value
     left_wheel_radius_m: PositiveLength = 0.11
     motor_time_constant_s: Seconds = 0.0  # first-order motor velocity lag
+    right_motor_time_constant_s: Seconds | None = None  # None: motor_time_constant_s
+    left_motor_time_constant_s: Seconds | None = None
+    motor_delay_s: DeadTime = 0.0  # dead time of each wheel's speed response to its command
+    right_motor_delay_s: DeadTime | None = None  # None: motor_delay_s
+    left_motor_delay_s: DeadTime | None = None
     encoder_counts_per_rev: Annotated[int, msgspec.Meta(ge=0, le=1 << 24)] = 0  # per motor rev; 0 exact
     right_slip_fraction: Fraction = 0.0
     left_slip_fraction: Fraction = 0.0
@@ -172,6 +178,7 @@ class SimConfig(_Section, frozen=True):
     hub: HubConfig = HubConfig()
     pty_link: str | None = None  # serial drives: the simulator links its pseudo-terminal at this path
     faults: FaultsConfig = FaultsConfig()
+    wiring: WiringConfig = WiringConfig()  # the truth of what turns each wheel; absent: what `drives` says
 
 
 def _default_zenoh() -> dict[str, Any]:
@@ -303,6 +310,8 @@ def _check_semantics(cfg: Config) -> None:
     if type(r) is not type(lft):
         raise ValueError("drives: both wheels must use the same drive type")
     r.check_pair(lft, cfg.bus)
+    if cfg.sim is not None:
+        wiring_truth(cfg.sim.wiring, {"right": r, "left": lft})
     if cfg.localization.enabled:
         check_localization(cfg)
 

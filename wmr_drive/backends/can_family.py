@@ -44,9 +44,11 @@ from wmr_drive.backends.sim_params import (
     sim_pose_fix_params,
     sim_track_half_width_m,
     sim_wheel_params,
+    sim_wiring,
 )
 from wmr_drive.config import Config, ConfigError
 from wmr_drive.config_base import WheelName
+from wmr_drive.config_sim import WheelTruth
 
 if TYPE_CHECKING:
     from sim_bus.cia402 import Cia402Mount
@@ -94,8 +96,9 @@ class CanBackend(Backend):
         """The drive of `wheel` on `port`; ConfigError naming its key when its settings are refused."""
 
     @abstractmethod
-    def _sim_mount(self, wheel: WheelName) -> AxisMount | Cia402Mount:
-        """How the simulator wires the emulated drive of `wheel` (node id, gear, direction, ...)."""
+    def _sim_mount(self, truth: WheelTruth) -> AxisMount | Cia402Mount:
+        """The emulated drive that turns a wheel built as `truth` says: the device of
+        drives.<truth.drive> on node truth.key[0], with the true gear and direction."""
 
     # ------------------------------------------------------------------------ real drives
     def build_hardware(self, *, sim_link: SimLink | None = None, can_log: str | None = None,
@@ -129,7 +132,8 @@ class CanBackend(Backend):
 
         cfg = self._cfg
         sim = sim_of(cfg)
-        mounts = {wheel: self._sim_mount(wheel) for wheel in WHEELS}
+        truth = sim_wiring(cfg, sim)  # which drive turns which wheel, which way, with which gear
+        mounts = {wheel: self._sim_mount(truth[wheel]) for wheel in WHEELS}
         wheels = {wheel: sim_wheel_params(sim, wheel, mounts[wheel].gear_ratio, sim.encoder_counts_per_rev)
                   for wheel in WHEELS}
         return SimParams(

@@ -12,6 +12,7 @@ from wmr_drive.backends.can_family import CanBackend
 from wmr_drive.backends.cia402_schema import Cia402DriveConfig
 from wmr_drive.config import Config, ConfigError
 from wmr_drive.config_base import WheelName
+from wmr_drive.config_sim import WheelTruth
 
 if TYPE_CHECKING:
     from sim_bus.cia402 import Cia402Mount
@@ -32,9 +33,11 @@ class Cia402Backend(CanBackend):
         except (DriveError, ValueError) as exc:
             raise ConfigError(f"drives.{wheel}: {exc}") from None
 
-    def _sim_mount(self, wheel: WheelName) -> Cia402Mount:
+    def _sim_mount(self, truth: WheelTruth) -> Cia402Mount:
+        """The emulated drive turning a wheel: the device of drives.<truth.drive> (its EDS and counts
+        per motor turn) on the true node id, with the true gear and direction."""
         from sim_bus.cia402 import Cia402Mount
 
-        d = self._drives[wheel]
-        return Cia402Mount(node_id=d.node_id, eds_path=str(d.eds or DEFAULT_EDS_PATH), gear_ratio=d.gear_ratio,
-                           direction=d.direction, counts_per_rev=d.counts_per_rev)
+        d = self._drives[truth.drive]
+        return Cia402Mount(node_id=int(truth.key[0]), eds_path=str(d.eds or DEFAULT_EDS_PATH),
+                           gear_ratio=truth.gear_ratio, direction=truth.direction, counts_per_rev=d.counts_per_rev)

@@ -12,6 +12,7 @@ from wmr_drive.backends.can_family import CanBackend
 from wmr_drive.backends.odrive_schema import OdriveDriveConfig
 from wmr_drive.config import Config
 from wmr_drive.config_base import ConfigError, WheelName
+from wmr_drive.config_sim import WheelTruth
 
 if TYPE_CHECKING:
     from sim_bus.odrive import AxisMount
@@ -35,16 +36,17 @@ class OdriveBackend(CanBackend):
         except ValueError as exc:  # e.g. an unreadable flat_endpoints.json
             raise ConfigError(f"drives.{wheel}: {exc}") from None
 
-    def _sim_mount(self, wheel: WheelName) -> AxisMount:
-        """The emulated axis of `wheel`: firmware 0.5, or 0.6 with the product and version of `sim`."""
+    def _sim_mount(self, truth: WheelTruth) -> AxisMount:
+        """The emulated axis turning a wheel: the firmware `sim.odrive_firmware` gives the drive
+        (0.5, or 0.6 with the product and version of `sim`), the true node id, gear and direction."""
         from sim_bus.odrive import AxisMount
         from sim_bus.odrive.axis06 import Odrive06Mount
 
-        d = self._drives[wheel]
         sim = sim_of(self._cfg)
         chosen = sim.odrive_firmware
-        firmware = chosen if isinstance(chosen, str) else chosen.get(wheel, "0.5")
+        firmware = chosen if isinstance(chosen, str) else chosen.get(truth.drive, "0.5")
+        node_id = int(truth.key[0])
         if firmware == "0.6":
-            return Odrive06Mount(node_id=d.node_id, gear_ratio=d.gear_ratio, direction=d.direction,
+            return Odrive06Mount(node_id=node_id, gear_ratio=truth.gear_ratio, direction=truth.direction,
                                  product=sim.odrive_product, fw_version=sim.odrive_fw_version)
-        return AxisMount(node_id=d.node_id, gear_ratio=d.gear_ratio, direction=d.direction)
+        return AxisMount(node_id=node_id, gear_ratio=truth.gear_ratio, direction=truth.direction)

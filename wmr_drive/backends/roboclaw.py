@@ -44,6 +44,7 @@ from wmr_drive.backends.sim_params import (
     sim_pose_fix_params,
     sim_track_half_width_m,
     sim_wheel_params,
+    sim_wiring,
 )
 from wmr_drive.config import Config, ConfigError
 from wmr_drive.config_base import WheelName
@@ -77,7 +78,8 @@ class PtyLink(SimLink):
 def sim_params_from(cfg: Config) -> RoboclawSimParams:
     """The RoboClaw simulator's plain parameters from the `sim` and `drives` sections.
 
-    The emulated encoders count sim.encoder_counts_per_rev per motor turn when it is set (a
+    `sim.wiring` says which channel turns which wheel (a swap names the other channel), which
+    way and with which gear. The emulated encoders count sim.encoder_counts_per_rev per motor turn when it is set (a
     mis-configured drives.*.counts_per_rev then shows as a scale error, as on a real robot),
     else drives.*.counts_per_rev: a RoboClaw always reports whole counts.
     """
@@ -85,14 +87,16 @@ def sim_params_from(cfg: Config) -> RoboclawSimParams:
 
     sim = sim_of(cfg)
     drives = own_drives(cfg, RoboclawDriveConfig)
+    truth = sim_wiring(cfg, sim)  # which channel turns which wheel, which way, with which gear
     mounts = {}
     wheels = {}
-    for wheel, d in drives.items():
-        mounts[wheel] = ChannelMount(address=d.address, channel=d.channel, gear_ratio=d.gear_ratio,
-                                     direction=d.direction,
+    for wheel in drives:
+        t, d = truth[wheel], drives[truth[wheel].drive]
+        mounts[wheel] = ChannelMount(address=int(t.key[0]), channel=str(t.key[1]), gear_ratio=t.gear_ratio,
+                                     direction=t.direction,
                                      counts_per_rev=sim.encoder_counts_per_rev or d.counts_per_rev)
         # encoder counts 0 here: the emulated controller counts (whole counts) itself
-        wheels[wheel] = sim_wheel_params(sim, wheel, d.gear_ratio, 0)
+        wheels[wheel] = sim_wheel_params(sim, wheel, t.gear_ratio, 0)
     if mounts["right"].address == mounts["left"].address and mounts["right"].channel == mounts["left"].channel:
         raise ConfigError("drives: right and left use the same address and channel")
     return RoboclawSimParams(

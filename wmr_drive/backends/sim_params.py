@@ -8,6 +8,7 @@ from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
 from wmr_drive.config_base import ConfigError, WheelName
+from wmr_drive.config_sim import WheelTruth, wiring_truth
 
 if TYPE_CHECKING:  # the simulator is imported when a simulated robot is built, never for real drives
     from sim_bus.faults import FaultParams
@@ -20,21 +21,34 @@ if TYPE_CHECKING:  # the simulator is imported when a simulated robot is built, 
 
 
 def sim_wheel_params(sim: SimConfig, wheel: WheelName, gear_ratio: float, encoder_counts_per_rev: int) -> WheelParams:
-    """The simulated wheel `wheel`: its true radius, motor lag, slip and drag from `sim`.
+    """The simulated wheel `wheel`: its true radius, dead time, motor lag, slip and drag from `sim`.
 
-    gear_ratio: motor turns per wheel turn; encoder_counts_per_rev: per motor turn, 0 exact.
+    gear_ratio: the true motor turns per wheel turn (sim_wiring); encoder_counts_per_rev: per
+    motor turn, 0 exact. The right_/left_ dead time and time constant override the shared ones.
     """
     from sim_bus.plant import WheelParams
 
     right = wheel == "right"
+    tau_s = sim.right_motor_time_constant_s if right else sim.left_motor_time_constant_s
+    delay_s = sim.right_motor_delay_s if right else sim.left_motor_delay_s
     return WheelParams(
         radius_m=sim.right_wheel_radius_m if right else sim.left_wheel_radius_m,
-        motor_time_constant_s=sim.motor_time_constant_s,
+        motor_time_constant_s=sim.motor_time_constant_s if tau_s is None else tau_s,
+        motor_delay_s=sim.motor_delay_s if delay_s is None else delay_s,
         gear_ratio=gear_ratio,
         encoder_counts_per_rev=encoder_counts_per_rev,
         slip_fraction=sim.right_slip_fraction if right else sim.left_slip_fraction,
         speed_loss_rad_s=sim.right_speed_loss_rad_s if right else sim.left_speed_loss_rad_s,
     )
+
+
+def sim_wiring(cfg: Config, sim: SimConfig) -> dict[WheelName, WheelTruth]:
+    """`sim.wiring` resolved against `drives`: per wheel, the configured drive that really turns it
+    (its node_id or address and channel), the true direction and gear ratio (ConfigError naming the key)."""
+    try:
+        return wiring_truth(sim.wiring, {"right": cfg.drives.right, "left": cfg.drives.left})
+    except ValueError as exc:  # load() checked it already; a config built in code may not have been
+        raise ConfigError(str(exc)) from None
 
 
 def sim_fault_params(sim: SimConfig) -> FaultParams:
