@@ -12,7 +12,7 @@ from sim_bus.plant import Plant, WheelParams
 def _run(right: WheelParams, left: WheelParams, steps: list[tuple[float, float, float]]) -> list[tuple[float, ...]]:
     """steps: (dt_s, right command, left command) given at the start of each step; -> (t, w_r, w_l, x, th) after."""
     plant = Plant(right, left, 0.32)
-    out = []
+    out: list[tuple[float, ...]] = []
     for dt_s, r, lft in steps:
         plant.set_wheel_command(r, lft)
         plant.step(dt_s)
