@@ -9,6 +9,7 @@ reversed motor turns its wheel backward, an 8 % heavier gear turns it 8 % less p
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -174,3 +175,44 @@ def test_the_dead_time_delays_the_wheels_response_by_exactly_its_length(family: 
     undelayed = first_moving_cycle()
     assert first_moving_cycle("sim.motor_delay_s=0.05") == undelayed + 5
     assert first_moving_cycle("sim.right_motor_delay_s=0.03", "sim.left_motor_delay_s=0.2") == undelayed + 3
+
+
+def test_over_the_socketcand_hub_a_swapped_pair_turns_the_other_wheel_backward() -> None:
+    """`wmr-drive sim`'s hub serves the same truth: the drives reached over socketcand in real time."""
+    from sim_bus.runner import SimServer
+
+    overrides = ["sim.wiring.right.node_id=1", "sim.wiring.left.node_id=0"]
+    sim_cfg = load(REPO / "config" / "sim-hub.yaml", overrides)
+    with SimServer(backend_for(sim_cfg).sim_params(), "127.0.0.1", 0) as server:  # type: ignore[attr-defined]
+        cfg = load(REPO / "config" / "sim-hub.yaml", [*overrides, f"bus.port={server.port}"])
+        backend = backend_for(cfg)
+        hw = backend.build_hardware()
+        drives = (hw.right, hw.left)
+        start: tuple[float, float] | None = None
+        t0 = time.monotonic()
+        for d in drives:
+            d.request_enable(t0)
+        try:
+            while (t := time.monotonic()) < t0 + 10.0:
+                for port in hw.ports:
+                    port.poll(t)
+                if start is None and all(d.status().armed for d in drives):
+                    truth = server.robot.wheel_states  # (angle_rad, speed_rad_s) per wheel, under the robot's lock
+                    start, t_start = (truth["right"][0], truth["left"][0]), t
+                if start is not None and t > t_start + RUN_S + SETTLE_S:
+                    break
+                moving = start is not None and t < t_start + RUN_S
+                hw.right.set_wheel_speed(SPEED_RAD_S if moving else 0.0, t)
+                hw.left.set_wheel_speed(0.0, t)
+                for port in hw.ports:
+                    port.end_cycle(t)
+                time.sleep(PERIOD_S)
+            assert start is not None, f"drives never armed: {[d.status() for d in drives]}"
+            truth = server.robot.wheel_states
+            true_right, true_left = truth["right"][0] - start[0], truth["left"][0] - start[1]
+        finally:
+            for d in drives:
+                d.disable(time.monotonic())
+            hw.close()
+    assert abs(true_right) < 0.01
+    assert true_left == pytest.approx(-EXPECTED_TURNS_RAD, rel=0.3)  # real time: the run lasts about RUN_S
