@@ -5,15 +5,25 @@ BIN := $(VENV)/bin
 # The pure core: no I/O, no clock. mypy --strict runs on exactly these files.
 CORE := wmr_drive/core
 
-.PHONY: venv run test lint typecheck clean paper acceptance fast
+.PHONY: venv run test lint typecheck clean paper acceptance fast lock
 
+LOCK := requirements.lock
+
+# Exactly the versions of requirements.lock, hashes checked (wmr_drive/tools/lockfile.py); then the
+# project itself, editable, without dependencies and with the locked build backend (no isolation:
+# an isolated build would fetch whatever setuptools is newest).
 venv: $(VENV)/.installed
 
-$(VENV)/.installed: pyproject.toml
+$(VENV)/.installed: pyproject.toml $(LOCK)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/python -m pip install --quiet --require-hashes --no-deps -r $(LOCK)
+	$(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e .
 	touch $@
+
+# Re-resolve requirements.lock from pyproject.toml with uv (needs the package index): after a
+# change of dependencies in pyproject.toml, or to take new releases on purpose; then `make test`.
+lock: venv
+	$(BIN)/python -m wmr_drive.tools.lockfile write --lock $(LOCK)
 
 # The paper's diagonal: (0, 0) -> (10, 10) at 0.1 m/s.
 DIAGONAL := {"kind": "line", "start": [0, 0], "end": [10, 10], "speed": 0.1}
@@ -71,7 +81,14 @@ STAGED_VENV = $(DESTDIR)$(INSTALL_VENV)
 .PHONY: install
 install: $(if $(FAST),fast)
 	test -x $(STAGED_VENV)/bin/python || $(INSTALL_PYTHON) -m venv $(STAGED_VENV)
-	$(STAGED_VENV)/bin/python -m pip install --quiet --no-compile --upgrade $(PIP_INSTALL_ARGS) .
+# The runtime and build sections of the lock (everything before its test section), then the
+# project without dependencies; then the installed versions are checked against the lock.
+	sed '/^# --- section: test/,$$d' $(LOCK) > $(STAGED_VENV)/runtime.lock
+	$(STAGED_VENV)/bin/python -m pip install --quiet --no-compile --require-hashes --no-deps \
+		$(PIP_INSTALL_ARGS) -r $(STAGED_VENV)/runtime.lock
+	$(STAGED_VENV)/bin/python -m pip install --quiet --no-compile --upgrade --no-deps --no-build-isolation \
+		$(PIP_INSTALL_ARGS) .
+	$(STAGED_VENV)/bin/python -m wmr_drive.tools.lockfile check --lock $(STAGED_VENV)/runtime.lock
 # Extensions of an earlier FAST=1 install would shadow the sources just installed: always drop them.
 	find $(STAGED_VENV)/lib -path '*/site-packages/*' \( -path '*/site-packages/wmr_drive/*' \
 		-o -path '*/site-packages/drivers/*' -o -path '*/site-packages/sim_bus/*' -o -name '*__mypyc.*' \) \
