@@ -19,7 +19,7 @@ import pytest
 
 from wmr_drive.cli import main as cli
 from wmr_drive.tools.paper import GROUPS
-from wmr_drive.tools.paper_published import DEFAULT_TABLES, load_published
+from wmr_drive.tools.paper_published import load_published
 
 HAS_MATPLOTLIB = importlib.util.find_spec("matplotlib") is not None
 needs_matplotlib = pytest.mark.skipif(not HAS_MATPLOTLIB, reason="matplotlib (the `plot` extra) is not installed")
@@ -147,8 +147,8 @@ def test_table_ii_convergence_below_1_cm_matches_the_csv_logs(report: Path) -> N
 
 
 def test_the_paper_columns_carry_the_published_values_and_only_on_the_paper_s_rows(report: Path) -> None:
-    pub = load_published(DEFAULT_TABLES)
-    assert pub.data, f"{DEFAULT_TABLES} is part of the shared reference"
+    pub = load_published()  # the package data: in every clone and install
+    assert pub.data, pub.source
     tables = {name: _table(report, name) for name in ("Table II", "Table III", "Table IV", "Table V")}
     letters = {r["name"]: r for r in _index(report)["runs"]}
     a = ("A conventional (K=90)", GROUPS["equal"])

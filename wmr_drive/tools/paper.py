@@ -2,7 +2,7 @@
 
 Every run goes through `wmr_drive.cli.app.simulate` (daemon loop, ODrive driver, CAN frames on a
 virtual bus, emulated ODrives, plant) on the paper's line (0, 0) -> (10, 10) at 0.1 m/s, with
-ideal actuators and exact encoders (controllers.md §8) and limits opened wide enough never to
+ideal actuators and exact encoders (docs/controllers.md §8) and limits opened wide enough never to
 bind (the paper's controllers ask for up to ~206 rad/s at a wheel for one cycle).
 Writes DIR/report.md, DIR/report.json, DIR/runs/<run>.csv and the figures DIR/fig8.png,
 DIR/fig9.png and DIR/diagonal.png (PNG, when matplotlib is installed).
@@ -81,7 +81,8 @@ def reproduce(
 ) -> PaperResult:
     """Run every experiment, compute the tables, draw the figures, write report.md/.json.
 
-    published: paper-tables.yaml (default: ../shared/reference/paper-tables.yaml).
+    published: a YAML file of the paper's values laid out as wmr_drive/tools/paper_published.yaml
+    (default: that file, shipped as package data).
     """
     wall0 = time.perf_counter()
     out = Path(out_dir)
@@ -206,7 +207,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", help=f"base config (default {DEFAULT_CONFIG})")
     parser.add_argument("--readme-figure", help="also write the small trajectories PNG here")
     parser.add_argument("--published",
-                        help=f"the paper's transcribed tables (default {paper_published.DEFAULT_TABLES})")
+                        help="another file of the paper's transcribed values, laid out as the default "
+                             f"(default: wmr_drive/tools/{paper_published.PACKAGE_TABLES}, package data)")
 
 
 def run(args: argparse.Namespace) -> int:

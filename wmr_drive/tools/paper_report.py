@@ -1,7 +1,7 @@
 """The Markdown report of `wmr-drive paper`: Tables II-V with the published values, errors, reading.
 
 Every measured number comes from the runs' metrics (wmr_drive.tools.run_metrics); every
-published one from paper-tables.yaml (wmr_drive.tools.paper_published), never invented.
+published one from paper_published.yaml (wmr_drive.tools.paper_published), never invented.
 """
 
 from __future__ import annotations
@@ -165,7 +165,7 @@ def _paper_tables(result: PaperResult) -> list[str]:
         "## Figures stated in the paper's text (Section V)", "",
         _table(["figure", "paper", "reproduction", "verdict"],
                [list(row) for row in pp.text_figures(pub, {r.spec.name: r.metrics for r in runs})]
-               or [["(paper-tables.yaml not available)", pp.NA, "", pp.NA]]), "",
+               or [["(the paper's values are not available)", pp.NA, "", pp.NA]]), "",
     ]
 
 
