@@ -6,16 +6,13 @@ import struct
 import threading
 import uuid
 from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 import can
 import pytest
 
 from sim_bus.robot import SimParams, SimRobot
-
-SHARED = Path(__file__).resolve().parents[2].parent / "shared"
-DBC_PATH = SHARED / "reference" / "odrive-cansimple.dbc"
+from tests.odrive_dbcs import DBC_05
 
 # CANSimple command ids, written here from the spec (tests never import drivers/).
 HEARTBEAT, ESTOP, SET_AXIS_STATE, ENCODER = 0x01, 0x02, 0x07, 0x09
@@ -106,11 +103,10 @@ def make_rig() -> Iterator[Any]:
 
 @pytest.fixture
 def dbc() -> Any:
-    """ODrive's CANSimple DBC (firmware 0.5.6); the test is skipped without /work/shared."""
-    if not DBC_PATH.is_file():
-        pytest.skip(f"{DBC_PATH} not present")
-    cantools = pytest.importorskip("cantools")
-    return cantools.database.load_file(str(DBC_PATH))
+    """ODrive's CANSimple DBC (firmware 0.5.6), from the odrive-can package."""
+    import cantools
+
+    return cantools.database.load_file(str(DBC_05))
 
 
 _OUR_THREADS = ("hub-", "sim-realtime")

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import math
 import struct
-from pathlib import Path
 from typing import Any
 
 import pytest
@@ -17,6 +16,7 @@ from sim_bus.odrive.axis import AxisSettings
 from sim_bus.odrive.axis06 import Odrive06Mount, OdriveAxis06Sim
 from sim_bus.odrive.endpoints06 import endpoints_for, flat_endpoints_document
 from sim_bus.robot import SimParams
+from tests.odrive_dbcs import DBC_06
 from tests.sim.conftest import (
     CLEAR_ERRORS,
     CLOSED_LOOP,
@@ -25,7 +25,6 @@ from tests.sim.conftest import (
     SET_AXIS_STATE,
     SET_INPUT_VEL,
     SET_LIMITS,
-    SHARED,
     closed_loop,
     frame,
     input_vel,
@@ -35,7 +34,6 @@ NODE = 3
 GET_VERSION, GET_ERROR, RX_SDO, TX_SDO = 0x00, 0x03, 0x04, 0x05
 WATCHDOG, ESTOP_BIT, DRV_FAULT = 0x0100_0000, 0x0200_0000, 0x20
 SUCCESS, BUSY, DISARMED = 0, 1, 3
-DBC06 = SHARED / "reference" / "odrive-cansimple-0.6.10.dbc"
 
 
 def make_axis(fw: tuple[int, int, int] = (0, 6, 10), product: str = "s1", **settings: Any) -> OdriveAxis06Sim:
@@ -184,10 +182,9 @@ def test_replies_go_out_on_the_bus_through_sim_robot(make_rig: Any) -> None:
 
 
 def test_frames_of_the_emulator_decode_with_the_0_6_10_dbc() -> None:
-    if not DBC06.is_file():
-        pytest.skip(f"{DBC06} not present")
-    cantools = pytest.importorskip("cantools")
-    db = cantools.database.load_file(str(Path(DBC06)), strict=False)
+    import cantools
+
+    db = cantools.database.load_file(str(DBC_06), strict=False)
     axis = make_axis(fw=(0, 6, 11))
     arm(axis)
     axis.raise_error(DRV_FAULT)

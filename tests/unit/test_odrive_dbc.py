@@ -1,7 +1,7 @@
 """Every CANSimple message of both firmware codecs against its own DBC with cantools.
 
-0.5.x against ODrive's DBC for 0.5.6 and 0.6.x against ODrive's DBC for 0.6.10 (both in
-../shared/reference; skipped when absent). For each message: the DBC names the same id, the
+0.5.x against ODrive's DBC for 0.5.6 and 0.6.x against ODrive's DBC for 0.6.10 (both from the
+`odrive-can` package, tests/odrive_dbcs.py). For each message: the DBC names the same id, the
 same length, sender and signals (position, width, sign, float, scale), and both encode the
 same sample values to the same bytes and decode them back alike. Hand-derived golden bytes
 for the frames the driver uses are in test_odrive_frames.py and test_odrive06_frames.py.
@@ -19,20 +19,16 @@ import pytest
 from drivers.odrive import CODEC_05, CODEC_06, frames
 from drivers.odrive.codec06 import AXIS_STATE_NAMES_06, ODRIVE_ERROR_NAMES, PROCEDURE_RESULT_NAMES, ODriveError
 from drivers.odrive.messages import MessageSpec, Signal, decode_message, encode_message
+from tests.odrive_dbcs import DBC_05, DBC_06
 
-REFERENCE = Path(__file__).resolve().parents[2].parent / "shared" / "reference"
-DBC_FILES = {"0.5": REFERENCE / "odrive-cansimple.dbc", "0.6": REFERENCE / "odrive-cansimple-0.6.10.dbc"}
+DBC_FILES = {"0.5": DBC_05, "0.6": DBC_06}
 CODECS = {"0.5": CODEC_05, "0.6": CODEC_06}
 NODE = 3  # a node other than 0, so that frame id != command id
 SENDERS = {"host": ["Master"], "drive": [f"ODrive_Axis{NODE}"], "both": ["Master", f"ODrive_Axis{NODE}"]}
 
 
 def _load(firmware: str) -> Any:
-    pytest.importorskip("cantools")
-    path = DBC_FILES[firmware]
-    if not path.is_file():
-        pytest.skip(f"ODrive DBC not found at {path}")
-    return _parse(path)
+    return _parse(DBC_FILES[firmware])
 
 
 @cache

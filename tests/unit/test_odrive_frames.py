@@ -4,23 +4,20 @@ from __future__ import annotations
 
 import math
 import struct
-from pathlib import Path
 from typing import Any
 
 import pytest
 
 from drivers import odrive
 from drivers.can_port import BadFrame
-
-DBC_PATH = Path(__file__).resolve().parents[2].parent / "shared" / "reference" / "odrive-cansimple.dbc"
+from tests.odrive_dbcs import DBC_05
 
 
 @pytest.fixture(scope="module")
 def dbc() -> Any:
-    cantools = pytest.importorskip("cantools")
-    if not DBC_PATH.is_file():
-        pytest.skip(f"ODrive DBC not found at {DBC_PATH}")
-    return cantools.database.load_file(str(DBC_PATH))
+    import cantools
+
+    return cantools.database.load_file(str(DBC_05))  # ODrive's own, from the odrive-can package
 
 
 # --- golden frames ---------------------------------------------------------------------------
