@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
+import numpy.typing as npt
 
 from wmr_drive.core.kinematics import DiffDriveGeometry
 from wmr_drive.tools.run_metrics import (
@@ -39,6 +40,8 @@ PoseSource = Literal["odometry", "truth"]
 PAPER_GEOMETRY = DiffDriveGeometry(wheel_radius_m=0.11, track_half_width_m=0.32)  # Table I
 FULL_RESOLUTION_S = 5.0  # keep every row of the first seconds (the transients); thin the rest
 MAX_POINTS = 4000  # per series and panel after the first seconds: keeps figures fast and small
+# Row indices into a log's columns: numpy's stubs accept only integer (or bool) arrays as indices.
+RowIndex = npt.NDArray[np.int64]
 
 
 @dataclass(frozen=True)
@@ -64,7 +67,7 @@ def _pyplot() -> Any:
     return plt
 
 
-def _rows(log: RunLog) -> Array:
+def _rows(log: RunLog) -> RowIndex:
     """Row indices to draw: from the trajectory start, all of the first seconds, then thinned."""
     i0 = trajectory_start_index(log.state)
     t = log["t_s"][i0:] - log["t_s"][i0]
