@@ -203,12 +203,19 @@ def test_non_finite_and_oversized_payloads_are_rejected(daemon_and_client: tuple
 def test_cmd_vel_teleoperates_and_its_timeout_stops_the_robot(daemon_and_client: tuple[Daemon, Client]) -> None:
     _, client = daemon_and_client
     pub = client.session.declare_publisher(f"{PREFIX}/cmd_vel")
-    for _ in range(20):
+    # Teleoperate at 20 Hz until the robot is in TELEOP at the commanded speed (the 2 Hz status and
+    # the acceleration limit take their time; a loaded machine more): judged on what the daemon
+    # publishes, never on a fixed count of commands.
+    deadline = time.monotonic() + 10.0
+    while True:
         pub.put(json.dumps({"v_m_s": 0.2, "omega_rad_s": 0.0}))
+        t_last = time.monotonic()  # no later than the daemon receives it: the timeout runs from then
         time.sleep(0.05)
-    client.wait_state("TELEOP", timeout_s=1.0)
-    assert client.latest["pose"]["v_m_s"] == pytest.approx(0.2, abs=0.03)
-    t_last = time.monotonic()
+        latest = client.latest
+        if (latest.get("status", {}).get("state") == "TELEOP"
+                and latest.get("pose", {}).get("v_m_s", 0.0) == pytest.approx(0.2, abs=0.03)):
+            break
+        assert time.monotonic() < deadline, f"not teleoperated at 0.2 m/s: {latest.get('status')}, {latest.get('pose')}"
     status = client.wait_state("IDLE", timeout_s=3.0)  # 0.5 s timeout, then a limited deceleration
     assert time.monotonic() - t_last >= 0.4
     assert status["fault"] is None

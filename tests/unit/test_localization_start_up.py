@@ -38,17 +38,20 @@ def test_a_fix_captured_just_before_the_first_reading_of_a_parked_robot_is_appli
     assert est.counters["too_old"] == 0
 
 
-def test_a_fix_older_than_history_or_with_only_the_anchor_is_still_too_old_and_before_any_tick_apart() -> None:
+def test_a_fix_older_than_history_is_too_old_and_one_racing_the_first_reading_counts_as_start_up() -> None:
     moving = _anchored(11, travel_m=0.001)  # rolling after the anchor: before it, the robot stood still
     assert moving.apply_fix(PoseFix(0.0, 0.0, None, -0.05, 0.01, None)) == "initialized"
-    stale = _anchored(11)
-    assert stale.apply_fix(PoseFix(0.0, 0.0, None, 0.1 - 1.5, 0.01, None)) == "too_old"  # > history_s old
+    early = _anchored(11)  # captured 1.4 s before the first reading: sent while the daemon started
+    assert early.apply_fix(PoseFix(0.0, 0.0, None, 0.1 - 1.5, 0.01, None)) == "before_start"
+    stale = _anchored(400)  # 4 s of readings: the first is forgotten, a 1.5 s old fix is late
+    assert stale.history.trimmed
+    assert stale.apply_fix(PoseFix(0.0, 0.0, None, 3.99 - 1.5, 0.01, None)) == "too_old"  # > history_s old
     none = _anchored(0)  # before the first wheel reading: dropped, counted apart (start-up, not late)
     assert none.apply_fix(PoseFix(0.0, 0.0, None, 0.0, 0.01, None)) == "before_start"
     assert (none.counters["before_start"], none.counters["too_old"]) == (1, 0)
-    alone = _anchored(1)  # only the anchor: nothing to replay over
-    assert alone.apply_fix(PoseFix(0.0, 0.0, None, 0.0, 0.01, None)) == "too_old"
-    assert (stale.counters["too_old"], alone.counters["too_old"]) == (1, 1)
+    alone = _anchored(1)  # only the anchor: nothing to replay over yet, a start-up race in real time
+    assert alone.apply_fix(PoseFix(0.0, 0.0, None, 0.0, 0.01, None)) == "before_start"
+    assert (stale.counters["too_old"], alone.counters["too_old"], alone.counters["before_start"]) == (1, 0, 1)
 
 
 def test_a_clean_lockstep_run_counts_no_fix_too_old() -> None:

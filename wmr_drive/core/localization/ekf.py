@@ -1,6 +1,6 @@
 """The augmented-state EKF's arithmetic: prediction by the encoder increments, pose-fix update. Pure.
 
-# spec: /work/shared/docs/calibration.md §1.3-1.5 (docs/calibration.md in the README's terms).
+# Design and its departures from the textbook filter: docs/localization.md; the equations are written out below.
 State X = [x, y, theta, C_r, C_l, l_a] (m, m, rad, -, -, m), covariance P (6x6, a list of six
 row lists, symmetric). Wheel 1 = right, theta CCW-positive, as in core.kinematics.
 

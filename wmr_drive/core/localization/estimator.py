@@ -125,11 +125,11 @@ class Estimator:
         if t_s > newest + self.params.future_tolerance_s:
             return self._count("out_of_range")
         t_s = min(t_s, newest)
-        if t_s < newest - self.params.history_s or t_s < self.epoch_t_s:
-            return self._count("too_old")
-        at_s = hist.replay_instant(t_s)  # None: no tick before it to replay from
-        if at_s is None:
-            return self._count("too_old")
+        in_reach = t_s >= newest - self.params.history_s and t_s >= self.epoch_t_s
+        at_s = hist.replay_instant(t_s) if in_reach else None  # None: no tick before it to replay from
+        if at_s is None:  # before the first wheel reading while it is still held: start-up, not late
+            start_up = not hist.trimmed and t_s <= hist.oldest_t_s and self.epoch_t_s == -math.inf
+            return self._count("before_start" if start_up else "too_old")
         t_s = at_s
         if self.probe is not None:
             return self._probe_fix(fix, t_s)

@@ -56,13 +56,14 @@ class Applied:
 class History:
     """Ticks (oldest first) covering keep_s seconds, and the fixes applied within them."""
 
-    __slots__ = ("_times", "fixes", "keep_s", "ticks")
+    __slots__ = ("_times", "fixes", "keep_s", "ticks", "trimmed")
 
     def __init__(self, keep_s: float) -> None:
         self.keep_s = keep_s
         self.ticks: list[Tick] = []
         self._times: list[float] = []
         self.fixes: list[Applied] = []
+        self.trimmed = False  # True once the first tick was forgotten: it is no longer the start
 
     def __len__(self) -> int:
         return len(self.ticks)
@@ -84,6 +85,7 @@ class History:
             cut = bisect.bisect_left(self._times, horizon) - 1
             del self.ticks[:cut]
             del self._times[:cut]
+            self.trimmed = self.trimmed or cut > 0
             if self.fixes and self.fixes[0].t_s < self._times[0]:
                 self.fixes = [a for a in self.fixes if a.t_s >= self._times[0]]
 

@@ -142,10 +142,10 @@ class LocalizationParams:
     def guard_threshold(self, dof: int, interval_s: float = GUARD_REFERENCE_INTERVAL_S) -> float:
         """The guard's d2 threshold for a fix interval_s [s] after the previous one.
 
-        guard_probability is per GUARD_REFERENCE_INTERVAL_S of fixes (the note's 5 Hz): a faster
-        source gets a proportionally smaller false-alarm probability per fix, so that the guard
-        fires as rarely per second at 100 Hz as at 5 Hz instead of 20 times as often (each false
-        alarm freezes the parameters for guard_hold_s).
+        guard_probability is per GUARD_REFERENCE_INTERVAL_S of fixes (0.2 s: 5 Hz, the fix rate the
+        defaults were tuned at): a faster source gets a proportionally smaller false-alarm
+        probability per fix, so that the guard fires as rarely per second at 100 Hz as at 5 Hz
+        instead of 20 times as often (each false alarm freezes the parameters for guard_hold_s).
         """
         share = min(max(interval_s, 1e-3), GUARD_REFERENCE_INTERVAL_S) / GUARD_REFERENCE_INTERVAL_S
         return chi2_quantile(1.0 - (1.0 - self.guard_probability) * share, dof)
