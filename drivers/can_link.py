@@ -1,6 +1,6 @@
 """The link side of a `CanPort`: naming I/O failures, reading error frames, rebuilding the bus.
 
-What python-can raises when a link fails (../shared/docs/field-faults.md §1 #20, §2.4): a
+What python-can raises when a link fails (docs/drives.md §7): a
 `can.CanError` (ENOBUFS "No buffer space available [Error Code 105]", "Transmit buffer full",
 ENETDOWN, ENODEV, ENXIO), a raw `OSError` (socketcand's BrokenPipeError after a dropped TCP
 connection, `SocketcanBus()` with the adapter gone: errno 19), `termios.error` (slcan over a

@@ -1,4 +1,4 @@
-"""A simulated CAN adapter with the faults of ../shared/docs/field-faults.md §4.1, for the daemon's end.
+"""A simulated CAN adapter with the field faults of docs/drives.md §7-§8, for the daemon's end.
 
 `FaultyAdapter(channel).open(channel)` returns a `FaultyBus`: a python-can bus on the in-process
 `virtual` channel that raises exactly what python-can raises for each field fault, and delivers

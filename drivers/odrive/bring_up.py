@@ -6,7 +6,7 @@ watchdog set-up, which heartbeats may confirm closed loop, and the error text. N
 send (the Get_Version probe, RxSdo writes and reads, Get_Error requests). It never blocks and
 never sends by itself.
 
-Rules (/work/shared/docs/odrive-0.6.md §3, §4, §7):
+Rules (docs/drives.md §3, §4, §6):
 - Until the firmware is known nothing arms, and `codec` is None (the axis then sends only
   messages that mean the same on both firmwares).
 - 0.5: a heartbeat taken in after the arming request confirms it, as it always did.

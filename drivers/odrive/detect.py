@@ -1,6 +1,6 @@
 """Which firmware an ODrive axis runs (0.5.x or 0.6.x): heartbeat layout plus a Get_Version probe. Pure.
 
-The procedure of /work/shared/docs/odrive-0.6.md §3 (a synthesis; ODrive documents none):
+The procedure of docs/drives.md §3 (a synthesis; ODrive documents none):
 - Heartbeat layout: 0.5.3-0.5.6 set byte 7 bit 7 (trajectory_done, true by default; bit 0 is
   the controller error flag) with bytes 5 and 6 flags of 0 or 1; 0.6.x leaves byte 7 at 0, has
   byte 6 = 0 or 1 (trajectory_done) and byte 5 = a procedure result (0..16). A byte 7 of 0 is

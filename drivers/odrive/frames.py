@@ -1,7 +1,7 @@
 """ODrive CANSimple frames whose meaning is the same on firmware 0.5.x and 0.6.x (pure encode/decode).
 
-Protocol facts (ODrive's DBCs for 0.5.6 and 0.6.10, in /work/shared/reference/, and
-/work/shared/docs/odrive-0.6.md §1): arbitration id = node_id << 5 | cmd_id on 11-bit ids, all
+Protocol facts (ODrive's DBCs for 0.5.6 and 0.6.10, as the `odrive-can` package ships them, and
+docs/drives.md §1): arbitration id = node_id << 5 | cmd_id on 11-bit ids, all
 values little-endian. The drive sends Heartbeat (0x01, every 100 ms by default) and
 Get_Encoder_Estimates (0x09, every 10 ms by default) cyclically.
 

@@ -106,7 +106,8 @@ def counts_restarted(ctl: Controller, channel: str, raw: int, speed_counts_s: in
     """True if this u32 encoder reading is a restarted counter: (about) 0, after a reading that
     four times the wheel's speed [counts/s] over the time since [s], plus a margin, cannot bridge.
 
-    A RoboClaw that reset (brown-out, logic supply) counts from 0 again (field-faults #11, #18).
+    A RoboClaw that reset mid-run (a brown-out under load, or a logic supply that dipped) counts
+    from 0 again (docs/drives.md §7).
     """
     last_raw = ctl.unwrappers[channel].last_raw
     last_s = ctl.last_read_s.get(channel)

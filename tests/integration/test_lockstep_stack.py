@@ -1,6 +1,6 @@
 """The full stack in lock-step: daemon loop, ODrive driver, real CAN frames, emulated ODrives, plant.
 
-Figures from ../shared/docs/controllers.md §8, judged on along/cross-track errors over the last
+Expected figures (ideal actuators, exact encoders, dt = 10 ms), judged on along/cross-track errors over the last
 20 % of a run, and the safety behaviour of the daemon under every simulator fault.
 """
 
@@ -54,7 +54,7 @@ def steady_max_abs(rows: list[dict[str, float | str]], column: str) -> float:
     return max(abs(float(r[column])) for r in tail)
 
 
-# ------------------------------------------------------------------------ spec §8 through the stack
+# ------------------------------------------------------------------------ docs/controllers.md §8 through the stack
 def test_odometry_matches_truth_within_2_mm_after_the_full_diagonal_with_real_encoders(tmp_path: Path) -> None:
     cfg = config("sim.motor_time_constant_s=0.05", "sim.encoder_counts_per_rev=4096", *WIDE_LIMITS)
     summary, rows = run_rows(cfg, 150.0, tmp_path)
@@ -83,16 +83,16 @@ def test_position_orientation_lags_along_track_by_v_over_kp(tmp_path: Path) -> N
     cfg = config("control.controller=position_orientation", "sim.start_pose=[0, 0, 0.7853981633974483]",
                  *IDEAL, *WIDE_LIMITS)
     _, rows = run_rows(cfg, 40.0, tmp_path)
-    # v_r / Kp = 0.1 / 20 = 5.0 mm (spec §8), within 3 %.
+    # v_r / Kp = 0.1 / 20 = 5.0 mm (docs/controllers.md §8), within 3 %.
     assert steady(rows, "along_track_m") == pytest.approx(0.005, rel=0.03)
 
 
 def test_proposed_started_aligned_lags_25_mm_with_sub_millimetre_cross_track(tmp_path: Path) -> None:
-    # The paper's law (spec §6C as printed): no feed-forward, no cross-track term.
+    # The paper's law (docs/controllers.md §6C as printed): no feed-forward, no cross-track term.
     cfg = config("control.controller=proposed", "control.feedforward=false", "control.gains={Kn: 0}",
                  "sim.start_pose=[0, 0, 0.7853981633974483]", *IDEAL, *WIDE_LIMITS)
     _, rows = run_rows(cfg, 40.0, tmp_path)
-    # v_r / Kp = 0.1 / 4 = 25 mm (spec §8), within 3 %.
+    # v_r / Kp = 0.1 / 4 = 25 mm (docs/controllers.md §8), within 3 %.
     assert steady(rows, "along_track_m") == pytest.approx(0.025, rel=0.03)
     assert steady_max_abs(rows, "cross_track_m") < 0.001
 
@@ -101,7 +101,7 @@ def test_position_orientation_on_a_ccw_circle_lags_in_heading_by_omega_over_ko(t
     cfg = config("control.controller=position_orientation", *IDEAL, *WIDE_LIMITS)
     circle = {"kind": "circle", "radius": 2.0, "speed": 0.1, "direction": "ccw", "turns": 1}
     _, rows = run_rows(cfg, 60.0, tmp_path, trajectory=circle)
-    # omega_r / Ko = (0.1 / 2.0) / 14 = 3.571 mrad (spec §8), within 5 %.
+    # omega_r / Ko = (0.1 / 2.0) / 14 = 3.571 mrad (docs/controllers.md §8), within 5 %.
     assert steady(rows, "heading_err_rad") == pytest.approx(0.05 / 14, rel=0.05)
 
 
@@ -138,7 +138,7 @@ def test_worn_right_wheel_without_calibration_drives_far_off_while_odometry_sees
     end = rows[-1]
     truth_vs_odometry = math.hypot(float(end["x_m"]) - float(end["true_x_m"]),
                                    float(end["y_m"]) - float(end["true_y_m"]))
-    assert truth_vs_odometry > 1.0  # metres: encoders cannot see a radius error (spec §6)
+    assert truth_vs_odometry > 1.0  # metres: encoders cannot see a radius error (docs/controllers.md §6)
     assert steady_max_abs(rows, "cross_track_m") < 0.005  # odometry believes it tracks the line
 
 

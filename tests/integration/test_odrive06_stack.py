@@ -2,7 +2,7 @@
 
 Daemon loop, OdriveAxis with firmware "auto" (the default) or set by hand, real CAN frames on a
 virtual bus, sim_bus's 0.6 emulator and the plant. Error bits and their names below are written
-from /work/shared/docs/odrive-0.6.md §2.1 (the 0.6.10 DBC's value table), not taken from the code.
+from the 0.6.10 DBC's value table (docs/drives.md §2), not taken from the code.
 """
 
 from __future__ import annotations
@@ -100,7 +100,7 @@ def test_status_shows_version_and_hardware_of_each_drive() -> None:
 
 @pytest.mark.parametrize("firmware", ["0.5", "0.6"])
 def test_the_diagonal_is_tracked_within_the_same_figures_on_both_firmwares(firmware: str, tmp_path: Path) -> None:
-    # position_orientation lags along track by v / Kp = 0.1 / 20 = 5.0 mm (controllers.md §8), within 3 %.
+    # position_orientation lags along track by v / Kp = 0.1 / 20 = 5.0 mm (docs/controllers.md §8), within 3 %.
     cfg = config(f"sim.odrive_firmware='{firmware}'", "control.controller=position_orientation",
                  "sim.start_pose=[0, 0, 0.7853981633974483]", *IDEAL, *WIDE_LIMITS)
     summary, rows = run_rows(cfg, 40.0, tmp_path)

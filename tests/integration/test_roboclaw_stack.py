@@ -88,7 +88,7 @@ def test_position_orientation_lags_along_track_by_v_over_kp(tmp_path: Path) -> N
     _, rows = run_rows(config("control.controller=position_orientation", ALIGNED, *IDEAL, *WIDE_LIMITS), 40.0,
                        tmp_path)
     tail = rows[int(len(rows) * 0.8):]
-    # v_r / Kp = 0.1 / 20 = 5.0 mm (controllers.md §8), within 3 %
+    # v_r / Kp = 0.1 / 20 = 5.0 mm (docs/controllers.md §8), within 3 %
     assert sum(r["along_track_m"] for r in tail) / len(tail) == pytest.approx(0.005, rel=0.03)
 
 

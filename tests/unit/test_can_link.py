@@ -1,5 +1,5 @@
 """CanPort's link boundary (drivers/can_port.py, drivers/can_link.py) with the exact exceptions seen
-in the field (../shared/docs/field-faults.md §4.5): every one is a lost link, named, never raised
+in the field (docs/drives.md §7): every one is a lost link, named, never raised
 into the loop; the bus is rebuilt with backoff by the injected factory, inline or on a helper
 thread that never blocks poll; error frames are read; a rebuilt bus counts as connected at its
 first frame."""

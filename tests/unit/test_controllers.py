@@ -1,4 +1,4 @@
-"""Controllers (spec §6): registry, hand-computed single steps, anti-windup, finiteness."""
+"""Controllers (docs/controllers.md §6): registry, hand-computed single steps, anti-windup, finiteness."""
 
 from __future__ import annotations
 
@@ -273,7 +273,7 @@ def test_proposed_cross_track_term_vanishes_at_rest_and_reverses_when_backing(v_
 
 def _paper_law(dt: float, e_t: float, e_th: float, phi: tuple[float, float], w_hat: tuple[float, float],
                state: list[float]) -> tuple[float, float]:
-    """Eqs. 15-23 as printed (spec §6C, literal: E_ref = 0, C1 = C2 = 1), written out here."""
+    """Eqs. 15-23 as printed (docs/controllers.md §6C, literal: E_ref = 0, C1 = C2 = 1), written out here."""
     kp, ko, k1, k2, k3, k4 = 4.0, 3.0, 1.0, 1.0, 1.0, 1.0
     u1 = (kp * e_t + LA * ko * e_th) / R
     u2 = (kp * e_t - LA * ko * e_th) / R
@@ -297,7 +297,7 @@ def test_literal_without_cross_track_and_feedforward_is_the_paper_law_exactly() 
         ref = Reference(*rng.uniform(-5, 5, size=3), *rng.uniform(-0.5, 0.5, size=4))  # ignored by this law
         got = ctrl.update(0.01, ORIGIN, ref, TrackingErrors(e_t, e_n, math.hypot(e_t, e_n), e_th),
                           phi[0], phi[1], w_hat[0], w_hat[1])
-        if math.isnan(state[0]):  # spec §6C leaves w_cmd's start open: both start from w^
+        if math.isnan(state[0]):  # docs/controllers.md §6C leaves w_cmd's start open: both start from w^
             state[0], state[1] = w_hat
         want = _paper_law(0.01, e_t, e_th, phi, w_hat, state)
         assert got == pytest.approx(want, rel=1e-12, abs=1e-12)

@@ -1,6 +1,7 @@
-"""Each driver tells a rebooted drive (field-faults #11) apart from motion and from its own disable,
-reports what showed it in `status().rebooted` until the next request_enable, and keeps its wheel
-angle going instead of jumping with the restarted position counter."""
+"""Each driver tells a drive that rebooted mid-run (brown-out, watchdog, a reset from another tool)
+apart from motion and from its own disable, reports what showed it in `status().rebooted` until
+the next request_enable, and keeps its wheel angle going instead of jumping with the restarted
+position counter."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Kinematics (spec §2): inverse/forward with radius multipliers, wheel 1 = right."""
+"""Kinematics (docs/controllers.md §2): inverse/forward with radius multipliers, wheel 1 = right."""
 
 from __future__ import annotations
 

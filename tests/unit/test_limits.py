@@ -1,4 +1,4 @@
-"""Limiter (spec §7): body and wheel limits keep the curvature, acceleration limit, NaN guard."""
+"""Limiter (docs/controllers.md §7): body and wheel limits keep the curvature, acceleration limit, NaN guard."""
 
 from __future__ import annotations
 

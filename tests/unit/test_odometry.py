@@ -1,4 +1,4 @@
-"""Dead reckoning (spec §3): trapezoidal update, seeding, reset, counter unwrapping."""
+"""Dead reckoning (docs/controllers.md §3): trapezoidal update, seeding, reset, counter unwrapping."""
 
 from __future__ import annotations
 
@@ -49,7 +49,7 @@ def test_right_wheel_ahead_turns_counter_clockwise() -> None:
     odo = Odometry(GEO)
     odo.update(0.0, 0.0)
     odo.update(2.0, 1.0)
-    assert odo.theta_rad > 0.0  # wheel 1 = right (spec §1): CCW positive
+    assert odo.theta_rad > 0.0  # wheel 1 = right (docs/controllers.md §1): CCW positive
 
 
 def test_heading_is_unwrapped_past_pi() -> None:

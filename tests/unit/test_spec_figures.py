@@ -1,4 +1,4 @@
-"""The figures of controllers.md §8, reproduced through the pure core and the simulated plant.
+"""The figures of docs/controllers.md §8, reproduced through the pure core and the simulated plant.
 
 Ideal actuators and exact encoders unless said, dt = 0.01 s, the paper line (0, 0) -> (10, 10)
 at 0.1 m/s, robot R = 0.11 m, l_a = 0.32 m, start (0, 0, 0). "Steady" = the last 20 % of the
@@ -26,7 +26,7 @@ V_R = 0.1  # m/s, the paper's speed
 CIRCLE_D2_CCW = {"kind": "circle", "radius": 2.0, "speed": V_R, "direction": "ccw", "turns": 1}
 ALIGNED = (0.0, 0.0, math.pi / 4)
 ALL = ["conventional", "position_orientation", "proposed", "kanayama"]
-# The paper's proposed law (spec §6C as printed): no cross-track term, no feed-forward.
+# The paper's proposed law (docs/controllers.md §6C as printed): no cross-track term, no feed-forward.
 PAPER_C: dict[str, object] = {"gains": {"Kn": 0.0}, "feedforward": False}
 
 
@@ -108,7 +108,7 @@ def test_worn_right_wheel_calibrated_keeps_the_truth_within_1_cm_of_odometry() -
 
 
 def test_worn_right_wheel_with_c1_rounded_to_0_818_drifts_as_the_radius_error_predicts() -> None:
-    # spec §8 says C1 = 0.818 keeps the truth within 1 cm; over 14.1 m it does not: the residual
+    # docs/controllers.md §8: C1 rounded to 0.818 does not keep the truth within 1 cm over 14.1 m: the residual
     # relative radius error eps = 1 - 0.818 * 0.11 / 0.09 = 2.22e-4 turns the truth by
     # eps * s / (2 l_a) unseen, a lateral drift of eps * s^2 / (4 l_a) = 34.7 mm at s = 14.14 m.
     r = run("kanayama", right_wheel=WheelParams(radius_m=0.09), right_radius_multiplier=0.818)

@@ -1,4 +1,4 @@
-"""Tracking errors (spec §5), hand-derived in the robot frame."""
+"""Tracking errors (docs/controllers.md §5), hand-derived in the robot frame."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Reference trajectories (spec §4): geometry, speed profiles, the limits of the sampled
+"""Reference trajectories (docs/controllers.md §4): geometry, speed profiles, the limits of the sampled
 reference of every kind, and stopping along the path."""
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ that the gateway accepts a TCP connection at all (0.5 s at most): python-can's o
 retries a refused connection for 10 s in a busy loop, which would burn a core on the helper
 thread for as long as the gateway is away. A socketcand link that stops forwarding frames for
 `SOCKETCAND_SILENCE_S` also counts as lost: a TCP gateway can vanish without any error reaching
-us (field-faults #9).
+us (a dead link that raises no exception; docs/drives.md §7).
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Differential-drive kinematics with per-wheel radius multipliers.
 
-# spec: controllers.md §2 (eqs. 4, 7). Wheel 1 = RIGHT, wheel 2 = LEFT, theta CCW-positive.
+# spec: docs/controllers.md §2 (eqs. 4, 7). Wheel 1 = RIGHT, wheel 2 = LEFT, theta CCW-positive.
 Units: m, rad, m/s, rad/s. Pure: plain floats in and out.
 """
 

@@ -1,6 +1,6 @@
 """Wheel and body limits applied after every controller, and the non-finite guards.
 
-# spec: controllers.md §7. Order of `Limiter.apply` (each step keeps the curvature, i.e. the
+# spec: docs/controllers.md §7. Order of `Limiter.apply` (each step keeps the curvature, i.e. the
 # ratio of the two wheel speeds, by scaling both wheels by one factor):
 #   1. guard: a non-finite command (or dt) is a fault -> output (0, 0), fault text, never NaN;
 #   2. body limits |v| <= linear_speed_m_s, |omega| <= angular_speed_rad_s;

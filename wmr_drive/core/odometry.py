@@ -1,6 +1,6 @@
 """Dead reckoning from wheel encoders (trapezoidal, spec eq. 14) and counter unwrapping.
 
-# spec: controllers.md §3. Per control period n, with wheel angle increments dphi_i(n):
+# spec: docs/controllers.md §3. Per control period n, with wheel angle increments dphi_i(n):
 #   s_n = (C1 R dphi_1 + C2 R dphi_2) / 2,  a_n = (C1 R dphi_1 - C2 R dphi_2) / (2 l_a)
 #   theta_n = theta_{n-1} + (a_{n-1} + a_n) / 2
 #   x_n = x_{n-1} + (s_{n-1} cos theta_{n-1} + s_n cos theta_n) / 2   (y likewise with sin)

@@ -1,6 +1,6 @@
 """The safety supervisor's checks: measurements in, a fault cause (text) or None out. Pure.
 
-spec: controllers.md §7 and the daemon issue's deadlines. A cause names the wheel and what
+spec: docs/controllers.md §7 and the daemon issue's deadlines. A cause names the wheel and what
 was seen, so that FAULT states and start-up failures tell the operator what to fix.
 """
 

@@ -37,7 +37,7 @@ class CycleSample:
     theta_ref_rad: float = 0.0
     v_ref_m_s: float = 0.0  # reference velocity (0 when nothing is tracked)
     omega_ref_rad_s: float = 0.0
-    # Tracking errors (spec §5).
+    # Tracking errors (docs/controllers.md §5).
     along_track_m: float = 0.0
     cross_track_m: float = 0.0
     distance_m: float = 0.0

@@ -1,6 +1,6 @@
 """Tracking errors of the robot against the reference (Fig. 1 of the paper).
 
-# spec: controllers.md §5. With Delta = p_d - p expressed in the robot frame:
+# spec: docs/controllers.md §5. With Delta = p_d - p expressed in the robot frame:
 #   e_t (along-track) = cos th dx + sin th dy    positive: the robot is behind the reference
 #   e_n (cross-track) = -sin th dx + cos th dy   positive: the reference is on the robot's left
 #   e_c (distance)    = |Delta|,   e_th = wrap(th_d - th) to (-pi, pi]

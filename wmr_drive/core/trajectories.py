@@ -1,6 +1,6 @@
 """Reference trajectories: geometry and speed profile, sampled in time. Pure: no I/O, no clock.
 
-# spec: controllers.md §4. A trajectory gives, at time t [s] since it started, the reference
+# spec: docs/controllers.md §4. A trajectory gives, at time t [s] since it started, the reference
 # pose (x_d, y_d [m], theta_d [rad]), velocity (v_r [m/s], omega_r [rad/s]) and acceleration
 # (a_r [m/s^2], alpha_r [rad/s^2], for feed-forward); after its end it holds the final pose at
 # rest. theta_d is unwrapped and continuous, on the branch nearest the start heading, so

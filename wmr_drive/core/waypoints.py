@@ -1,6 +1,6 @@
 """Waypoint trajectories: a polyline driven straight between corners, turning on the spot at each.
 
-# spec: controllers.md §4 (`waypoints`: heading follows each segment). A polyline's heading
+# spec: docs/controllers.md §4 (`waypoints`: heading follows each segment). A polyline's heading
 # jumps at a corner, which no finite yaw rate follows while moving, so the reference slows into
 # every corner to rest (`MotionLimits.accel_m_s2`), turns on the spot to the next segment's
 # heading within `angular_speed_rad_s` / `angular_accel_rad_s2`, and accelerates away again.

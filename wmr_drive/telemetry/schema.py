@@ -82,7 +82,7 @@ class OdomRaw(_Payload, frozen=True):
 
 
 class Errors(_Payload, frozen=True):
-    """Tracking errors (controllers spec §5) and the reference pose they are measured against."""
+    """Tracking errors (docs/controllers.md §5) and the reference pose they are measured against."""
 
     t: float  # s, UNIX time
     seq: int

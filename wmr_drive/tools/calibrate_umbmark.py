@@ -15,14 +15,16 @@ measured (a tape measure, or ground truth in the simulator):
    passes whose |alpha| and |beta| were below `linear_rad` (1 deg: the formulas' second-order
    error is then below 0.02 %); the last pass's estimate if none was.
 
-Departures from the note (§3.2), both against the noise: its fixed 0.1 deg is below the scatter
-that slip noise of 5 mm per metre leaves on 5 + 5 squares of 2 m (about 0.15 deg), so on its own
-every calibration would run all passes; and once the straight runs have removed the large errors
-(exactly: they are arcs of any size), every pass is in UMBmark's linear range and measures the
-parameters afresh with independent noise, so the passes are averaged rather than the last one
-kept (with 2-3 passes the noise of the result drops by 1.4-1.7x). A pass that still saw large
-errors (a track 3 % off: alpha 2.7 deg) is left out of the mean: its estimate carries the
-linearisation's error (0.05 % of l_a there), which the next pass no longer has.
+Departures from the starting design (2 m straight runs, then Borenstein's UMBmark on 2 m
+squares, repeated until |alpha|, |beta| < 0.1 deg, typically 2 passes), both against the noise:
+its fixed 0.1 deg is below the scatter that slip noise of 5 mm per metre leaves on 5 + 5 squares
+of 2 m (about 0.15 deg), so on its own every calibration would run all passes; and once the
+straight runs have removed the large errors (exactly: they are arcs of any size), every pass is
+in UMBmark's linear range and measures the parameters afresh with independent noise, so the
+passes are averaged rather than the last one kept (with 2-3 passes the noise of the result drops
+by 1.4-1.7x). A pass that still saw large errors (a track 3 % off: alpha 2.7 deg) is left out of
+the mean: its estimate carries the linearisation's error (0.05 % of l_a there), which the next
+pass no longer has.
 
 A `Runner` drives one run with a given odometry and says where odometry and (in simulation) the
 truth ended; a `Measurer` turns a run into the measured true end.
@@ -74,7 +76,7 @@ class UmbmarkOptions:
     # noise of 5 mm per metre (docs/calibration.md, UMBmark in the project): the turn error alpha
     # is an angle whatever L while its noise grows as sqrt(L), and the straight runs' scale noise
     # falls as 1/sqrt(D); 1.5 m squares, 4 m runs and 3 passes left l_a at 0.13 % RMS against
-    # 0.18 % for the note's 2 m / 2 m / 2 passes.
+    # 0.18 % for the starting design's 2 m / 2 m / 2 passes.
     side_m: float = 1.5
     distance_m: float = 4.0
     speed_m_s: float = 0.3

@@ -100,8 +100,8 @@ SCENARIOS: tuple[Scenario, ...] = (
         "localization.wheel_noise_m=1.0e-4"), checks=_within_twice_clean()),
     Scenario("filter-noise-x0.25", "worn right, the filter's wheel noise 1/4 of the truth's", _worn_right(
         "localization.wheel_noise_m=6.25e-6"), checks=_within_twice_clean()),
-    # A noisier floor than the filter assumes (the note's scenario J): for information, the
-    # estimates' own noise doubles with the truth's sigma whatever the filter does.
+    # A noisier floor than the filter assumes (the truth's wheel noise 4x the filter's): for
+    # information, the estimates' own noise doubles with the truth's sigma whatever the filter does.
     Scenario("truth-noise-x4", "worn right, the truth's wheel noise 4x the filter's", _worn_right(
         "sim.slip_noise_m=1.0e-4")),
     Scenario("outage", "worn right, fixes stop at 60 s (dead reckoning for 8 m)", _worn_right(

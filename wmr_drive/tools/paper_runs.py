@@ -1,7 +1,7 @@
 """The experiments of `wmr-drive paper`: controllers, options, robot conditions, as config overrides.
 
 Every run is the full stack (`wmr_drive.cli.app.simulate`) on the paper's line at 0.1 m/s with
-ideal actuators and exact encoders (controllers.md §8) and limits opened wide enough never to
+ideal actuators and exact encoders (docs/controllers.md §8) and limits opened wide enough never to
 bind. The paper's reference jumps to its speed at t = 0: the runs that reproduce it use a
 speed profile at 1000 m/s² (full speed after 0.1 ms, inside the first 10 ms period; the
 reference position differs from a step by v²/(2a) = 5 µm), the product's default run uses
@@ -59,7 +59,7 @@ PAPER_GAINS: dict[str, dict[str, float]] = {  # Table VI; Kn = 0: the paper has 
     "conventional": {"K": 90.0},
     "position_orientation": {"Kp": 20.0, "Ko": 14.0},
     "proposed": {"Kp": 4.0, "Ko": 3.0, "K1": 1.0, "K2": 1.0, "K3": 1.0, "K4": 1.0, "Kn": 0.0},
-    "kanayama": {"Kx": 5.0, "Ky": 100.0, "Ktheta": 20.0},  # spec §6 K defaults (not in the paper)
+    "kanayama": {"Kx": 5.0, "Ky": 100.0, "Ktheta": 20.0},  # docs/controllers.md §6K defaults (not in the paper)
 }
 SHIPPED_PROPOSED = {**PAPER_GAINS["proposed"], "Kn": 0.4}  # the repaired law's defaults
 

@@ -1,12 +1,12 @@
 """Metrics over one run log (a `simulate` or `record` CSV): the numbers of the paper's tables.
 
 Pure functions over numpy arrays, plus a CSV loader. Units: m, rad, s, m/s, rad/s.
-Definitions used by the report (the spec, controllers.md, defines no convergence time):
+Definitions used by the report (docs/controllers.md defines no convergence time):
 
 - trajectory start: the first row whose state is TRACKING (t = 0 of every metric);
 - motion window: from the trajectory start to the row where the reference position stops
   changing (the line's end), or the end of the log if it never stops;
-- steady value: the mean over the last 20 % of the motion window (controllers.md §8);
+- steady value: the mean over the last 20 % of the motion window (docs/controllers.md §8);
 - settling time of an error: the time from the trajectory start after which the error stays
   within a tolerance of its steady value until the end of the motion window;
 - convergence time (below a threshold): the time after which |error| stays below the threshold
@@ -54,7 +54,7 @@ __all__ = [
 
 Array = npt.NDArray[np.float64]
 
-STEADY_FRACTION = 0.2  # controllers.md §8: steady values over the last 20 % of a run
+STEADY_FRACTION = 0.2  # docs/controllers.md §8: steady values over the last 20 % of a run
 SETTLE_DISTANCE_M = 1e-3  # e_c settled: within 1 mm of its steady value
 SETTLE_HEADING_RAD = 1e-3  # e_theta settled: within 1 mrad of its steady value
 CONVERGENCE_DISTANCE_M = 0.01  # e_c converged: below 1 cm
@@ -176,7 +176,7 @@ def settling_time_s(t_s: Array, error: Array, tolerance: float, fraction: float 
 
 # ---------------------------------------------------------------------------- kinematics
 def body_velocity(right_rad_s: Array, left_rad_s: Array, geometry: DiffDriveGeometry) -> tuple[Array, Array]:
-    """(v [m/s], omega [rad/s]) from wheel speeds by the forward kinematics (spec §2, eq. 7)."""
+    """(v [m/s], omega [rad/s]) from wheel speeds by the forward kinematics (docs/controllers.md §2, eq. 7)."""
     rim_right = geometry.right_radius_m * right_rad_s
     rim_left = geometry.left_radius_m * left_rad_s
     return 0.5 * (rim_right + rim_left), (rim_right - rim_left) / (2.0 * geometry.track_half_width_m)
@@ -185,7 +185,7 @@ def body_velocity(right_rad_s: Array, left_rad_s: Array, geometry: DiffDriveGeom
 def tracking_errors(
     x_m: Array, y_m: Array, theta_rad: Array, x_ref_m: Array, y_ref_m: Array, theta_ref_rad: Array,
 ) -> tuple[Array, Array, Array, Array]:
-    """(along, cross, distance [m], heading [rad]) of a pose against a reference (spec §5)."""
+    """(along, cross, distance [m], heading [rad]) of a pose against a reference (docs/controllers.md §5)."""
     dx, dy = x_ref_m - x_m, y_ref_m - y_m
     c, s = np.cos(theta_rad), np.sin(theta_rad)
     heading = np.angle(np.exp(1j * (theta_ref_rad - theta_rad)))  # wrap to (-pi, pi]

@@ -1,6 +1,6 @@
 """The tracking controllers, chosen by name.
 
-# spec: controllers.md §6. Names: conventional (A), position_orientation (B), proposed (C),
+# spec: docs/controllers.md §6. Names: conventional (A), position_orientation (B), proposed (C),
 # kanayama (K). Gains are keyed by the paper's symbols; missing ones take DEFAULT_GAINS.
 All output wheel speed commands (right, left) [rad/s]; apply wmr_drive.core.limits afterwards and
 call `notify_applied()` with what was sent.

@@ -1,6 +1,6 @@
 """A. The conventional controller (eq. 9): v = K e_t, omega = K e_theta.
 
-# spec: controllers.md §6A. One gain K (paper: 90) on both errors; wheels by §2.
+# spec: docs/controllers.md §6A. One gain K (paper: 90) on both errors; wheels by §2.
 With feedforward the reference (v_r, omega_r) is added to (v, omega). It is the
 position-orientation law (eqs. 10-13) with Kp = Ko = K, so it reuses that law.
 """

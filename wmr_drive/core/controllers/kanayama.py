@@ -1,6 +1,6 @@
 """K. Kanayama et al. (1990) tracking law, the paper's ref. [4] family.
 
-# spec: controllers.md §6K.
+# spec: docs/controllers.md §6K.
 #   v = v_r cos e_theta + Kx e_t,   omega = omega_r + v_r (Ky e_n + Ktheta sin e_theta)
 # Defaults Kx = 5 [1/s], Ky = 100 [1/m^2], Ktheta = 20 [1/m] (good at 0.1 m/s: the linearised
 # lateral loop has natural frequency v_r sqrt(Ky) = 1 rad/s and damping Ktheta / (2 sqrt(Ky)) = 1).

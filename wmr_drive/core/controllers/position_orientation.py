@@ -1,6 +1,6 @@
 """B. The position-orientation controller (eqs. 10-13): v = Kp e_t, omega = Ko e_theta.
 
-# spec: controllers.md §6B. p_dot = Kp (p_d - p) (eq. 10) and theta_dot = Ko e_theta (eq. 11),
+# spec: docs/controllers.md §6B. p_dot = Kp (p_d - p) (eq. 10) and theta_dot = Ko e_theta (eq. 11),
 # rotated into the body with M^-1 (eq. 12); the lateral component cannot be actuated and is
 # dropped, leaving v = Kp e_t. Paper gains Kp = 20, Ko = 14. Without feedforward the steady
 # along-track lag on a line is v_r / Kp and the steady heading lag on a circle omega_r / Ko.

@@ -1,6 +1,6 @@
 """C. The paper's proposed controller (eqs. 15-23): wheel-acceleration law with a wheel-travel PI.
 
-# spec: controllers.md §6C. Per period dt, with d_i = C_i R (phi_i - phi_i(start)):
+# spec: docs/controllers.md §6C. Per period dt, with d_i = C_i R (phi_i - phi_i(start)):
 #   u_1 = (Kp e_t + l_a Ko e_c) / (C1 R),  u_2 = (Kp e_t - l_a Ko e_c) / (C2 R)    (J+M term)
 #   (e_c = wrap(theta_c - theta): the heading error to the corrected target below; e_th if Kn = 0)
 #   E = (d_1 - d_2) - E_ref                                                          (eq. 20)
