@@ -4,10 +4,11 @@ Units: the drive speaks motor turns (rev, rev/s); `OdriveAxis` converts to wheel
 through the gear ratio (motor turns per wheel turn) and the mounting direction (+1 or -1).
 
 Firmware: "0.5" or "0.6" set by hand, or "auto": `detect.FirmwareDetector` decides from the
-heartbeat layout and a Get_Version probe while the axis arms. Until the firmware is known, only
-messages that mean the same on both are sent (`frames.SAME_MEANING_CMDS`; Clear_Errors in its
-one-byte form, which 0.5 reads as a plain Clear_Errors); heartbeats are read for liveness and
-state only, and the axis does not arm. `bring_up.BringUp` holds that state and the 0.6 watchdog
+heartbeat layout and a Get_Version probe when the axis is asked to arm. Until the firmware is
+known, the axis is sent Get_Version requests only (and zero speed and IDLE if it is disabled
+meanwhile): the arming sequence, which configures it, waits for the decision (docs/drives.md §6).
+A guard refuses anything outside `frames.SAME_MEANING_CMDS` before then; heartbeats are read for
+liveness and state only, and the axis does not arm. `bring_up.BringUp` holds that state and the 0.6 watchdog
 set-up; this module holds the `WheelDrive` surface and the frame handlers.
 """
 
@@ -141,6 +142,7 @@ class OdriveAxis:
         self._counters = dict.fromkeys(_COUNTERS, 0)
         self._rebooted = ""  # why the axis is known to have restarted since the last request_enable
         self._rebase = False  # the next encoder frame continues the angle from the last one
+        self._arming_deferred = False  # an arming request waits for the firmware detection
         self._last_rel_rev = 0.0  # pos - origin of the last encoder frame [motor rev]
         self._last_vel_rev_s = 0.0
 
@@ -185,14 +187,28 @@ class OdriveAxis:
         The zero speed before closed loop keeps a speed commanded before a fault from coming
         back when the axis re-arms. Set_Limits (when a wheel speed limit was given) makes the
         drive refuse more than the daemon's limit. With firmware "auto" the detection starts
-        here (every frame above means the same on 0.5 and 0.6). `status().armed` becomes true
-        only once the firmware is known, any 0.6 watchdog set-up is verified, and a heartbeat
-        taken in after this call (0.6: more than one heartbeat period after it, as a 0.6
-        heartbeat carries no sequence number) reports CLOSED_LOOP_CONTROL and no error.
+        here and the frames above wait until it has decided: before that the axis is sent
+        Get_Version requests only (and zero speed and IDLE if it is disabled meanwhile).
+        `status().armed` becomes true only once the firmware is known, any 0.6 watchdog set-up
+        is verified, and a heartbeat taken in after Set_Axis_State (0.6: more than one heartbeat
+        period after it, as a 0.6 heartbeat carries no sequence number) reports
+        CLOSED_LOOP_CONTROL and no error.
         """
         self._enable.request()
         self._last_heartbeat = None  # only heartbeats taken in from now on may arm
         self._rebooted = ""
+        self._bring_up.start(now_s)
+        if self._bring_up.codec is not None:
+            self._send_arming(now_s)  # firmware set by hand, or detected at an earlier attempt
+        else:
+            self._arming_deferred = True  # detection first: nothing configures or arms the axis before it
+        self._advance(now_s)
+        self._refresh_status()
+
+    def _send_arming(self, now_s: float) -> None:
+        """The arming sequence (see request_enable), once the firmware is known."""
+        self._arming_deferred = False
+        self._last_heartbeat = None  # only heartbeats taken in after Set_Axis_State may arm
         node = self.node_id
         self._send(encode_set_controller_mode(node, ControlMode.VELOCITY_CONTROL, InputMode.PASSTHROUGH))
         self._send(self._bring_up.clear_errors_frame())
@@ -200,15 +216,16 @@ class OdriveAxis:
         if self._limits is not None:
             self._send(encode_set_limits(node, *self._limits))
         self._send(encode_set_axis_state(node, AxisState.CLOSED_LOOP_CONTROL))
-        self._bring_up.start(now_s)
-        self._advance(now_s)
-        self._refresh_status()
+        self._bring_up.arming_sent(now_s)
 
     def set_wheel_speed(self, wheel_speed_rad_s: float, now_s: float) -> None:
         """Command the wheel speed [rad/s] as Set_Input_Vel [motor rev/s] = w * gear * dir / 2π.
 
-        Raises ValueError for a non-finite speed (the caller must never pass one).
+        Raises ValueError for a non-finite speed (the caller must never pass one). Nothing is
+        sent while the arming waits for the firmware detection (the axis is not in closed loop).
         """
+        if self._arming_deferred:
+            return
         self._send(encode_set_input_vel_on(self._input_vel_id, wheel_speed_rad_s * self._units_per_rad))
 
     def feedback(self) -> WheelFeedback | None:
@@ -349,7 +366,10 @@ class OdriveAxis:
             self._send(frame)
         if not changed:
             return
+        if self._arming_deferred and self._bring_up.codec is not None and self._bring_up.failure is None:
+            self._send_arming(now_s)  # detection decided just now (after any 0.6 watchdog set-up it started)
         if self._bring_up.failure is not None:
+            self._arming_deferred = False
             # Nothing version-dependent was sent; leave the axis released, not half-armed.
             self._drop_enable()
             self._send(encode_set_input_vel(self.node_id, 0.0))
@@ -385,6 +405,7 @@ class OdriveAxis:
             self._counters["send_failures"] += 1
 
     def _drop_enable(self) -> None:
+        self._arming_deferred = False
         self._enable.drop()
         self._refresh_status()
 

@@ -94,9 +94,10 @@ class BringUp:
 
     # --- input ----------------------------------------------------------------------------
     def start(self, now_s: float) -> None:
-        """An arming request (Set_Axis_State CLOSED_LOOP_CONTROL) was sent at now_s."""
+        """An arming attempt starts at now_s: detection begins (the arming frames follow once the
+        firmware is known; `arming_sent` says when)."""
         self._started = True
-        self._state_request_s = now_s
+        self._state_request_s = None
         if self.failure is not None:  # a new attempt: detect again, set the watchdog up again
             self.failure, self._failure_code = None, 0
         if self.detector is not None:
@@ -105,6 +106,10 @@ class BringUp:
                 self.codec = None
         if self.watchdog is not None:
             self.watchdog.state = "idle"
+
+    def arming_sent(self, now_s: float) -> None:
+        """Set_Axis_State CLOSED_LOOP_CONTROL was sent at now_s: 0.6 heartbeats are trusted one period later."""
+        self._state_request_s = now_s
 
     def on_heartbeat(self, data: bytes, now_s: float) -> None:
         if self._last_heartbeat_s is not None and now_s > self._last_heartbeat_s:

@@ -286,6 +286,7 @@ def test_the_limits_reach_the_0_6_drive_as_motor_turns() -> None:
     def on_cycle(t_s: float, core: Any, robot: Any) -> None:
         seen.update({w: a.vel_limit_rev_s for w, a in robot.axes.items()})
 
-    simulate(config(V06, "limits.wheel_speed_rad_s=12.5", *IDEAL), DIAGONAL, 0.2, on_cycle=on_cycle)
+    # 1 s: node 0 is configured only once detected, after listening 0.5 s for CANopen traffic
+    simulate(config(V06, "limits.wheel_speed_rad_s=12.5", *IDEAL), DIAGONAL, 1.0, on_cycle=on_cycle)
     expected = struct.unpack("<f", struct.pack("<f", 12.5 / (2 * 3.141592653589793)))[0]  # gear 1, float32
     assert seen == {"right": expected, "left": expected}

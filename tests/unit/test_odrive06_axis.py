@@ -67,22 +67,44 @@ def cmds(frames: list[tuple[int, bytes, bool]]) -> list[int]:
 
 
 # ------------------------------------------------------------------------ before the firmware is known
-def test_auto_sends_only_frames_that_mean_the_same_on_both_firmwares_then_probes(rig: Rig) -> None:
+def test_auto_probes_first_and_configures_or_arms_nothing_before_the_firmware_is_known(rig: Rig) -> None:
     axis = OdriveAxis("right", rig.port, 1, firmware="auto", wheel_speed_limit_rad_s=20.0)
     axis.request_enable(0.0)
+    assert rig.sent() == [(0x020, b"", True)]  # only the Get_Version request (RTR) on 1 << 5 | 0x00
+    axis.set_wheel_speed(0.0, 0.0)  # the loop's zero of every cycle: held back too (the axis is not armed)
+    rig.heartbeat06(1, 0, IDLE)
+    rig.poll(0.01)
+    assert rig.sent() == []
+    assert axis.firmware is None
+    st = axis.status()
+    assert (st.armed, st.state) == (False, "IDLE")
+    rig.version(1)
+    rig.poll(0.02)
     sent = rig.sent()
     assert sent == [
         (0x02B, struct.pack("<II", 2, 1), False),  # Set_Controller_Mode VELOCITY, PASSTHROUGH
-        (0x038, b"\x00", False),  # Clear_Errors, identify 0: 0.6's form, 0.5 ignores the payload
+        (0x038, b"\x00", False),  # Clear_Errors of 0.6 (identify 0)
         (0x02D, struct.pack("<ff", 0.0, 0.0), False),  # Set_Input_Vel 0
         (0x02F, struct.pack("<ff", 20.0 / (2 * math.pi), 10.0), False),  # Set_Limits [motor rev/s], [A]
         (0x027, struct.pack("<I4x", 8), False),  # Set_Axis_State CLOSED_LOOP_CONTROL
-        (0x020, b"", True),  # Get_Version request (RTR) on 1 << 5 | 0x00
     ]
     assert set(cmds(sent)) <= SAME_MEANING_CMDS
-    assert axis.firmware is None
-    st = axis.status()
-    assert (st.armed, st.state) == (False, "UNKNOWN")
+    assert axis.firmware == "0.6"
+    axis.set_wheel_speed(1.0, 0.03)
+    assert cmds(rig.sent()) == [0x0D]  # commands go out again once the arming is sent
+
+
+def test_a_disable_while_detecting_still_zeroes_and_idles_and_cancels_the_arming(rig: Rig) -> None:
+    axis = OdriveAxis("right", rig.port, 1, firmware="auto")
+    axis.request_enable(0.0)
+    rig.sent()
+    axis.disable(0.01)
+    assert cmds(rig.sent()) == [0x0D, 0x07]  # Set_Input_Vel 0, Set_Axis_State IDLE
+    rig.heartbeat06(1, 0, IDLE)
+    rig.version(1)
+    rig.poll(0.02)
+    assert 0x07 not in cmds(rig.sent())  # no arming after the disable
+    assert not axis.status().armed
 
 
 def test_version_request_can_be_an_empty_data_frame(rig: Rig) -> None:
@@ -120,12 +142,13 @@ def test_auto_detects_0_6_and_arms_only_on_a_heartbeat_one_period_after_the_requ
     assert axis.firmware == "0.6"
     assert axis.status().info == ("ODrive S1 (hardware 5.2.0), firmware 0.6.10 (detected: Get_Version reply and "
                                   "0.6 heartbeat layout)")
-    assert not axis.status().armed  # 0.01 s after Set_Axis_State: may predate it (no sequence number)
+    assert cmds(rig.sent())[-1] == 0x07  # Set_Axis_State at 0.01, once detected
+    assert not axis.status().armed  # that heartbeat may predate Set_Axis_State (no sequence number)
     rig.heartbeat06(1, 0, CLOSED_LOOP, BUSY)
-    rig.poll(0.1)  # exactly one heartbeat period: still not trusted
+    rig.poll(0.11)  # exactly one heartbeat period after Set_Axis_State: still not trusted
     assert not axis.status().armed
     rig.heartbeat06(1, 0, CLOSED_LOOP, BUSY)
-    rig.poll(0.11)
+    rig.poll(0.12)
     assert axis.status().armed  # BUSY is not waited on
 
 
@@ -138,9 +161,12 @@ def test_auto_detects_0_5_when_no_reply_comes_within_the_probe_timeout(rig: Rig)
     rig.heartbeat05(1, 0, CLOSED_LOOP)
     rig.poll(0.05)
     assert axis.firmware is None and not axis.status().armed
+    rig.heartbeat05(1, 0, IDLE)
+    rig.poll(0.1)  # the probe timed out: 0.5; the arming frames go out now
+    assert axis.firmware == "0.5" and not axis.status().armed
+    assert cmds(rig.sent()) == [0x0B, 0x18, 0x0D, 0x07]
     rig.heartbeat05(1, 0, CLOSED_LOOP)
-    rig.poll(0.1)  # the probe timed out: 0.5, and this heartbeat (after the request) arms
-    assert axis.firmware == "0.5"
+    rig.poll(0.2)  # the first heartbeat after Set_Axis_State arms
     st = axis.status()
     assert st.armed and st.error_text == ""
     assert st.info == "ODrive firmware 0.5.x (detected: 0.5 heartbeat layout, no Get_Version reply within 0.10 s)"
@@ -157,6 +183,33 @@ def test_auto_node_0_with_a_0_5_heartbeat_never_sends_id_0x000(rig: Rig) -> None
         rig.poll(k * 0.01)
     assert axis.firmware == "0.5"
     assert all(can_id != 0x000 for can_id, _, _ in rig.sent())
+
+
+def test_auto_node_0_asked_to_arm_before_any_heartbeat_sends_nothing_until_its_0_5_layout_decides(rig: Rig) -> None:
+    axis = OdriveAxis("right", rig.port, 0, firmware="auto")
+    axis.request_enable(0.0)
+    rig.poll(0.05)
+    assert rig.sent() == []  # no probe (node 0 listens first, and a 0.5 layout needs none), no arming
+    rig.heartbeat05(0, 0, IDLE)
+    rig.poll(0.06)
+    assert axis.firmware == "0.5"
+    assert cmds(rig.sent()) == [0x0B, 0x18, 0x0D, 0x07]  # the arming sequence, only now
+
+
+def test_auto_node_0_on_0_6_is_probed_after_listening_and_configured_only_after_its_reply(rig: Rig) -> None:
+    axis = OdriveAxis("right", rig.port, 0, firmware="auto", wheel_speed_limit_rad_s=20.0)
+    axis.request_enable(0.0)
+    for k in range(1, 50):
+        rig.heartbeat06(0, 0, IDLE)
+        rig.poll(k * 0.01)
+        axis.set_wheel_speed(0.0, k * 0.01)  # the loop's zero: held back while the arming waits
+    assert rig.sent() == []  # listening for CANopen traffic: not even the probe on 0x000
+    rig.poll(0.5)
+    assert rig.sent() == [(0x000, b"", True)]
+    rig.version(0)
+    rig.poll(0.51)
+    assert axis.firmware == "0.6"
+    assert cmds(rig.sent()) == [0x0B, 0x18, 0x0D, 0x0F, 0x07]
 
 
 def test_auto_node_0_on_a_canopen_bus_never_probes_and_fails_naming_the_traffic(rig: Rig) -> None:
@@ -196,8 +249,10 @@ def test_a_detection_failure_idles_the_axis_and_names_what_was_seen(rig: Rig) ->
 def test_a_late_version_reply_disarms_an_axis_taken_for_0_5(rig: Rig) -> None:
     axis = OdriveAxis("left", rig.port, 1, firmware="auto")
     axis.request_enable(0.0)
-    rig.heartbeat05(1, 0, CLOSED_LOOP)
+    rig.heartbeat05(1, 0, IDLE)
     rig.poll(0.1)
+    rig.heartbeat05(1, 0, CLOSED_LOOP)
+    rig.poll(0.2)
     assert axis.firmware == "0.5" and axis.status().armed
     rig.sent()
     rig.version(1)  # a 0.6 answer held up beyond the probe timeout: the heartbeat layout was wrong
