@@ -60,3 +60,16 @@ def test_a_clean_lockstep_run_counts_no_fix_too_old() -> None:
     summary = simulate(cfg, {"kind": "line", "start": [0, 0], "end": [1, 0], "speed": 0.2}, 2.0)
     fixes = summary["localization"]["fixes"]
     assert fixes["too_old"] == 0 and fixes["accepted"] >= 8  # the t = 0 capture initialised the filter
+
+
+def test_a_second_start_up_fix_after_the_first_initialised_the_filter_counts_as_start_up() -> None:
+    # Real time under load: two fixes captured before the first wheel reading arrive a few cycles in;
+    # the first initialises at the anchor, the second (older than that epoch) is start-up, not late.
+    est = _anchored(6, travel_m=0.001)
+    assert est.apply_fix(PoseFix(0.0, 0.0, None, -0.01, 0.01, None)) == "initialized"
+    assert est.apply_fix(PoseFix(0.0, 0.0, None, -0.02, 0.01, None)) == "before_start"
+    assert (est.counters["too_old"], est.counters["before_start"]) == (0, 1)
+    later = _anchored(30)  # initialised well after the anchor: a fix older than that is too old
+    assert later.apply_fix(PoseFix(0.0, 0.0, None, 0.2, 0.01, None)) == "initialized"
+    assert later.apply_fix(PoseFix(0.0, 0.0, None, 0.1, 0.01, None)) == "too_old"
+    assert later.apply_fix(PoseFix(0.0, 0.0, None, -0.1, 0.01, None)) == "too_old"

@@ -127,8 +127,8 @@ class Estimator:
         t_s = min(t_s, newest)
         in_reach = t_s >= newest - self.params.history_s and t_s >= self.epoch_t_s
         at_s = hist.replay_instant(t_s) if in_reach else None  # None: no tick before it to replay from
-        if at_s is None:  # before the first wheel reading while it is still held: start-up, not late
-            start_up = not hist.trimmed and t_s <= hist.oldest_t_s and self.epoch_t_s == -math.inf
+        if at_s is None:  # before the first (still held) wheel reading, not re-initialised since: start-up
+            start_up = not hist.trimmed and max(t_s, self.epoch_t_s) <= math.nextafter(hist.oldest_t_s, math.inf)
             return self._count("before_start" if start_up else "too_old")
         t_s = at_s
         if self.probe is not None:
