@@ -44,8 +44,15 @@ typecheck: venv
 	$(BIN)/mypy $(CORE)
 	$(BIN)/mypy wmr_drive drivers sim_bus
 
+# Two phases: everything that does not depend on the wall clock under pytest-xdist (TEST_WORKERS
+# processes), then the `realtime` tests (tests/conftest.py) one at a time, so that a busy
+# neighbour never stretches their deadlines. -m replaces the addopts selection of pyproject.toml,
+# hence DEFAULT_MARKS repeats it (the long suites stay behind their markers).
+TEST_WORKERS ?= 2
+DEFAULT_MARKS := not soak and not fuzz_long and not calibration_long and not compiled and not acceptance
 test: venv lint typecheck
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist worksteal -m "$(DEFAULT_MARKS) and not realtime"
+	$(BIN)/python -m pytest -q -p no:xdist -m "$(DEFAULT_MARKS) and realtime"
 
 # The long acceptance runs of issue 16 (whole trajectories through the full stack, ~1 min).
 acceptance: venv
