@@ -35,6 +35,8 @@ _PLUGIN_COMMANDS = {
     "plot": ("wmr_drive.tools.plot", "plot a simulate or record CSV"),
     "calibrate": ("wmr_drive.tools.calibrate",
                   "calibrate the odometry: UMBmark without fixes (umbmark) or a guided run with pose fixes (fixes)"),
+    "identify": ("wmr_drive.tools.identify.command",
+                 "fit each wheel's dead time, time constant and gain from a recorded run (CSV or MCAP)"),
 }
 
 
