@@ -18,10 +18,10 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def _write_log(path: Path, right_cmd: np.ndarray, left_cmd: np.ndarray, right: np.ndarray,
-               left: np.ndarray) -> Path:
+               left: np.ndarray, t_s: np.ndarray | None = None) -> Path:
     n = len(right_cmd)
     columns = {c: np.zeros(n) for c in FLOAT_COLUMNS}
-    columns.update(t_s=t_axis(n), right_cmd_rad_s=right_cmd, left_cmd_rad_s=left_cmd,
+    columns.update(t_s=t_axis(n) if t_s is None else t_s, right_cmd_rad_s=right_cmd, left_cmd_rad_s=left_cmd,
                    right_rad_s=right, left_rad_s=left)
     with open(path, "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
@@ -52,6 +52,21 @@ def test_json_gives_each_wheel_its_own_dynamics_and_windows(tmp_path: Path, caps
     assert right["fit_rms_rad_s"] < 0.01
     # Steps at 1, 2, 3, 4 and 5 s: windows from 0.3 s before each change to 1 s after, merged.
     assert right["windows_s"] == [[pytest.approx(0.5), pytest.approx(5.99)]]
+
+
+def test_a_log_at_half_the_loop_rate_still_counts_one_control_period(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # A `record` CSV at 50 Hz of the 100 Hz loop: the loop latency is one loop period, not one row.
+    u = steps([0.0, 4.0, 8.0, 0.0, -6.0, 0.0])
+    right, left = wheel(u, tau_s=0.08, delay_s=0.03), wheel(-u, tau_s=0.05, delay_s=0.01)
+    log = _write_log(tmp_path / "run.csv", u[::2], -u[::2], right[::2], left[::2], t_s=t_axis(len(u))[::2])
+    assert main(["identify", str(log), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["loop_latency_s"] == pytest.approx(T_S)
+    assert out["dynamics"]["right"]["delay_s"] == pytest.approx(0.03, abs=0.002)
+    assert out["dynamics"]["right"]["total_delay_s"] == pytest.approx(0.04, abs=0.002)
+    assert out["dynamics"]["right"]["time_constant_s"] == pytest.approx(0.08, rel=0.02)
+    assert out["dynamics"]["left"]["delay_s"] == pytest.approx(0.01, abs=0.002)
 
 
 def test_text_names_dead_time_total_fit_error_and_windows(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -147,3 +147,22 @@ def test_select_windows_then_fit_a_record_with_long_quiet_stretches() -> None:
     assert fit.samples < len(u) / 3
     assert fit.delay_s == pytest.approx(0.03, abs=0.005)
     assert fit.time_constant_s == pytest.approx(0.08, rel=0.2)
+
+
+def test_a_log_sampled_coarser_than_the_loop_counts_one_control_period() -> None:
+    # A `record` CSV at 50 Hz of a 100 Hz loop: every other cycle.
+    u = steps([0.0, 4.0, 8.0, 0.0, -6.0, 0.0])
+    y = wheel(u, tau_s=0.08, delay_s=0.03)
+    t = t_axis(len(u))
+    fit = fit_wheel_dynamics(t[::2], u[::2], y[::2], period_s=2 * T_S, loop_latency_s=T_S, control_period_s=T_S)
+    assert fit.total_delay_s == pytest.approx(0.04, abs=0.001)
+    assert fit.delay_s == pytest.approx(0.03, abs=0.001)
+    assert fit.time_constant_s == pytest.approx(0.08, rel=0.02)
+    out = model_output(t[::2], u[::2], y[::2], fit, period_s=2 * T_S, control_period_s=T_S)
+    assert np.nanmax(np.abs(out - y[::2])) < 0.01
+    ramps = ramp_limited(u, accel_rad_s2=50.0)  # the 100 Hz ramp seen at 50 Hz: approximately held
+    y_ramps = wheel(ramps, tau_s=0.08, delay_s=0.03)
+    coarse = fit_wheel_dynamics(t[::2], ramps[::2], y_ramps[::2], period_s=2 * T_S, loop_latency_s=T_S,
+                                control_period_s=T_S)
+    assert coarse.delay_s == pytest.approx(0.03, abs=0.006)
+    assert coarse.time_constant_s == pytest.approx(0.08, rel=0.1)

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from wmr_drive.config import ConfigError, load
+from wmr_drive.config import ConfigError, ControlConfig, load
 from wmr_drive.tools.identify.fit import (
     WheelDynamicsFit,
     fit_wheel_dynamics,
@@ -80,7 +80,7 @@ def _sample_period_s(t_s: np.ndarray) -> float:
 
 
 def identify_log(log: RunLog, *, period_s: float, latency_s: float, min_step_rad_s: float | None,
-                 max_delay_s: float = 0.2) -> dict[str, WheelResult]:
+                 max_delay_s: float = 0.2, control_period_s: float | None = None) -> dict[str, WheelResult]:
     """Windows and fit of each wheel of a run log [s, rad/s] (min_step None: MIN_STEP_SHARE of the peak)."""
     t = log["t_s"]
     out: dict[str, WheelResult] = {}
@@ -95,7 +95,8 @@ def identify_log(log: RunLog, *, period_s: float, latency_s: float, min_step_rad
             continue
         try:
             fit = fit_wheel_dynamics(t, u, y, period_s=period_s, loop_latency_s=latency_s,
-                                     max_delay_s=max_delay_s, windows=windows)
+                                     max_delay_s=max_delay_s, windows=windows,
+                                     control_period_s=control_period_s)
         except ValueError as exc:
             out[wheel] = WheelResult(None, windows, str(exc))
             continue
@@ -150,7 +151,8 @@ def _write_twin(args: argparse.Namespace, results: dict[str, WheelResult]) -> No
         raise ConfigError(f"--twin: the written twin is no valid config: {exc}") from None
 
 
-def _write_report(out_dir: str, log: RunLog, results: dict[str, WheelResult], summary: str, period_s: float) -> None:
+def _write_report(out_dir: str, log: RunLog, results: dict[str, WheelResult], summary: str,
+                  periods_s: tuple[float, float]) -> None:
     from wmr_drive.tools.identify.plot import wheel_figure
 
     folder = Path(out_dir)
@@ -161,18 +163,29 @@ def _write_report(out_dir: str, log: RunLog, results: dict[str, WheelResult], su
         if r.fit is None:
             continue
         u, y = log[f"{wheel}_cmd_rad_s"], log[f"{wheel}_rad_s"]
-        model = model_output(t, u, y, r.fit, period_s=period_s, windows=r.windows)
+        model = model_output(t, u, y, r.fit, period_s=periods_s[0], windows=r.windows, control_period_s=periods_s[1])
         figures.append(wheel_figure(folder / f"{wheel}.png", wheel, t - t[0], u, y, model, r.windows, r.fit).name)
     body = "# identify\n\n```\n" + summary + "\n```\n" + "".join(f"\n![{n}]({n})\n" for n in figures)
     (folder / "identify.md").write_text(body, encoding="utf-8")
+
+
+def _loop(config_path: str | None, period_s: float) -> tuple[str | None, float, str]:
+    """(drive type, control period [s], where they come from) of the config, or assumed from the log."""
+    if config_path is None:
+        # A log coarser than the default loop (a `record` CSV at the telemetry rate) was sampled from it.
+        control_period_s = min(period_s, 1.0 / ControlConfig().rate_hz)
+        return None, control_period_s, "one control period assumed: pass --config for the drive type and rate"
+    from wmr_drive.backends.registry import drive_type
+
+    cfg = load(config_path)
+    drive = drive_type(cfg)
+    return drive, 1.0 / cfg.control.rate_hz, f"{drive}, {config_path}"
 
 
 def run(args: argparse.Namespace) -> int:
     if args.twin and not args.config:
         print("identify: --twin needs --config FILE (the config the twin is made from)", file=sys.stderr)
         return 2
-    latency_from = "one control period: pass --config for the drive type"
-    cfg = load(args.config) if args.config else None
     try:
         log = _load_log(args.log)
     except (OSError, ValueError, RuntimeError) as exc:
@@ -182,16 +195,10 @@ def run(args: argparse.Namespace) -> int:
     if not math.isfinite(period_s):
         print(f"identify: {args.log}: fewer than two samples", file=sys.stderr)
         return 2
-    control_period_s = period_s
-    drive = None
-    if cfg is not None:
-        from wmr_drive.backends.registry import drive_type
-
-        drive, control_period_s = drive_type(cfg), 1.0 / cfg.control.rate_hz
-        latency_from = f"{drive}, {args.config}"
+    drive, control_period_s, latency_from = _loop(args.config, period_s)
     latency = loop_latency_s(drive, control_period_s)
     results = identify_log(log, period_s=period_s, latency_s=latency, min_step_rad_s=args.min_step,
-                           max_delay_s=args.max_delay_s)
+                           max_delay_s=args.max_delay_s, control_period_s=control_period_s)
     summary = _summary(args.log, log, results, period_s, latency, latency_from)
     if args.json:
         print(json.dumps({"dynamics": _as_json(log, results), "loop_latency_s": latency,
@@ -201,5 +208,5 @@ def run(args: argparse.Namespace) -> int:
     if args.twin:
         _write_twin(args, results)
     if args.report:
-        _write_report(args.report, log, results, summary, period_s)
+        _write_report(args.report, log, results, summary, (period_s, control_period_s))
     return 0 if all(r.fit is not None for r in results.values()) else 1

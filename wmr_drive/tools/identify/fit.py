@@ -15,9 +15,11 @@ fit (clipped to [0, 1]) gives the fraction, turned into f by inverting the formu
 (a, b) once more with g fixed. Units: s, rad/s. Pure (numpy only, no I/O).
 
 The total dead time counts from the cycle that sends a command to the reading that shows it as
-the daemon sees it: (1 + d + f)·T, so an ideal drive (y[k+1] = u[k]) has one period, the
-least any loop has. What the daemon's own pipeline adds on the emulated drives (measured with
-sim.motor_delay_s 0: `loop_latency_s`) is taken off to give the wheel's own dead time.
+the daemon sees it: (d + f)·T plus one control period, so an ideal drive (y[k+1] = u[k]) has
+one period, the least any loop has (a log sampled coarser than the loop, such as a `record` CSV at
+the telemetry rate, still counts one control period, not one sample period). What the
+daemon's own pipeline adds on the emulated drives (measured with sim.motor_delay_s 0:
+`loop_latency_s`) is taken off to give the wheel's own dead time.
 """
 
 from __future__ import annotations
@@ -129,12 +131,14 @@ def fit_wheel_dynamics(
     loop_latency_s: float,
     max_delay_s: float = 0.2,
     windows: Sequence[Window] | None = None,
+    control_period_s: float | None = None,
 ) -> WheelDynamicsFit:
     """Fit dead time, time constant and gain of one wheel (see the module docstring).
 
     t_s [s], command_rad_s and measured_rad_s [rad/s]: one entry per sample, period_s apart
     (rows next to a gap or a NaN are left out). windows: index ranges [i0, i1) to fit over
-    (select_windows); None: the whole record. ValueError when the data cannot give a fit.
+    (select_windows); None: the whole record. control_period_s: the daemon's loop period when
+    the log is sampled coarser (None: period_s). ValueError when the data cannot give a fit.
     """
     t = np.asarray(t_s, dtype=np.float64)
     u = np.asarray(command_rad_s, dtype=np.float64)
@@ -161,13 +165,14 @@ def fit_wheel_dynamics(
         raise ValueError(f"the fitted response does not settle (pole {a:.4f} >= 1): not a first-order lag")
     a_clipped = max(a, 0.0)
     tau = -period_s / math.log(a_clipped) if a_clipped > 1e-9 else 0.0
-    total = (1 + d + _fraction_from_share(g, a_clipped)) * period_s
+    loop_period_s = period_s if control_period_s is None else control_period_s
+    total = (d + _fraction_from_share(g, a_clipped)) * period_s + loop_period_s
     gain = float(b / (1.0 - a))
     partial = WheelDynamicsFit(
         delay_s=max(0.0, total - loop_latency_s), total_delay_s=total, time_constant_s=tau, gain=gain,
         fit_rms_rad_s=math.nan, one_step_rms_rad_s=math.sqrt(rss / len(k)), samples=len(k),
     )
-    free = model_output(t, u, y, partial, period_s=period_s, windows=spans)
+    free = model_output(t, u, y, partial, period_s=period_s, windows=spans, control_period_s=loop_period_s)
     err = free - y
     err = err[np.isfinite(err)]
     rms = float(np.sqrt(np.mean(err * err))) if len(err) else math.nan
@@ -182,18 +187,21 @@ def model_output(
     *,
     period_s: float,
     windows: Sequence[Window] | None = None,
+    control_period_s: float | None = None,
 ) -> Array:
     """The fitted model run freely over each window from the measured speed at its start [rad/s].
 
     NaN outside the windows; where a sample is missing or uneven the model restarts from the
     measurement after it. This is what a simulator twin with these dynamics would show.
+    period_s and control_period_s as given to fit_wheel_dynamics.
     """
     t = np.asarray(t_s, dtype=np.float64)
     u = np.asarray(command_rad_s, dtype=np.float64)
     y = np.asarray(measured_rad_s, dtype=np.float64)
     a = math.exp(-period_s / fit.time_constant_s) if fit.time_constant_s > 0.0 else 0.0
     b = fit.gain * (1.0 - a)
-    steps = max(0.0, fit.total_delay_s / period_s - 1.0)  # beyond the period every loop has
+    loop_period_s = period_s if control_period_s is None else control_period_s
+    steps = max(0.0, (fit.total_delay_s - loop_period_s) / period_s)  # beyond the period every loop has
     d = math.floor(steps + 1e-9)
     g = _share_from_fraction(min(1.0, max(0.0, steps - d)), a)
     out = np.full(len(y), np.nan)
