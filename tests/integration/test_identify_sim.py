@@ -120,3 +120,24 @@ def test_identify_reads_the_same_run_from_mcap(tmp_path: Path, capsys: pytest.Ca
         assert mcap_fit["delay_s"] == pytest.approx(DELAY_S, abs=0.01)
         assert mcap_fit["time_constant_s"] == pytest.approx(csv_fit["time_constant_s"], rel=0.01)
         assert mcap_fit["delay_s"] == pytest.approx(csv_fit["delay_s"], abs=0.001)
+
+
+def test_identify_a_run_logged_at_half_the_loop_rate(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # What a `record` CSV at the default 50 Hz telemetry rate gives of the 100 Hz loop: every other row.
+    believed, truth = _configs(tmp_path, "cia402")
+    _simulate(truth, tmp_path / "run.csv")
+    lines = (tmp_path / "run.csv").read_text(encoding="utf-8").splitlines()
+    half = tmp_path / "half.csv"
+    half.write_text("\n".join([lines[0], *lines[1::2]]) + "\n", encoding="utf-8")
+    capsys.readouterr()
+    assert main(["identify", str(half), "--json", "--config", str(believed)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["period_s"] == pytest.approx(0.02)
+    assert out["loop_latency_s"] == pytest.approx(0.02)  # CiA 402: two loop periods, not two rows
+    for wheel in ("right", "left"):
+        d = out["dynamics"][wheel]
+        assert d["time_constant_s"] == pytest.approx(TAU_S, rel=0.2), wheel
+        assert d["delay_s"] == pytest.approx(DELAY_S, abs=0.01), wheel
+        # The ramped command held over a row looks half a loop period older than it is (docs).
+        assert d["delay_s"] == pytest.approx(DELAY_S - 0.005, abs=0.002), wheel
+        assert d["total_delay_s"] == pytest.approx(d["delay_s"] + 0.02), wheel
