@@ -47,6 +47,7 @@ from sim_bus.faults import WHEELS, FaultInjector, FaultParams
 from sim_bus.ground import GroundParams
 from sim_bus.odrive import ODRIVE_0_5_ERRORS, AxisErrorBits, AxisMount, AxisSettings, OdriveAxisSim
 from sim_bus.odrive.axis06 import Odrive06Mount, OdriveAxis06Sim
+from sim_bus.odrive.measurements import ElectricalModel
 from sim_bus.plant import Plant, WheelParams
 from sim_bus.pose_fixes import PoseFixParams, PoseFixSource, SimFix
 from sim_bus.sampling import SampleFn, motor_sampler
@@ -71,6 +72,7 @@ class SimParams:
     watchdog_timeout_s: float = 0.5  # 0 disables
     vel_ramp_rate_rev_s2: float = 1.0  # VEL_RAMP input mode rate [motor rev/s²]
     vel_limit_rev_s: float = math.inf  # initial velocity limit [motor rev/s] until Set_Limits
+    bus_voltage_v: float = 24.0  # the ODrives' DC bus [V], as Get_Bus_Voltage_Current reports it
     error_bits: AxisErrorBits = ODRIVE_0_5_ERRORS
     faults: FaultParams = field(default_factory=FaultParams)
     ground: GroundParams = field(default_factory=GroundParams)  # slip noise and slip events
@@ -119,6 +121,7 @@ class SimRobot:
             vel_ramp_rate_rev_s2=params.vel_ramp_rate_rev_s2,
             vel_limit_rev_s=params.vel_limit_rev_s,
             error_bits=params.error_bits,
+            electrical=ElectricalModel(bus_voltage_v=params.bus_voltage_v),
         )
         self._wheels = {name: self.plant.wheel(name) for name in WHEELS}
         # What each drive reads of its wheel: (motor position [rev], gear applied; wheel speed [rad/s]).
@@ -133,6 +136,9 @@ class SimRobot:
             else:
                 self.axes[name] = OdriveAxisSim(name, mount, settings)
         self._odrive_axes = {n: a for n, a in self.axes.items() if isinstance(a, OdriveAxisSim | OdriveAxis06Sim)}
+        for name, odrive_axis in self._odrive_axes.items():
+            odrive_axis.sample = self._samplers[name]  # read when a measurement (Get_Iq...) is requested
+        self._replies_due = False  # a request reached a 0.5 axis: take its replies at the next emission
         self._cia402_axes = {n: a for n, a in self.axes.items() if isinstance(a, Cia402DriveSim)}
         self._by_node = {axis.mount.node_id: axis for axis in self._odrive_axes.values()}
         self._right, self._left = self.axes["right"], self.axes["left"]
@@ -306,6 +312,7 @@ class SimRobot:
             if axis is not None:
                 if msg.is_remote_frame:
                     axis.handle_frame(can_id, data, self._t_s, is_remote_frame=True)
+                    self._replies_due = True  # a request (Get_Iq...): its answer goes out now
                 else:
                     axis.handle_frame(can_id, data, self._t_s)  # a standard data frame: the defaults
 
@@ -326,7 +333,7 @@ class SimRobot:
     # --- frames out --------------------------------------------------------------------------
     def _emit_due(self) -> None:
         limit = self._t_s + _EPS_S
-        if limit >= self._cyclic_next_s or self._has_odrive06:
+        if limit >= self._cyclic_next_s or self._has_odrive06 or self._replies_due:
             self._emit_odrive(limit)
         if self._cia402_list:
             for name, cia_axis in self._cia402_axes.items():
@@ -353,8 +360,9 @@ class SimRobot:
             enc_k += 1
         self._hb_k, self._enc_k = hb_k, enc_k
         self._cyclic_next_s = min(hb_k * hb_period_s, enc_k * enc_period_s)
+        replies_due, self._replies_due = self._replies_due, False
         if self.faults.quiet:  # no fault in force: each frame straight onto the bus (what _emit does then)
-            self._emit_odrive_quiet(hb_k - hb_k0, enc_k - enc_k0)
+            self._emit_odrive_quiet(hb_k - hb_k0, enc_k - enc_k0, replies_due)
             return
         emit = self._emit
         for name, axis, sample, is06 in self._odrive_emitters:
@@ -363,12 +371,11 @@ class SimRobot:
             for _ in range(enc_k - enc_k0):
                 pos, vel = axis.encoder_estimates(*sample())
                 emit(name, axis.encoder_id, axis.encoder_payload(pos, vel), is_encoder=True)
-            if is06:
-                assert isinstance(axis, OdriveAxis06Sim)
-                for can_id, data in axis.take_replies():  # Get_Version, Get_Error, TxSdo answers
+            if is06 or replies_due:
+                for can_id, data in axis.take_replies():  # Get_Version, Get_Error, TxSdo, measurement answers
                     emit(name, can_id, data, is_encoder=False)
 
-    def _emit_odrive_quiet(self, hb_n: int, enc_n: int) -> None:
+    def _emit_odrive_quiet(self, hb_n: int, enc_n: int, replies_due: bool) -> None:
         """_emit_odrive's frames without faults: the same frames in the same order, no fault checks."""
         send, t_s = self._send, self._t_s
         for _, axis, sample, is06 in self._odrive_emitters:
@@ -376,8 +383,7 @@ class SimRobot:
                 send(_frame(axis.heartbeat_id, axis.heartbeat_payload(), t_s))
             for _ in range(enc_n):
                 send(_frame(axis.encoder_id, axis.encoder_frame_payload(*sample()), t_s))
-            if is06:
-                assert isinstance(axis, OdriveAxis06Sim)
+            if is06 or replies_due:
                 for can_id, data in axis.take_replies():
                     send(_frame(can_id, data, t_s))
 

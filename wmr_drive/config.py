@@ -167,6 +167,7 @@ class SimConfig(_Section, frozen=True):
     odrive_firmware: SimFirmware | dict[WheelName, SimFirmware] = "0.5"
     odrive_product: Literal["pro", "s1", "micro"] = "s1"  # 0.6: the product line Get_Version reports
     odrive_fw_version: tuple[Byte, Byte, Byte] = (0, 6, 10)  # 0.6: the firmware version Get_Version reports
+    bus_voltage_v: Annotated[float, msgspec.Meta(gt=0.0, le=200.0)] = 24.0  # ODrive DC bus: Get_Bus_Voltage_Current [V]
     heartbeat_period_s: PositiveSeconds = 0.1
     encoder_period_s: PositiveSeconds = 0.01
     hub: HubConfig = HubConfig()

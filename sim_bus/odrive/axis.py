@@ -30,6 +30,10 @@ Behaviour (simplifications of the firmware, chosen and documented here):
 - An injected error (`set_fault(True)`) latches MOTOR_FAILED and the heartbeat's motor-error
   flag and forces IDLE; the host clears it with Clear_Errors once the fault is gone.
 - The trajectory-done flag of the heartbeat is always 1, as the firmware's initial value.
+- Requests (remote frames) for Get_Iq (0x14) and Get_Bus_Voltage_Current (0x17) are answered
+  (`sim_bus.odrive.measurements`, the 0.5.6 DBC; they feed the watchdog as any frame); other
+  requests are counted as foreign. 0.5.6 has no Get_Temperature (its 0x15 is
+  Get_Sensorless_Estimates, not answered).
 - `reboot()` (a brown-out): IDLE, no error, every setting back to its power-up value, and
   pos_estimate counting from 0 again at the wheel's position then.
 
@@ -44,6 +48,7 @@ from dataclasses import dataclass
 
 from sim_bus import mounting
 from sim_bus.mounting import TWO_PI
+from sim_bus.odrive.measurements import DEFAULT_ELECTRICAL, ElectricalModel, answered, measurement_payload
 from sim_bus.odrive.protocol import (
     CMD_CLEAR_ERRORS,
     CMD_ESTOP,
@@ -100,6 +105,7 @@ class AxisSettings:
     vel_limit_rev_s: float = math.inf  # until Set_Limits: no clamp
     current_limit_a: float = 10.0
     error_bits: AxisErrorBits = ODRIVE_0_5_ERRORS
+    electrical: ElectricalModel = DEFAULT_ELECTRICAL  # what the measurement requests report (bus voltage...)
 
 
 def _clamp(value: float, limit: float) -> float:
@@ -111,10 +117,14 @@ def _clamp(value: float, limit: float) -> float:
 class AxisCommon:
     """What both emulated firmwares (0.5.6 here, 0.6 in axis06) do alike: the encoder frame, and
     the checks and effects of Set_Input_Vel's and Set_Limits' payloads. Subclasses set mount,
-    counters, the limits and setpoints, _pos_origin_rev, _direction and _gear_ratio."""
+    counters, the limits and setpoints, axis_state, _pos_origin_rev, _direction and _gear_ratio; the
+    robot sets `sample` (what the axis reads of its wheel) for the measurement answers."""
 
     mount: AxisMount
+    settings: AxisSettings
     counters: dict[str, int]
+    axis_state: int
+    sample: Callable[[], tuple[float, float]] | None = None  # () -> (motor position [rev], wheel speed [rad/s])
     vel_limit_rev_s: float
     current_limit_a: float
     vel_setpoint_rev_s: float
@@ -157,6 +167,14 @@ class AxisCommon:
         return encode_encoder_estimates(direction * wheel_motor_position_rev - self._pos_origin_rev,
                                         direction * wheel_speed_rad_s * self._gear_ratio / TWO_PI)
 
+    def measurement_reply(self, cmd: int) -> tuple[int, bytes]:
+        """(arbitration id, payload) answering the measurement request `cmd` (Get_Iq, Get_Bus_Voltage_Current...)
+        with the wheel's speed now (0 before the robot sets `sample`)."""
+        speed_rev_s = 0.0 if self.sample is None else mounting.motor_speed_rev_s(self.mount, self.sample()[1])
+        armed = self.axis_state == STATE_CLOSED_LOOP_CONTROL
+        return arbitration_id(self.mount.node_id, cmd), measurement_payload(cmd, self.settings.electrical,
+                                                                            speed_rev_s, armed)
+
     @staticmethod
     def encoder_payload(pos_rev: float, vel_rev_s: float) -> bytes:
         """Get_Encoder_Estimates (0x09): f32 pos [rev], f32 vel [rev/s]."""
@@ -190,7 +208,9 @@ class OdriveAxisSim(AxisCommon):
         self.t_s = 0.0
         self._fault_active = False
         self._pos_origin_rev = 0.0  # motor position [rev] where pos_estimate reads 0 (moved by a reboot)
+        self._replies: list[tuple[int, bytes]] = []
         self.counters: dict[str, int] = {
+            "requests": 0,  # measurement requests answered
             "frames": 0,  # well-formed frames addressed to this axis
             "bad_length": 0,
             "non_finite": 0,
@@ -297,6 +317,11 @@ class OdriveAxisSim(AxisCommon):
             return False
         cmd = arbitration_id & 0x1F
         if is_remote_frame or cmd in DEVICE_TO_HOST_CMDS:
+            if is_remote_frame and answered(cmd, is_06=False):
+                self.counters["requests"] += 1
+                self._replies.append(self.measurement_reply(cmd))
+                self.last_feed_s = t_s
+                return True
             self.counters["foreign"] += 1
             if is_remote_frame:
                 self.last_feed_s = t_s  # a request to the axis feeds the watchdog, like any frame
@@ -383,6 +408,11 @@ class OdriveAxisSim(AxisCommon):
             self.counters["unsupported"] += 1
 
     # --- frames out ----------------------------------------------------------------------
+    def take_replies(self) -> list[tuple[int, bytes]]:
+        """The answers to requests due since the last call, as (arbitration id, payload); SimRobot sends them."""
+        replies, self._replies = self._replies, []
+        return replies
+
     def heartbeat_payload(self) -> bytes:
         """Heartbeat (0x01), 8 bytes as the 0.5.6 DBC lays them out."""
         return encode_heartbeat(self.axis_error, self.axis_state, self.motor_error)

@@ -23,6 +23,10 @@ Behaviour (simplifications of the closed-source firmware, chosen and documented 
   note reports for 0.6.6: unconfirmed) and Get_Error; RxSdo reads answer
   with TxSdo, writes to writable endpoints take effect and, on 0.6.11+, are confirmed by a
   TxSdo without value (there is no sequence number). Unknown endpoints are counted, unanswered.
+- Requests for Get_Iq (0x14), Get_Temperature (0x15), Get_Bus_Voltage_Current (0x17),
+  Get_Torques (0x1C) and Get_Powers (0x1D) are answered as the 0.6.10 DBC lays them out, from
+  `sim_bus.odrive.measurements` (the bus voltage is the settings' `electrical.bus_voltage_v`);
+  the emulator sends none of them cyclically (their rates default to 0 on the firmware too).
 - Velocity control, VEL_RAMP, Set_Limits clamping: as the 0.5 axis. Clear_Errors with
   identify 1 counts an identify (the LED would blink).
 """
@@ -37,6 +41,7 @@ from sim_bus import mounting
 from sim_bus.odrive import protocol06 as p6
 from sim_bus.odrive.axis import AxisCommon, AxisMount, AxisSettings
 from sim_bus.odrive.endpoints06 import ENABLE_WATCHDOG, VEL_LIMIT, WATCHDOG_TIMEOUT, SimEndpoint, endpoints_for
+from sim_bus.odrive.measurements import answered
 from sim_bus.odrive.protocol import (
     CONTROL_MODE_VELOCITY,
     INPUT_MODE_PASSTHROUGH,
@@ -197,7 +202,7 @@ class OdriveAxis06Sim(AxisCommon):
         if not self.addressed(arbitration_id, is_extended_id):
             return False
         cmd = arbitration_id & 0x1F
-        if cmd in p6.REQUEST_CMDS and (is_remote_frame or not data):
+        if (is_remote_frame or not data) and (cmd in p6.REQUEST_CMDS or answered(cmd, is_06=True)):
             self.counters["requests"] += 1
             self._answer(cmd)
             return True
@@ -221,6 +226,9 @@ class OdriveAxis06Sim(AxisCommon):
         node = self.mount.node_id
         if cmd == p6.CMD_GET_VERSION and self.mount.fw_version < p6.FIRST_VERSION_REPLY:
             return  # an older 0.6 keeps quiet (as reported for 0.6.6; unconfirmed)
+        if answered(cmd, is_06=True):
+            self._replies.append(self.measurement_reply(cmd))
+            return
         if cmd == p6.CMD_GET_VERSION:
             payload = p6.encode_version(p6.PRODUCT_LINES[self.mount.product], self.mount.fw_version)
         else:
@@ -330,7 +338,7 @@ class OdriveAxis06Sim(AxisCommon):
             VEL_LIMIT: self.vel_limit_rev_s,
             "axis0.config.can.node_id": self.mount.node_id,
             "axis0.config.can.heartbeat_msg_rate_ms": 100,
-            "vbus_voltage": 24.0,
+            "vbus_voltage": self.settings.electrical.bus_voltage_v,
         }
         return values[endpoint.path]
 

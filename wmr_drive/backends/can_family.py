@@ -142,6 +142,7 @@ class CanBackend(Backend):
             heartbeat_period_s=sim.heartbeat_period_s,
             encoder_period_s=sim.encoder_period_s,
             watchdog_timeout_s=sim.watchdog_timeout_s,
+            bus_voltage_v=sim.bus_voltage_v,
             faults=sim_fault_params(sim),
             ground=sim_ground_params(sim),
             pose_fixes=sim_pose_fix_params(sim),
