@@ -122,7 +122,8 @@ def test_the_config_key_reaches_the_simulator() -> None:
     cfg = load(str(Path(__file__).resolve().parents[2] / "config" / "sim.yaml"), ["sim.bus_voltage_v=19.5"])
     params = backend_for(cfg).sim_params()  # type: ignore[attr-defined]
     assert params.bus_voltage_v == 19.5
-    assert load(str(Path(__file__).resolve().parents[2] / "config" / "sim.yaml"), []).sim.bus_voltage_v == 24.0
+    sim = load(str(Path(__file__).resolve().parents[2] / "config" / "sim.yaml"), []).sim
+    assert sim is not None and sim.bus_voltage_v == 24.0
 
 
 def test_the_odrive_can_client_reads_the_emulated_0_6_axis() -> None:

@@ -35,6 +35,7 @@ _PLUGIN_COMMANDS = {
     "plot": ("wmr_drive.tools.plot", "plot a simulate or record CSV"),
     "calibrate": ("wmr_drive.tools.calibrate",
                   "calibrate the odometry: UMBmark without fixes (umbmark) or a guided run with pose fixes (fixes)"),
+    "scan": ("wmr_drive.tools.scan.command", "list what is on the bus (ODrive, CiA 402, RoboClaw), changing nothing"),
 }
 
 
