@@ -1,0 +1,158 @@
+"""The scan's pure parts: classifying what was heard, which requests are safe, identity, report, skeleton."""
+
+from __future__ import annotations
+
+import struct
+
+import pytest
+import yaml
+
+from drivers.odrive.detect import heartbeat_layout
+from wmr_drive.tools.scan import plan
+from wmr_drive.tools.scan.canopen_identity import decode_visible_string, identity_from_uploads
+from wmr_drive.tools.scan.census import Census
+from wmr_drive.tools.scan.report import OdriveFound, RoboclawFound, attributed_unknown, devices, document, table
+from wmr_drive.tools.scan.skeleton import skeleton
+
+HB_06 = bytes.fromhex("0000000001000100")  # error 0, IDLE, procedure SUCCESS, trajectory done
+HB_05 = bytes.fromhex("0000000001000080")
+ENC = struct.pack("<ff", 0.0, 0.0)
+
+
+def _odrive_frames(census: Census, node: int, heartbeat: bytes = HB_06, n: int = 3) -> None:
+    for _ in range(n):
+        census.observe(node << 5 | 0x01, heartbeat)
+        census.observe(node << 5 | 0x09, ENC)
+
+
+def test_odrive_node_4_frames_in_the_emcy_range_make_no_canopen_nodes() -> None:
+    census = Census(heartbeat_layout)
+    _odrive_frames(census, 4)  # 0x081 and 0x089: EMCY ids of CANopen nodes 1 and 9
+    heard = census.result()
+    assert list(heard.odrives) == [4] and heard.odrives[4].layout == "0.6"
+    assert heard.canopen == {} and heard.unknown == {} and heard.emcy_candidates == {}
+
+
+def test_canopen_heartbeats_and_boot_ups_are_canopen_emcy_alone_is_not() -> None:
+    census = Census(heartbeat_layout)
+    census.observe(0x705, b"\x7f")
+    census.observe(0x706, b"\x00")
+    census.observe(0x089, bytes(8))  # EMCY-looking, from nobody heard
+    heard = census.result()
+    assert {n: c.nmt_state for n, c in heard.canopen.items()} == {5: "PRE-OPERATIONAL", 6: "BOOTUP"}
+    assert heard.emcy_candidates == {9: 1} and heard.unknown == {0x089: 1}
+    assert heard.canopen_seen() is not None and "node 5" in str(heard.canopen_seen())
+
+
+def test_a_heartbeat_without_encoder_frames_or_of_no_layout_is_not_an_odrive() -> None:
+    census = Census(heartbeat_layout)
+    census.observe(3 << 5 | 0x01, HB_06)  # no encoder estimates
+    census.observe(5 << 5 | 0x01, bytes.fromhex("00000000010000FF"))  # neither layout
+    census.observe(5 << 5 | 0x09, ENC)
+    heard = census.result()
+    assert heard.odrives == {}
+    assert heard.unknown == {3 << 5 | 0x01: 1, 5 << 5 | 0x01: 1, 5 << 5 | 0x09: 1}
+
+
+def test_canopen_command_ids() -> None:
+    assert plan.canopen_command_node(0x000) == 0  # NMT: every node
+    assert plan.canopen_command_node(0x205) == 5 and plan.canopen_command_node(0x505) == 5  # RPDO1, RPDO4
+    assert plan.canopen_command_node(0x605) == 5  # SDO request
+    assert plan.canopen_command_node(0x185) is None and plan.canopen_command_node(0x705) is None  # device -> host
+    assert plan.canopen_command_node(0x017) is None and plan.canopen_command_node(0x200) is None
+
+
+def test_node_0_get_version_follows_the_bring_up_rule() -> None:
+    def reason(layout: str, listened_s: float, seen: str | None) -> str | None:
+        (d,) = plan.version_requests({0: layout}, [], listened_s, seen)
+        return d.skip_reason
+
+    assert reason("0.6", 1.0, None) is None
+    assert "listen" in str(reason("0.6", 0.3, None))
+    assert "CANopen traffic" in str(reason("0.6", 1.0, "heartbeat of CANopen node 5"))
+    assert "0.5" in str(reason("0.5", 1.0, None))
+    (other,) = plan.version_requests({1: "0.6"}, [], 0.1, "heartbeat")
+    assert other.send and other.can_id == 0x020  # only node 0's id is NMT
+
+
+def test_odrive_requests_skip_ids_a_known_canopen_node_reads_as_a_command() -> None:
+    # ODrive node 16's Get_Version id 0x200 is nobody's (RPDO1 of node 0); node 17's 0x220 is RPDO1 of node 32
+    by_node = {d.node_id: d for d in plan.version_requests({16: "0.6", 17: "0.6"}, [32], 1.0, None)}
+    assert by_node[16].send and not by_node[17].send and "node 32" in str(by_node[17].skip_reason)
+    # ODrive node 48's Get_Bus_Voltage_Current id 0x617 is an SDO request to CANopen node 23
+    (d,) = plan.bus_voltage_requests([48], [23])
+    assert d.can_id == 0x617 and not d.send
+    assert plan.bus_voltage_requests([48], [22])[0].send
+
+
+def test_the_sdo_sweep_skips_exactly_the_ids_of_odrive_nodes_heard() -> None:
+    assert all(d.send for d in plan.sdo_sweep([0, 1, 44, 52]))
+    skipped = [d.node_id for d in plan.sdo_sweep([48, 51]) if not d.send]
+    assert skipped == list(range(1, 32)) + list(range(96, 128))  # 0x601-0x61F and 0x660-0x67F
+    assert len(plan.sdo_sweep([])) == 127
+
+
+def test_low_bus_voltage_warns() -> None:
+    assert plan.bus_voltage_warning(3, 24.0) is None and plan.bus_voltage_warning(3, None) is None
+    assert "11.0 V" in str(plan.bus_voltage_warning(3, 11.0))
+    assert plan.bus_voltage_warning(3, 20.0, low_v=22.0) is not None
+
+
+def test_identity_from_uploads() -> None:
+    uploads: dict[tuple[int, int], bytes | None] = {
+        (0x1000, 0): struct.pack("<I", 0x00020192), (0x1018, 1): struct.pack("<I", 0xFB),
+        (0x1018, 2): None, (0x1008, 0): b"EPOS4 \x00\x00"}
+    ident = identity_from_uploads(5, uploads, "OPERATIONAL")
+    assert ident.is_cia402 and ident.vendor_id == 0xFB and ident.product_code is None and ident.revision is None
+    assert ident.device_name == "EPOS4" and decode_visible_string(b"") is None
+    assert not identity_from_uploads(6, {(0x1000, 0): struct.pack("<I", 401)}).is_cia402
+
+
+def test_devices_and_table() -> None:
+    odrive = OdriveFound(node_id=1, layout="0.6", firmware_version="0.6.10", hardware="S1", axis_state="IDLE",
+                         bus_voltage_v=24.0)
+    odrive05 = OdriveFound(node_id=0, layout="0.5", axis_state="IDLE")
+    cia = identity_from_uploads(5, {(0x1000, 0): struct.pack("<I", 0x00020192)})
+    io_module = identity_from_uploads(9, {(0x1000, 0): struct.pack("<I", 401)})
+    unknown = {0x085: 2, 0x185: 10, 0x123: 4}  # node 5's EMCY and TPDO1 are its own, 0x123 nobody's
+    devs = devices([odrive, odrive05], [cia, io_module], [RoboclawFound("/dev/ttyACM0", 0x80, "USB Roboclaw")],
+                   unknown)
+    assert [d["kind"] for d in devs] == ["odrive", "odrive", "cia402", "unknown", "roboclaw", "unknown"]
+    assert devs[0]["firmware"] == "0.5" and devs[1]["firmware"] == "0.6.10" and devs[1]["hardware"] == "S1"
+    assert devs[-1] == {"kind": "unknown", "can_id": 0x123, "frames": 4}
+    assert attributed_unknown(unknown, [5]) == {0x123: 4}
+    text = table(devs, ["a warning"], ["a skipped request"])
+    assert "firmware 0.6.10, S1" in text and "warning: a warning" in text and "not sent: a skipped" in text
+    assert "bit rate" in table([], [], []) and "hints" in document([], [], []) and "hints" not in document(devs, [], [])
+
+
+def _odrive_dev(node: int, firmware: str) -> dict[str, object]:
+    return {"kind": "odrive", "node_id": node, "firmware": firmware}
+
+
+def test_skeleton_for_one_pair_of_each_kind() -> None:
+    bus = {"interface": "socketcan", "channel": "can0"}
+    text, what = skeleton([_odrive_dev(4, "0.6.10"), _odrive_dev(3, "0.5")], bus)
+    assert text is not None and "nodes 3 (right) and 4 (left)" in what
+    doc = yaml.safe_load(text)
+    assert doc["bus"] == bus and doc["drives"]["right"] == {"type": "odrive", "node_id": 3, "gear_ratio": 1.0,
+                                                            "direction": 1, "firmware": "0.5"}
+    assert doc["drives"]["left"]["firmware"] == "0.6" and "TO MEASURE" in text
+    cia = [{"kind": "cia402", "node_id": 2}, {"kind": "cia402", "node_id": 1}]
+    text, _ = skeleton(cia, bus)
+    assert text is not None and yaml.safe_load(text)["drives"]["left"]["node_id"] == 2
+    text, _ = skeleton([{"kind": "roboclaw", "port": "/dev/ttyACM0", "address": 0x81}], None, 38400)
+    assert text is not None
+    right = yaml.safe_load(text)["drives"]["right"]
+    assert (right["address"], right["channel"], right["baudrate"]) == (0x81, "M1", 38400)
+
+
+@pytest.mark.parametrize("devs", [
+    [],
+    [{"kind": "odrive", "node_id": 1, "firmware": "0.6"}],
+    [{"kind": "odrive", "node_id": 1, "firmware": "0.6"}, {"kind": "cia402", "node_id": 2}],
+    [{"kind": "odrive", "node_id": n, "firmware": "0.6"} for n in (1, 2, 3)],
+])
+def test_skeleton_refuses_anything_but_one_pair(devs: list[dict[str, object]]) -> None:
+    text, why = skeleton(devs, {"interface": "socketcan", "channel": "can0"})
+    assert text is None and "exactly one pair" in why
