@@ -1,13 +1,16 @@
 """`wmr-drive scan` against emulated devices: two ODrive 0.6 axes and a CiA 402 drive on one bus
 (the simulator's socketcand hub, or a python-can virtual channel), a RoboClaw on a pseudo-terminal.
 
-The scan is read-only: its frame log (--can-log, sent frames are Tx) holds only Get_Version and
-Get_Bus_Voltage_Current requests and SDO upload requests, and nothing is enabled afterwards.
+The scan is read-only: its frame log (--can-log, sent frames are Tx) holds only read requests,
+ODrive Get_Version and Get_Bus_Voltage_Current (remote frames) and SDO upload requests, and
+nothing is enabled afterwards. Real time: the emulated devices run on threads, the scan listens
+and waits on the wall clock.
 """
 
 from __future__ import annotations
 
 import json
+import struct
 import threading
 import time
 import uuid
@@ -26,8 +29,10 @@ from sim_bus.robot import SimParams, SimRobot
 from sim_bus.runner import RealtimeSim, SimServer
 from wmr_drive.cli.main import main
 
+pytestmark = pytest.mark.realtime
 VENDOR_ID, PRODUCT_CODE, REVISION, SERIAL = 0x000000FB, 0x00060001, 0x00020003, 0x12345678
 DEVICE_NAME = "Acme VelDrive 402"  # longer than 4 bytes: a segmented upload
+IDENTITY_OBJECTS = {(0x1000, 0), (0x1018, 1), (0x1018, 2), (0x1018, 3), (0x1018, 4), (0x1008, 0)}
 
 
 def vendor_eds(tmp_path: Path, heartbeat_ms: int) -> str:
@@ -108,15 +113,21 @@ def sent_frames(log: Path) -> list[can.Message]:
     return [m for m in can.LogReader(str(log)) if not m.is_rx]
 
 
-def assert_read_only(sent: list[can.Message], odrive_nodes: set[int]) -> None:
-    """Only Get_Version / Get_Bus_Voltage_Current remote frames to heard ODrives and SDO upload requests."""
+def assert_read_only(sent: list[can.Message], odrive_nodes: set[int], canopen_nodes: set[int]) -> None:
+    """Exactly one Get_Version and one Get_Bus_Voltage_Current remote frame per ODrive, and SDO upload
+    requests only: initiate upload (0x40) of 0x1000 to any node, of 0x1018:1-4 and 0x1008 to the nodes
+    found, upload segment requests (0x60/0x70) to those; no NMT, no download, no ODrive command."""
     assert sent, "the scan sent nothing"
-    for m in sent:
-        if m.is_remote_frame:
-            assert m.arbitration_id >> 5 in odrive_nodes and m.arbitration_id & 0x1F in (0x00, 0x17), m
+    remote = sorted(m.arbitration_id for m in sent if m.is_remote_frame)
+    assert remote == sorted([n << 5 for n in odrive_nodes] + [n << 5 | 0x17 for n in odrive_nodes])
+    assert all(m.dlc == 0 for m in sent if m.is_remote_frame)
+    for m in (m for m in sent if not m.is_remote_frame):
+        assert 0x601 <= m.arbitration_id <= 0x67F and m.dlc == 8, m
+        node, (index, sub) = m.arbitration_id - 0x600, struct.unpack_from("<HB", m.data, 1)
+        if m.data[0] == 0x40:
+            assert (index, sub) == (0x1000, 0) or (node in canopen_nodes and (index, sub) in IDENTITY_OBJECTS), m
         else:
-            assert 0x601 <= m.arbitration_id <= 0x67F and m.dlc == 8, m
-            assert m.data[0] & 0xE0 in (0x40, 0x60), m  # initiate upload (0x40) or upload segment (0x60/0x70)
+            assert m.data[0] in (0x60, 0x70) and node in canopen_nodes, m  # the segments of 0x1008
 
 
 def test_scan_over_the_sim_hub_lists_two_odrives_and_a_cia402_read_only(
@@ -129,7 +140,8 @@ def test_scan_over_the_sim_hub_lists_two_odrives_and_a_cia402_read_only(
             bus = f"{{interface: socketcand, host: 127.0.0.1, port: {server.port}, channel: can0}}"
             code, doc = scan_json(capsys, "--bus", bus, "--can-log", str(log))
             axes = dict(server.robot.axes)
-            cia_state = pump.drive.state_name
+            cia_state, cia_nmt, cia_counters = pump.drive.state_name, pump.drive.nmt_state, dict(pump.drive.counters)
+            odrive_counters = server.robot.counters()
         finally:
             pump.close()
     assert code == 0
@@ -145,9 +157,15 @@ def test_scan_over_the_sim_hub_lists_two_odrives_and_a_cia402_read_only(
     assert cia["device_name"] == DEVICE_NAME and cia["nmt_state"] == "PRE-OPERATIONAL"
     assert [d for d in devs if d["kind"] == "unknown"] == []  # ODrive node 4's 0x081/0x089 are no CANopen nodes
     sent = sent_frames(log)
-    assert_read_only(sent, {1, 4})
+    assert_read_only(sent, {1, 4}, {5})
+    assert sum(not m.is_remote_frame and m.data[0] == 0x40 for m in sent) == 127 + 6  # sweep, identity of 5
     assert any(m.data[:1] == b"\x60" for m in sent), "0x1008 was not read by segmented upload"
-    assert not any(a.armed for a in axes.values()) and cia_state == "SWITCH_ON_DISABLED"
+    # nothing enabled: both axes idle, no ODrive command received; the CiA 402 drive still
+    # SWITCH_ON_DISABLED in PRE-OPERATIONAL (0x7F), no NMT command, no RPDO, no SDO download
+    assert not any(a.armed for a in axes.values())
+    assert odrive_counters["right.frames"] == 0 and odrive_counters["left.frames"] == 0
+    assert cia_state == "SWITCH_ON_DISABLED" and cia_nmt == 0x7F
+    assert cia_counters.get("nmt_commands", 0) == 0 and cia_counters.get("rpdos", 0) == 0
 
 
 def test_node_0_is_not_asked_on_id_0x000_when_canopen_heartbeats_are_heard(
@@ -178,19 +196,26 @@ def test_a_mixed_bus_has_no_phantom_canopen_nodes(capsys: pytest.CaptureFixture[
 
 
 def test_sdo_ids_an_odrive_reads_as_a_command_are_skipped(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
-    """An SDO request on 0x600 + n is a CANSimple command to ODrive node 48 for n = 1..31."""
+    """An SDO request on 0x600 + n is a CANSimple command to ODrive node 48 for n = 1..31: neither the
+    sweep nor the identity reads of CANopen node 5 (heard by its heartbeat on 0x705) go out."""
     log = tmp_path / "scan.asc"
     params = SimParams(right_axis=Odrive06Mount(node_id=48), left_axis=Odrive06Mount(node_id=2, direction=-1))
-    with virtual_bus(params, None) as (channel, robot):
+    eds = vendor_eds(tmp_path, heartbeat_ms=100)
+    with virtual_bus(params, Cia402Mount(node_id=5, eds_path=eds)) as (channel, robot):
         code, doc = scan_json(capsys, "--bus", f"{{interface: virtual, channel: {channel}}}", "--listen-s", "0.6",
                               "--can-log", str(log))
         counters = robot.counters()
     assert code == 0
-    sdo_ids = {m.arbitration_id for m in sent_frames(log) if not m.is_remote_frame}  # the remote frames: node 48's
+    sent = sent_frames(log)
+    sdo_ids = {m.arbitration_id for m in sent if not m.is_remote_frame}  # the remote frames: node 48's
     assert not sdo_ids & set(range(0x600, 0x620))
     assert 0x620 in sdo_ids  # node 32: 0x620 is ODrive node 49's, not heard
     assert any("ODrive node 48" in s for s in doc["skipped"])
+    assert any("identity of CANopen node 5" in s for s in doc["skipped"])
+    (node5,) = [d for d in doc["devices"] if d["kind"] == "unknown"]  # CANopen, identity unread
+    assert node5["can_id"] == 0x705 and node5["frames"] >= 1 and node5["canopen"]["nmt_state"] == "PRE-OPERATIONAL"
     assert counters["right.frames"] == 0 and counters["left.frames"] == 0  # no command reached either axis
+    assert sorted(d["node_id"] for d in doc["devices"] if d["kind"] == "odrive") == [2, 48]
 
 
 def test_write_config_fills_in_the_pair_of_odrives(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
@@ -205,6 +230,8 @@ def test_write_config_fills_in_the_pair_of_odrives(capsys: pytest.CaptureFixture
     assert (cfg.drives.right.node_id, cfg.drives.left.node_id) == (2, 3)  # type: ignore[attr-defined]
     assert cfg.drives.right.firmware == "0.6" and cfg.bus["channel"] == channel  # type: ignore[attr-defined]
     assert "TO MEASURE" in out.read_text(encoding="utf-8")
+    assert main(["check-config", str(out)]) == 0
+    assert capsys.readouterr().out.strip() == f"{out}: OK"
 
 
 def test_nothing_found_exits_0_with_the_hints(capsys: pytest.CaptureFixture[str]) -> None:
@@ -221,6 +248,14 @@ def test_a_bus_that_cannot_be_opened_exits_3_naming_it(capsys: pytest.CaptureFix
     port = free_port()
     assert main(["scan", "--bus", f"{{interface: socketcand, host: 127.0.0.1, port: {port}, channel: can0}}"]) == 3
     assert f"{port}" in capsys.readouterr().err
+
+
+def test_a_serial_port_that_cannot_be_opened_exits_3_naming_it(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    port = str(tmp_path / "usb-no-such-roboclaw")
+    assert main(["scan", "--serial", port]) == 3
+    err = capsys.readouterr().err
+    assert f"--serial {port}" in err and "cannot open" in err
 
 
 @pytest.mark.parametrize("args", [["--bus", "[1, 2]"], ["--bus", "{channel: can0}"], [], ["--listen-s", "0",

@@ -21,6 +21,7 @@ from sim_bus.robot import SimParams
 from sim_bus.runner import RealtimeSim
 from tests.sim.conftest import closed_loop
 
+pytestmark = pytest.mark.realtime  # the third-party client test runs the emulated axis in real time
 cantools = pytest.importorskip("cantools")
 odrive_can = pytest.importorskip("odrive_can")
 DBC_DIR = Path(odrive_can.__file__).parent / "dbc"

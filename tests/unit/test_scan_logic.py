@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import json
 import struct
+from pathlib import Path
 
 import pytest
 import yaml
 
 from drivers.odrive.detect import heartbeat_layout
+from wmr_drive.cli.main import main
 from wmr_drive.tools.scan import plan
 from wmr_drive.tools.scan.canopen_identity import decode_visible_string, identity_from_uploads
 from wmr_drive.tools.scan.census import Census
@@ -156,3 +159,84 @@ def test_skeleton_for_one_pair_of_each_kind() -> None:
 def test_skeleton_refuses_anything_but_one_pair(devs: list[dict[str, object]]) -> None:
     text, why = skeleton(devs, {"interface": "socketcan", "channel": "can0"})
     assert text is None and "exactly one pair" in why
+
+
+def test_odrive_node_56_heartbeat_on_0x701_is_no_canopen_heartbeat() -> None:
+    census = Census(heartbeat_layout)
+    _odrive_frames(census, 56)  # 0x701: the CANopen heartbeat id of node 1, but 8 bytes and an ODrive's
+    census.observe(0x721, b"\x05")  # a CANopen heartbeat (OPERATIONAL) of node 33: ODrive node 57's id, not heard
+    census.observe(0x705, b"\x05")  # node 5's would be, but 0x705 is ODrive node 56's: the sweep must find node 5
+    heard = census.result()
+    assert list(heard.odrives) == [56] and list(heard.canopen) == [33] and heard.unknown == {}
+    assert heard.canopen[33].nmt_state == "OPERATIONAL" and heard.canopen[33].heartbeats == 1
+
+
+def test_sdo_answers_on_the_ids_of_odrive_nodes_44_47_do_not_count() -> None:
+    sweep = plan.sdo_sweep([44])
+    answers = plan.sdo_answer_nodes(sweep, [44])
+    assert 0x581 not in answers and 0x59F not in answers and answers[0x5A0] == 32 and len(answers) == 127 - 31
+    assert len(plan.sdo_answer_nodes(sweep, [])) == 127
+
+
+def test_identity_reads_skip_nodes_whose_sdo_id_an_odrive_reads_as_a_command() -> None:
+    reads = {d.node_id: d for d in plan.identity_reads([20, 33], [5, 20], [48])}
+    assert sorted(reads) == [5, 20, 33]  # answered or heard, each once
+    assert not reads[5].send and "ODrive node 48" in str(reads[5].skip_reason)  # 0x605
+    assert not reads[20].send and reads[33].send  # 0x614 is node 48's, 0x621 node 49's (not heard)
+    assert all(d.send for d in plan.identity_reads([20], [5], [47, 52]))
+
+
+ODRIVE_KEYS = {"kind", "node_id", "firmware", "hardware", "axis_state", "error", "bus_voltage_v"}
+CIA402_KEYS = {"kind", "node_id", "device_type", "vendor_id", "product_code", "revision", "serial", "device_name",
+               "nmt_state"}
+ROBOCLAW_KEYS = {"kind", "port", "address", "version"}
+UNKNOWN_KEYS = {"kind", "can_id", "frames"}
+
+
+def test_the_json_fields_of_each_kind() -> None:
+    """The fields of docs/commissioning.md "scan" per kind (odrive also bus_voltage_v; a CANopen node of
+    another profile is unknown with its identity under `canopen`), and JSON-serialisable."""
+    odrive = OdriveFound(node_id=1, layout="0.6", firmware_version="0.6.10", hardware="S1", axis_state="IDLE",
+                         bus_voltage_v=23.5)
+    cia = identity_from_uploads(5, {(0x1000, 0): struct.pack("<I", 0x00020192)}, "PRE-OPERATIONAL")
+    io_module = identity_from_uploads(9, {(0x1000, 0): struct.pack("<I", 401)}, "OPERATIONAL")
+    unread = identity_from_uploads(11, {}, None)
+    devs = devices([odrive], [cia, io_module, unread], [RoboclawFound("/dev/ttyACM0", 0x80, "USB Roboclaw 2x7a")],
+                   {0x089: 2, 0x189: 5, 0x123: 4}, {9: 3})
+    keys = [(d["kind"], set(d)) for d in devs]
+    assert keys == [("odrive", ODRIVE_KEYS), ("cia402", CIA402_KEYS), ("unknown", UNKNOWN_KEYS | {"canopen"}),
+                    ("unknown", UNKNOWN_KEYS | {"canopen"}), ("roboclaw", ROBOCLAW_KEYS), ("unknown", UNKNOWN_KEYS)]
+    assert devs[0]["bus_voltage_v"] == 23.5 and devs[1]["device_type"] == 0x00020192
+    assert (devs[2]["can_id"], devs[2]["frames"]) == (0x709, 3 + 2 + 5)  # its heartbeats, EMCY and TPDO1
+    assert (devs[3]["can_id"], devs[3]["frames"]) == (0x58B, 0)  # answered the sweep only
+    assert devs[5] == {"kind": "unknown", "can_id": 0x123, "frames": 4}
+    doc = json.loads(json.dumps(document(devs, [], [])))
+    assert list(doc) == ["devices", "warnings", "skipped"] and doc["devices"] == devs
+    text = table(devs, [], [])
+    assert "bus 23.5 V" in text and "not a CiA 402 drive" in text and "device type not read" in text
+
+
+def test_an_odrive_without_a_bus_voltage_answer_shows_it_unknown() -> None:
+    (dev,) = devices([OdriveFound(node_id=0, layout="0.5", axis_state="IDLE")], [], [], {})
+    assert dev["bus_voltage_v"] is None and "bus ? V" in table([dev], [], [])
+
+
+SKELETON_CASES = {
+    "odrive": ([_odrive_dev(0, "0.5"), _odrive_dev(1, "0.6.10")], {"interface": "socketcan", "channel": "can0"}),
+    "cia402": ([{"kind": "cia402", "node_id": 1}, {"kind": "cia402", "node_id": 2}],
+               {"interface": "socketcan", "channel": "can0", "bitrate": 500000}),
+    "roboclaw": ([{"kind": "roboclaw", "port": "/dev/serial/by-id/usb-roboclaw", "address": 0x80}], None),
+}
+
+
+@pytest.mark.parametrize("kind", sorted(SKELETON_CASES))
+def test_every_skeleton_passes_check_config(kind: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    devs, bus = SKELETON_CASES[kind]
+    text, _ = skeleton(devs, bus)
+    assert text is not None
+    out = tmp_path / f"{kind}.yaml"
+    out.write_text(text, encoding="utf-8")
+    assert main(["check-config", str(out)]) == 0
+    assert capsys.readouterr().out.strip() == f"{out}: OK"
+    drives = yaml.safe_load(text)["drives"]
+    assert {drives["right"]["type"], drives["left"]["type"]} == {kind}

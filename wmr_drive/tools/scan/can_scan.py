@@ -136,12 +136,12 @@ def _scan(network: _Network, recorder: _Recorder, listen_s: float, answer_wait_s
     result = CanScanResult(heard)
     layouts = {n: h.layout for n, h in heard.odrives.items()}
     versions = _ask_versions(network, recorder, layouts, heard, time.monotonic() - t0, answer_wait_s, result)
-    canopen_nodes = _sweep(network, recorder, set(layouts), answer_wait_s, result)
-    for node in sorted(heard.canopen):
-        if node not in canopen_nodes:  # a heartbeat is CANopen enough; read its identity too
-            canopen_nodes.append(node)
-    result.canopen = [_identity(network, n, heard) for n in sorted(canopen_nodes)]
-    volts = _ask_bus_voltages(network, recorder, list(layouts), sorted(set(canopen_nodes)), answer_wait_s, result)
+    answered = _sweep(network, recorder, set(layouts), answer_wait_s, result)
+    reads = plan.identity_reads(answered, heard.canopen, layouts)  # a heartbeat is CANopen enough, too
+    result.skipped += [f"identity of CANopen node {d.node_id}: {d.skip_reason}" for d in reads if not d.send]
+    result.canopen = [_identity(network, d.node_id, heard, d.send) for d in reads]
+    canopen_nodes = [d.node_id for d in reads]
+    volts = _ask_bus_voltages(network, recorder, list(layouts), canopen_nodes, answer_wait_s, result)
     result.odrives = [_odrive(heard, n, versions.get(n), volts.get(n)) for n in sorted(layouts)]
     result.sent = list(network.sent)
     return result
@@ -178,8 +178,7 @@ def _sweep(network: _Network, recorder: _Recorder, odrive_nodes: set[int], wait_
         result.skipped.append(f"SDO upload to CANopen nodes {[d.node_id for d in skipped]}: {skipped[0].skip_reason}"
                               + (" (and the like)" if len(skipped) > 1 else ""))
     start = len(recorder.since(0))
-    wanted = {0x580 + d.node_id: d.node_id for d in decisions
-              if d.send and (0x580 + d.node_id) >> 5 not in odrive_nodes}  # an ODrive's frames are no SDO answers
+    wanted = plan.sdo_answer_nodes(decisions, odrive_nodes)
     for d in decisions:
         if d.send:
             network.send_message(d.can_id, SDO_UPLOAD_1000)
@@ -199,13 +198,16 @@ def _upload(node: canopen.RemoteNode, index: int, subindex: int) -> bytes | None
         return None
 
 
-def _identity(network: _Network, node_id: int, heard: ListenResult) -> CanopenIdentity:
+def _identity(network: _Network, node_id: int, heard: ListenResult, read: bool) -> CanopenIdentity:
+    """The node's identity by SDO upload (canopen's client: expedited or segmented), or only what was heard."""
+    state = heard.canopen[node_id].nmt_state if node_id in heard.canopen else None
+    if not read:
+        return identity_from_uploads(node_id, {}, state)
     node = network.add_node(node_id, canopen.ObjectDictionary())  # type: ignore[no-untyped-call]
     uploads: dict[tuple[int, int], bytes | None] = {(0x1000, 0): _upload(node, 0x1000, 0)}
     for sub in (1, 2, 3, 4):
         uploads[(0x1018, sub)] = _upload(node, 0x1018, sub)
     uploads[(0x1008, 0)] = _upload(node, 0x1008, 0)
-    state = heard.canopen[node_id].nmt_state if node_id in heard.canopen else None
     return identity_from_uploads(node_id, uploads, state)
 
 

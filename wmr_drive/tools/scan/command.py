@@ -154,7 +154,8 @@ def _report(args: argparse.Namespace, can_result: CanScanResult | None, roboclaw
     canopen = can_result.canopen if can_result else []
     unknown = can_result.listen.unknown if can_result else {}
     skipped = can_result.skipped if can_result else []
-    devs = devices(odrives, canopen, roboclaws, unknown)
+    beats = {n: c.heartbeats + c.boot_ups for n, c in can_result.listen.canopen.items()} if can_result else {}
+    devs = devices(odrives, canopen, roboclaws, unknown, beats)
     warnings += [w for o in odrives if (w := plan.bus_voltage_warning(o.node_id, o.bus_voltage_v,
                                                                         args.min_bus_voltage_v)) is not None]
     asked = can_result.voltage_asked if can_result else set()

@@ -90,17 +90,34 @@ def bus_voltage_requests(odrive_nodes: Iterable[int], canopen_nodes: Iterable[in
             for n in sorted(set(odrive_nodes))]
 
 
+def _odrive_conflict(can_id: int, odrive_nodes: Iterable[int]) -> str | None:
+    odrive = can_id >> 5
+    return f"0x{can_id:03X} is a command to ODrive node {odrive}, which is on the bus" if odrive in set(odrive_nodes) \
+        else None
+
+
 def sdo_sweep(odrive_nodes: Iterable[int]) -> list[Decision]:
     """The SDO upload request of 0x1000 for CANopen nodes 1-127, skipping ids an ODrive heard reads."""
     heard = set(odrive_nodes)
-    out = []
-    for node in CANOPEN_NODES:
-        can_id = SDO_REQUEST_BASE + node
-        odrive = can_id >> 5
-        reason = (f"0x{can_id:03X} is a command to ODrive node {odrive}, which is on the bus"
-                  if odrive in heard else None)
-        out.append(Decision(node, can_id, reason))
-    return out
+    return [Decision(node, SDO_REQUEST_BASE + node, _odrive_conflict(SDO_REQUEST_BASE + node, heard))
+            for node in CANOPEN_NODES]
+
+
+def sdo_answer_nodes(decisions: Iterable[Decision], odrive_nodes: Iterable[int]) -> dict[int, int]:
+    """{SDO response id 0x580 + n: n} of the sweep's requests sent, minus the ids an ODrive heard sends on
+    (0x581-0x5FF are ODrive nodes 44-47's: such a node's frames are no SDO answers)."""
+    heard = set(odrive_nodes)
+    return {0x580 + d.node_id: d.node_id for d in decisions if d.send and (0x580 + d.node_id) >> 5 not in heard}
+
+
+def identity_reads(answered: Iterable[int], heard_canopen: Iterable[int],
+                   odrive_nodes: Iterable[int]) -> list[Decision]:
+    """The identity reads (0x1000, 0x1018:1-4, 0x1008) of each CANopen node: those that answered the
+    sweep, and those only heard (a heartbeat or boot-up), skipping a node whose SDO request id an
+    ODrive heard reads as a command (it stays listed, with the NMT state it was heard in)."""
+    heard = set(odrive_nodes)
+    nodes = sorted(set(answered) | set(heard_canopen))
+    return [Decision(n, SDO_REQUEST_BASE + n, _odrive_conflict(SDO_REQUEST_BASE + n, heard)) for n in nodes]
 
 
 def bus_voltage_warning(node_id: int, bus_voltage_v: float | None, low_v: float = LOW_BUS_VOLTAGE_V) -> str | None:

@@ -59,9 +59,21 @@ def attributed_unknown(unknown: Mapping[int, int], canopen_nodes: Iterable[int])
             if not (can_id <= 0x7FF and can_id & 0x7F in nodes and can_id & 0x780 in _CANOPEN_DEVICE_SERVICES)}
 
 
+def _node_frames(node_id: int, unknown: Mapping[int, int]) -> int:
+    """The frames heard on the ids a CANopen node sends on (EMCY, TPDOs, SDO answers)."""
+    return sum(n for can_id, n in unknown.items() if can_id <= 0x7FF and can_id & 0x7F == node_id
+               and can_id & 0x780 in _CANOPEN_DEVICE_SERVICES)
+
+
 def devices(odrives: Sequence[OdriveFound], canopen: Sequence[CanopenIdentity], roboclaws: Sequence[RoboclawFound],
-            unknown: Mapping[int, int]) -> list[dict[str, Any]]:
-    """The device list of the JSON document, ODrives, CANopen, RoboClaws then unknown ids, each by id."""
+            unknown: Mapping[int, int], heartbeats: Mapping[int, int] | None = None) -> list[dict[str, Any]]:
+    """The device list of the JSON document, ODrives, CANopen, RoboClaws then unknown ids, each by id.
+
+    A CANopen node of another profile than CiA 402 (or whose device type is unread) is "unknown"
+    with `can_id` its heartbeat id (0x700 + n) when heard, else its SDO answer id (0x580 + n),
+    `frames` what was heard from it (`heartbeats`: node -> heartbeats and boot-ups), and its identity.
+    """
+    beats = heartbeats or {}
     out: list[dict[str, Any]] = []
     for o in sorted(odrives, key=lambda o: o.node_id):
         out.append({"kind": "odrive", "node_id": o.node_id, "firmware": o.firmware, "hardware": o.hardware,
@@ -70,7 +82,9 @@ def devices(odrives: Sequence[OdriveFound], canopen: Sequence[CanopenIdentity], 
         if c.is_cia402:
             out.append({"kind": "cia402", **_canopen_device(c)})
         else:
-            out.append({"kind": "unknown", "can_id": 0x580 + c.node_id, "frames": None, "canopen": _canopen_device(c)})
+            can_id = (0x700 if c.nmt_state is not None else 0x580) + c.node_id
+            frames = beats.get(c.node_id, 0) + _node_frames(c.node_id, unknown)
+            out.append({"kind": "unknown", "can_id": can_id, "frames": frames, "canopen": _canopen_device(c)})
     for r in sorted(roboclaws, key=lambda r: (r.port, r.address)):
         out.append({"kind": "roboclaw", "port": r.port, "address": r.address, "version": r.version})
     for can_id in sorted(attributed_unknown(unknown, (c.node_id for c in canopen))):
@@ -99,7 +113,10 @@ def _row(d: Mapping[str, Any]) -> tuple[str, str, str]:
         return ("roboclaw", f"{d['port']} 0x{d['address']:02X}", d["version"])
     if "canopen" in d:
         c = d["canopen"]
-        return ("unknown", f"CANopen node {c['node_id']}", f"device type {_hex(c['device_type'])}: not a CiA 402 drive")
+        state = f", {c['nmt_state']}" if c["nmt_state"] else ""
+        what = ("device type not read (see `not sent`)" if c["device_type"] is None
+                else f"device type {_hex(c['device_type'])}: not a CiA 402 drive")
+        return ("unknown", f"CANopen node {c['node_id']}", what + state)
     return ("unknown", f"id 0x{d['can_id']:03X}", f"{d['frames']} frames")
 
 
