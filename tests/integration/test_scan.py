@@ -219,10 +219,13 @@ def test_sdo_ids_an_odrive_reads_as_a_command_are_skipped(capsys: pytest.Capture
 
 
 def test_write_config_fills_in_the_pair_of_odrives(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    """The skeleton passes check-config, and `scan --config` of it scans the same bus and finds the same pair."""
     out = tmp_path / "robot.yaml"
     with virtual_bus(_two_odrives(2, 3), None) as (channel, _):
         code, _doc = scan_json(capsys, "--bus", f"{{interface: virtual, channel: {channel}}}", "--listen-s", "0.6",
                                "--write-config", str(out))
+        again, doc = scan_json(capsys, "--config", str(out), "--listen-s", "0.6")
+    assert again == 0 and [(d["kind"], d["node_id"]) for d in doc["devices"]] == [("odrive", 2), ("odrive", 3)]
     assert code == 0
     from wmr_drive.config import load
 

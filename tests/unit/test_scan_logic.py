@@ -9,12 +9,21 @@ from pathlib import Path
 import pytest
 import yaml
 
-from drivers.odrive.detect import heartbeat_layout
+from drivers.odrive.bus_watch import canopen_frame
+from drivers.odrive.detect import DEFAULT_CANOPEN_LISTEN_S, heartbeat_layout
 from wmr_drive.cli.main import main
 from wmr_drive.tools.scan import plan
 from wmr_drive.tools.scan.canopen_identity import decode_visible_string, identity_from_uploads
 from wmr_drive.tools.scan.census import Census
-from wmr_drive.tools.scan.report import OdriveFound, RoboclawFound, attributed_unknown, devices, document, table
+from wmr_drive.tools.scan.report import (
+    OdriveFound,
+    RoboclawFound,
+    attributed_unknown,
+    devices,
+    document,
+    emcy_warnings,
+    table,
+)
 from wmr_drive.tools.scan.skeleton import skeleton
 
 HB_06 = bytes.fromhex("0000000001000100")  # error 0, IDLE, procedure SUCCESS, trajectory done
@@ -240,3 +249,29 @@ def test_every_skeleton_passes_check_config(kind: str, tmp_path: Path, capsys: p
     assert capsys.readouterr().out.strip() == f"{out}: OK"
     drives = yaml.safe_load(text)["drives"]
     assert {drives["right"]["type"], drives["left"]["type"]} == {kind}
+
+
+def test_emcy_of_a_found_canopen_node_warns_emcy_looking_odrive_frames_do_not() -> None:
+    census = Census(heartbeat_layout)
+    census.observe(0x085, bytes.fromhex("1023110000000000"))  # node 5: 0x2310 continuous over-current
+    census.observe(0x089, bytes.fromhex("0000000000000000"))  # node 9: an error reset
+    census.observe(0x08A, bytes.fromhex("1023110000000000"))  # "node 10": never found
+    heard = census.result()
+    warnings = emcy_warnings(heard.emcy_candidates, heard.emcy_last, [5, 9])
+    assert len(warnings) == 2 and "node 5" in warnings[0] and "0x2310" in warnings[0] and "0x11" in warnings[0]
+    assert "node 9" in warnings[1] and "error reset" in warnings[1]
+    assert emcy_warnings(heard.emcy_candidates, heard.emcy_last, []) == []
+
+
+def test_an_nmt_command_of_another_master_keeps_node_0_unasked_as_at_bring_up() -> None:
+    census = Census(heartbeat_layout, canopen_frame)
+    _odrive_frames(census, 0)
+    census.observe(0x000, b"\x01\x00")  # start all nodes, from another master
+    heard = census.result()
+    assert list(heard.odrives) == [0] and "NMT command 0x01" in str(heard.canopen_seen())
+    (d,) = plan.version_requests({0: "0.6"}, heard.canopen, 1.0, heard.canopen_seen())
+    assert not d.send and "NMT" in str(d.skip_reason)
+    quiet = Census(heartbeat_layout, canopen_frame)
+    _odrive_frames(quiet, 0)
+    assert quiet.result().canopen_seen() is None
+    assert plan.CANOPEN_LISTEN_S == DEFAULT_CANOPEN_LISTEN_S  # the drivers' listening time before 0x000

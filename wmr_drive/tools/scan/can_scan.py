@@ -23,6 +23,7 @@ import can
 import canopen
 from canopen.sdo.exceptions import SdoAbortedError, SdoCommunicationError
 
+from drivers.odrive.bus_watch import canopen_frame
 from drivers.odrive.codec05 import CODEC_05
 from drivers.odrive.codec06 import CODEC_06, decode_version
 from drivers.odrive.detect import heartbeat_layout
@@ -129,7 +130,7 @@ def scan_can(bus_kwargs: Mapping[str, Any], *, source: str = "bus", listen_s: fl
 def _scan(network: _Network, recorder: _Recorder, listen_s: float, answer_wait_s: float) -> CanScanResult:
     t0 = time.monotonic()
     time.sleep(listen_s)
-    census = Census(heartbeat_layout)
+    census = Census(heartbeat_layout, canopen_frame)
     for m in recorder.since(0):
         census.observe(m.arbitration_id, bytes(m.data), is_remote=m.is_remote_frame, is_extended=m.is_extended_id)
     heard = census.result()

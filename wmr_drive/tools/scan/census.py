@@ -26,6 +26,8 @@ KNOWN_LAYOUTS: Final = ("0.5", "0.6")
 
 LayoutFn = Callable[[bytes], str]
 """heartbeat payload -> "0.5", "0.6" or "neither" (drivers.odrive.detect.heartbeat_layout)."""
+CanopenFrameFn = Callable[[int, bytes], "str | None"]
+"""(id, payload) -> what CANopen-only frame it is, or None (drivers.odrive.bus_watch.canopen_frame)."""
 
 
 @dataclass
@@ -60,22 +62,27 @@ class ListenResult:
     odrives: dict[int, OdriveHeard] = field(default_factory=dict)
     canopen: dict[int, CanopenHeard] = field(default_factory=dict)
     emcy_candidates: dict[int, int] = field(default_factory=dict)  # node -> EMCY-looking frames (unconfirmed)
+    emcy_last: dict[int, bytes] = field(default_factory=dict)  # node -> the last EMCY-looking payload
     unknown: dict[int, int] = field(default_factory=dict)  # can id -> frames nobody claims
     frames: int = 0
+    first_canopen: str | None = None  # the first frame no ODrive claims that only CANopen sends
 
     def canopen_seen(self) -> str | None:
-        """A description of the first CANopen-only traffic heard, or None (the node-0 probing rule)."""
+        """The first CANopen-only traffic heard (an NMT command of another master on 0x000, a heartbeat
+        or boot-up), or None: the node-0 rule of bring-up (docs/drives.md §5-6)."""
+        if self.first_canopen is not None:
+            return self.first_canopen
         for node in sorted(self.canopen):
-            state = self.canopen[node].nmt_state
-            return f"heartbeat of CANopen node {node} ({state})"
+            return f"heartbeat of CANopen node {node} ({self.canopen[node].nmt_state})"
         return None
 
 
 class Census:
     """Collects frames (`observe`), then `result()` classifies them."""
 
-    def __init__(self, heartbeat_layout: LayoutFn) -> None:
+    def __init__(self, heartbeat_layout: LayoutFn, canopen_frame: CanopenFrameFn | None = None) -> None:
         self._layout = heartbeat_layout
+        self._canopen_frame = canopen_frame
         self._frames: list[tuple[int, bytes]] = []
 
     def observe(self, can_id: int, data: bytes, *, is_remote: bool = False, is_extended: bool = False) -> None:
@@ -97,7 +104,11 @@ class Census:
                     heard.encoder_frames += 1
         out.odrives = {n: h for n, h in out.odrives.items() if h.confirmed}
         for key, data in self._frames:
-            if key <= 0x7FF and key >> 5 in out.odrives:
+            claimed = key <= 0x7FF and key >> 5 in out.odrives
+            if out.first_canopen is None and self._canopen_frame is not None and key <= 0x7FF \
+                    and (key == 0x000 or not claimed):  # ODrive node 0 sends nothing on 0x000 with 2 bytes
+                out.first_canopen = self._canopen_frame(key, data)
+            if claimed:
                 continue  # an ODrive's frame, whatever CANopen service its id resembles
             if not self._canopen(out, key, data):
                 out.unknown[key] = out.unknown.get(key, 0) + 1
@@ -115,5 +126,6 @@ class Census:
             return True
         if 0x081 <= can_id <= 0x0FF and len(data) == 8:
             out.emcy_candidates[can_id - 0x080] = out.emcy_candidates.get(can_id - 0x080, 0) + 1
+            out.emcy_last[can_id - 0x080] = data
             return False  # still counted as unknown unless an SDO answer confirms the node
         return False

@@ -20,7 +20,7 @@ import yaml
 from wmr_drive.backends.can_links import rebuild_plan
 from wmr_drive.tools.scan import plan
 from wmr_drive.tools.scan.can_scan import DEFAULT_ANSWER_WAIT_S, CanScanResult, ScanBusError, scan_can
-from wmr_drive.tools.scan.report import RoboclawFound, devices, document, table
+from wmr_drive.tools.scan.report import RoboclawFound, devices, document, emcy_warnings, table
 from wmr_drive.tools.scan.roboclaw_scan import DEFAULT_BAUDRATES, ScanPortError, scan_roboclaw
 from wmr_drive.tools.scan.skeleton import skeleton
 
@@ -156,6 +156,9 @@ def _report(args: argparse.Namespace, can_result: CanScanResult | None, roboclaw
     skipped = can_result.skipped if can_result else []
     beats = {n: c.heartbeats + c.boot_ups for n, c in can_result.listen.canopen.items()} if can_result else {}
     devs = devices(odrives, canopen, roboclaws, unknown, beats)
+    if can_result:
+        warnings += emcy_warnings(can_result.listen.emcy_candidates, can_result.listen.emcy_last,
+                                  (c.node_id for c in canopen))
     warnings += [w for o in odrives if (w := plan.bus_voltage_warning(o.node_id, o.bus_voltage_v,
                                                                         args.min_bus_voltage_v)) is not None]
     asked = can_result.voltage_asked if can_result else set()

@@ -92,6 +92,23 @@ def devices(odrives: Sequence[OdriveFound], canopen: Sequence[CanopenIdentity], 
     return out
 
 
+def emcy_warnings(emcy_frames: Mapping[int, int], emcy_last: Mapping[int, bytes],
+                  canopen_nodes: Iterable[int]) -> list[str]:
+    """One warning per found CANopen node that sent EMCY during the listen: its last error code (u16),
+    error register (u8) and vendor bytes; an error code 0x0000 is an error reset (the fault cleared).
+    EMCY-looking frames of nodes that are no CANopen node found are not theirs to report."""
+    out = []
+    for node in sorted(set(canopen_nodes) & set(emcy_frames)):
+        data = emcy_last.get(node, b"")
+        if len(data) != 8:
+            continue
+        code = int.from_bytes(data[0:2], "little")
+        what = "error reset (no error now)" if code == 0 else f"error code 0x{code:04X}, error register 0x{data[2]:02X}"
+        out.append(f"CANopen node {node}: {emcy_frames[node]} EMCY frame(s) heard, the last: {what}, "
+                   f"vendor bytes {data[3:].hex()}")
+    return out
+
+
 def _hex(value: Any, width: int = 8) -> str:
     return "-" if value is None else f"0x{int(value):0{width}X}"
 
