@@ -12,6 +12,7 @@ nothing here configures, arms or changes the NMT state of anything.
 
 from __future__ import annotations
 
+import math
 import struct
 import threading
 import time
@@ -219,7 +220,8 @@ def _ask_bus_voltages(network: _Network, recorder: _Recorder, odrive_nodes: list
                        for d in decisions if not d.send]
     result.voltage_asked = {d.node_id for d in decisions if d.send}
     answers = _remote_requests(network, recorder, {d.can_id: d.node_id for d in decisions if d.send}, wait_s)
-    return {node: float(struct.unpack_from("<f", data)[0]) for node, data in answers.items()}
+    volts = {node: float(struct.unpack_from("<f", data)[0]) for node, data in answers.items()}
+    return {node: round(v, 3) for node, v in volts.items() if math.isfinite(v)}  # float32: to the millivolt
 
 
 def _odrive(heard: ListenResult, node: int, version: bytes | None, bus_voltage_v: float | None) -> OdriveFound:
