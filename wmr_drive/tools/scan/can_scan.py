@@ -6,7 +6,7 @@
    command), then, per node that answered, 0x1018:1-4 and 0x1008 with canopen's SDO client
    (segmented upload for long names). An abort answer also proves a CANopen node.
 4. Get_Bus_Voltage_Current (remote frame) to each ODrive, where allowed.
-Every frame sent goes through `_Network.send_message` (also into the frame log, with is_rx False);
+Every frame sent goes through `ScanNetwork.send_message` (also into the frame log, with is_rx False);
 nothing here configures, arms or changes the NMT state of anything.
 """
 
@@ -36,6 +36,7 @@ from wmr_drive.tools.scan.report import OdriveFound
 SDO_UPLOAD_1000: Final = b"\x40\x00\x10\x00\x00\x00\x00\x00"  # initiate upload of 0x1000:00
 _SDO_ANSWERS: Final = frozenset({0x42, 0x43, 0x47, 0x4B, 0x4F, 0x41, 0x80})  # upload responses and abort
 DEFAULT_ANSWER_WAIT_S: Final = 0.3  # give the answers this long on a loaded bus [s]
+SEND_RETRY_S: Final = 0.5  # keep retrying a frame the interface refused (transmit queue full) this long [s]
 
 
 class ScanBusError(Exception):
@@ -52,7 +53,7 @@ class CanScanResult:
     sent: list[can.Message] = field(default_factory=list)
 
 
-class _Recorder(can.Listener):
+class FrameRecorder(can.Listener):
     """Every frame received, and the frame log (both directions), behind one lock."""
 
     def __init__(self, frame_log: can.Listener | None) -> None:
@@ -76,19 +77,26 @@ class _Recorder(can.Listener):
             return self.frames[start:]
 
 
-class _Network(canopen.Network):
+class ScanNetwork(canopen.Network):
     """canopen's Network with every frame sent recorded (the SDO client sends through here too)."""
 
-    def __init__(self, bus: can.BusABC, recorder: _Recorder) -> None:
+    def __init__(self, bus: can.BusABC, recorder: FrameRecorder) -> None:
         super().__init__(bus)
         self.recorder = recorder
         self.sent: list[can.Message] = []
 
     def send_message(self, can_id: int, data: bytes, remote: bool = False) -> None:
-        try:
-            super().send_message(can_id, data, remote)
-        except can.CanError as exc:
-            raise ScanBusError(f"sending on 0x{can_id:03X} failed: {exc}") from exc
+        """Send one frame; a full transmit queue (SocketCAN's ENOBUFS with the default txqueuelen of 10,
+        during the 127-frame sweep) is waited out for up to SEND_RETRY_S before it counts as a failure."""
+        deadline = time.monotonic() + SEND_RETRY_S
+        while True:
+            try:
+                super().send_message(can_id, data, remote)
+                break
+            except can.CanError as exc:
+                if time.monotonic() >= deadline:
+                    raise ScanBusError(f"sending on 0x{can_id:03X} failed: {exc}") from exc
+                time.sleep(0.002)
         msg = can.Message(timestamp=time.time(), arbitration_id=can_id, data=bytes(data), is_remote_frame=remote,
                           is_extended_id=can_id > 0x7FF, is_rx=False)
         self.sent.append(msg)
@@ -102,7 +110,7 @@ def open_bus(bus_kwargs: Mapping[str, Any], source: str) -> can.BusABC:
         raise ScanBusError(f"{source}: cannot open CAN bus {dict(bus_kwargs)}: {exc}") from None
 
 
-def _wait(recorder: _Recorder, start: int, done: Callable[[list[can.Message]], bool], timeout_s: float) -> None:
+def _wait(recorder: FrameRecorder, start: int, done: Callable[[list[can.Message]], bool], timeout_s: float) -> None:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline and not done(recorder.since(start)):
         time.sleep(0.005)
@@ -116,8 +124,8 @@ def scan_can(bus_kwargs: Mapping[str, Any], *, source: str = "bus", listen_s: fl
              answer_wait_s: float = DEFAULT_ANSWER_WAIT_S, frame_log: can.Listener | None = None) -> CanScanResult:
     """Scan one bus; ScanBusError when it cannot be opened or written."""
     bus = open_bus(bus_kwargs, source)
-    recorder = _Recorder(frame_log)
-    network = _Network(bus, recorder)
+    recorder = FrameRecorder(frame_log)
+    network = ScanNetwork(bus, recorder)
     listeners: list[can.Listener] = [*network.listeners, recorder]  # canopen's dispatcher, then ours
     network.notifier = can.Notifier(bus, listeners, 0.05)
     try:
@@ -128,7 +136,7 @@ def scan_can(bus_kwargs: Mapping[str, Any], *, source: str = "bus", listen_s: fl
         bus.shutdown()
 
 
-def _scan(network: _Network, recorder: _Recorder, listen_s: float, answer_wait_s: float) -> CanScanResult:
+def _scan(network: ScanNetwork, recorder: FrameRecorder, listen_s: float, answer_wait_s: float) -> CanScanResult:
     t0 = time.monotonic()
     time.sleep(listen_s)
     census = Census(heartbeat_layout, canopen_frame)
@@ -149,7 +157,7 @@ def _scan(network: _Network, recorder: _Recorder, listen_s: float, answer_wait_s
     return result
 
 
-def _ask_versions(network: _Network, recorder: _Recorder, layouts: dict[int, str], heard: ListenResult,
+def _ask_versions(network: ScanNetwork, recorder: FrameRecorder, layouts: dict[int, str], heard: ListenResult,
                   listened_s: float, wait_s: float, result: CanScanResult) -> dict[int, bytes]:
     decisions = plan.version_requests(layouts, heard.canopen, listened_s, heard.canopen_seen())
     result.skipped += [f"Get_Version to ODrive node {d.node_id}: {d.skip_reason}" for d in decisions if not d.send]
@@ -157,7 +165,8 @@ def _ask_versions(network: _Network, recorder: _Recorder, layouts: dict[int, str
     return _remote_requests(network, recorder, ids, wait_s)
 
 
-def _remote_requests(network: _Network, recorder: _Recorder, ids: dict[int, int], wait_s: float) -> dict[int, bytes]:
+def _remote_requests(network: ScanNetwork, recorder: FrameRecorder, ids: dict[int, int],
+                     wait_s: float) -> dict[int, bytes]:
     """Send a remote frame on each id; {node: the 8-byte answer on that id}."""
     if not ids:
         return {}
@@ -172,7 +181,7 @@ def _remote_requests(network: _Network, recorder: _Recorder, ids: dict[int, int]
     return answers(recorder.since(start))
 
 
-def _sweep(network: _Network, recorder: _Recorder, odrive_nodes: set[int], wait_s: float,
+def _sweep(network: ScanNetwork, recorder: FrameRecorder, odrive_nodes: set[int], wait_s: float,
            result: CanScanResult) -> list[int]:
     decisions = plan.sdo_sweep(odrive_nodes)
     skipped = [d for d in decisions if not d.send]
@@ -200,7 +209,7 @@ def _upload(node: canopen.RemoteNode, index: int, subindex: int) -> bytes | None
         return None
 
 
-def _identity(network: _Network, node_id: int, heard: ListenResult, read: bool) -> CanopenIdentity:
+def _identity(network: ScanNetwork, node_id: int, heard: ListenResult, read: bool) -> CanopenIdentity:
     """The node's identity by SDO upload (canopen's client: expedited or segmented), or only what was heard."""
     state = heard.canopen[node_id].nmt_state if node_id in heard.canopen else None
     if not read:
@@ -213,7 +222,7 @@ def _identity(network: _Network, node_id: int, heard: ListenResult, read: bool) 
     return identity_from_uploads(node_id, uploads, state)
 
 
-def _ask_bus_voltages(network: _Network, recorder: _Recorder, odrive_nodes: list[int], canopen_nodes: list[int],
+def _ask_bus_voltages(network: ScanNetwork, recorder: FrameRecorder, odrive_nodes: list[int], canopen_nodes: list[int],
                       wait_s: float, result: CanScanResult) -> dict[int, float]:
     decisions = plan.bus_voltage_requests(odrive_nodes, canopen_nodes)
     result.skipped += [f"Get_Bus_Voltage_Current to ODrive node {d.node_id}: {d.skip_reason}"
