@@ -195,6 +195,23 @@ def test_a_mixed_bus_has_no_phantom_canopen_nodes(capsys: pytest.CaptureFixture[
     assert doc["devices"][-1]["nmt_state"] is None  # never heard, only answered
 
 
+def test_a_quiet_canopen_node_found_by_the_sweep_withholds_the_get_version_on_its_rpdo_id(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    """ODrive node 17's Get_Version id 0x220 is RPDO1 of CANopen node 32, which sends no heartbeat:
+    the sweep finds it first, so 0x220 is never sent (node 2's Get_Version is)."""
+    log = tmp_path / "scan.asc"
+    params = SimParams(right_axis=Odrive06Mount(node_id=17), left_axis=Odrive06Mount(node_id=2, direction=-1))
+    with virtual_bus(params, Cia402Mount(node_id=32, eds_path=vendor_eds(tmp_path, heartbeat_ms=0))) as (ch, _):
+        code, doc = scan_json(capsys, "--bus", f"{{interface: virtual, channel: {ch}}}", "--listen-s", "0.6",
+                              "--can-log", str(log))
+    assert code == 0
+    remote = {m.arbitration_id for m in sent_frames(log) if m.is_remote_frame}
+    assert 0x220 not in remote and 2 << 5 in remote
+    assert any("Get_Version to ODrive node 17" in s and "node 32" in s for s in doc["skipped"])
+    by_kind = sorted((d["kind"], d["node_id"], d.get("firmware")) for d in doc["devices"])
+    assert by_kind == [("cia402", 32, None), ("odrive", 2, "0.6.10"), ("odrive", 17, "0.6")]
+
+
 def test_sdo_ids_an_odrive_reads_as_a_command_are_skipped(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     """An SDO request on 0x600 + n is a CANSimple command to ODrive node 48 for n = 1..31: neither the
     sweep nor the identity reads of CANopen node 5 (heard by its heartbeat on 0x705) go out."""

@@ -1,10 +1,11 @@
 """The scan's CAN edge: listen, then read-only requests, on one python-can bus (I/O).
 
 1. Listen `listen_s` and classify (`census`).
-2. Get_Version (remote frame) to each ODrive heard, where `plan` allows it; wait for the answers.
-3. SDO upload sweep of 0x1000 over CANopen nodes 1-127 (minus the ids an ODrive heard reads as a
-   command), then, per node that answered, 0x1018:1-4 and 0x1008 with canopen's SDO client
-   (segmented upload for long names). An abort answer also proves a CANopen node.
+2. SDO upload sweep of 0x1000 over CANopen nodes 1-127 (minus the ids an ODrive heard reads as a
+   command), then, per node that answered or was heard, 0x1018:1-4 and 0x1008 with canopen's SDO
+   client (segmented upload for long names). An abort answer also proves a CANopen node.
+3. Get_Version (remote frame) to each ODrive heard, where `plan` allows it given every CANopen node
+   found (the quiet ones too: hence after the sweep); wait for the answers.
 4. Get_Bus_Voltage_Current (remote frame) to each ODrive, where allowed.
 Every frame sent goes through `ScanNetwork.send_message` (also into the frame log, with is_rx False);
 nothing here configures, arms or changes the NMT state of anything.
@@ -145,21 +146,23 @@ def _scan(network: ScanNetwork, recorder: FrameRecorder, listen_s: float, answer
     heard = census.result()
     result = CanScanResult(heard)
     layouts = {n: h.layout for n, h in heard.odrives.items()}
-    versions = _ask_versions(network, recorder, layouts, heard, time.monotonic() - t0, answer_wait_s, result)
+    # CANopen first: the ODrive requests below must know every CANopen node, the quiet ones too
     answered = _sweep(network, recorder, set(layouts), answer_wait_s, result)
     reads = plan.identity_reads(answered, heard.canopen, layouts)  # a heartbeat is CANopen enough, too
     result.skipped += [f"identity of CANopen node {d.node_id}: {d.skip_reason}" for d in reads if not d.send]
     result.canopen = [_identity(network, d.node_id, heard, d.send) for d in reads]
     canopen_nodes = [d.node_id for d in reads]
+    versions = _ask_versions(network, recorder, layouts, canopen_nodes, heard, time.monotonic() - t0,
+                             answer_wait_s, result)
     volts = _ask_bus_voltages(network, recorder, list(layouts), canopen_nodes, answer_wait_s, result)
     result.odrives = [_odrive(heard, n, versions.get(n), volts.get(n)) for n in sorted(layouts)]
     result.sent = list(network.sent)
     return result
 
 
-def _ask_versions(network: ScanNetwork, recorder: FrameRecorder, layouts: dict[int, str], heard: ListenResult,
-                  listened_s: float, wait_s: float, result: CanScanResult) -> dict[int, bytes]:
-    decisions = plan.version_requests(layouts, heard.canopen, listened_s, heard.canopen_seen())
+def _ask_versions(network: ScanNetwork, recorder: FrameRecorder, layouts: dict[int, str], canopen_nodes: list[int],
+                  heard: ListenResult, listened_s: float, wait_s: float, result: CanScanResult) -> dict[int, bytes]:
+    decisions = plan.version_requests(layouts, canopen_nodes, listened_s, heard.canopen_seen())
     result.skipped += [f"Get_Version to ODrive node {d.node_id}: {d.skip_reason}" for d in decisions if not d.send]
     ids = {d.can_id: d.node_id for d in decisions if d.send}
     return _remote_requests(network, recorder, ids, wait_s)
