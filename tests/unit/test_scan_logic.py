@@ -275,3 +275,15 @@ def test_an_nmt_command_of_another_master_keeps_node_0_unasked_as_at_bring_up() 
     _odrive_frames(quiet, 0)
     assert quiet.result().canopen_seen() is None
     assert plan.CANOPEN_LISTEN_S == DEFAULT_CANOPEN_LISTEN_S  # the drivers' listening time before 0x000
+
+
+def test_the_skeleton_names_what_was_found_in_comments_only() -> None:
+    devs = [{"kind": "cia402", "node_id": 3, "device_name": "Evil\nrobot: {id: x}", "vendor_id": 0xFB},
+            {"kind": "cia402", "node_id": 4, "device_name": None, "vendor_id": None}]
+    text, _ = skeleton(devs, {"interface": "socketcan", "channel": "can0"})
+    assert text is not None and "# found: Evil robot: {id: x}, vendor 0x000000FB" in text
+    doc = yaml.safe_load(text)
+    assert doc["robot"]["id"] == "robot1" and doc["drives"]["right"]["node_id"] == 3
+    claw = [{"kind": "roboclaw", "port": "/dev/ttyACM0", "address": 0x80, "version": "USB Roboclaw 2x7a v4.1.34\n"}]
+    text, _ = skeleton(claw, None)
+    assert text is not None and "# found: USB Roboclaw 2x7a v4.1.34\n" in text

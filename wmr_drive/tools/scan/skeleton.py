@@ -43,39 +43,55 @@ def _bus(bus: Mapping[str, Any]) -> str:
     return "\n".join(lines) + "\n\n"
 
 
-def _odrive(node_ids: Sequence[int], firmwares: Sequence[str]) -> str:
+def _line(text: str, comment: str | None = None) -> str:
+    """One YAML line, its comment at column 32 as in config/*.yaml (a device's text on one line)."""
+    return text if comment is None else f"{text:<31} # {' '.join(comment.split())}"
+
+
+def _found(d: Mapping[str, Any]) -> str:
+    """What the scan found of a drive, for a comment."""
+    if d["kind"] == "odrive":
+        hw = f", {d['hardware']}" if d.get("hardware") else ""
+        return f"found: ODrive, firmware {d.get('firmware')}{hw}"
+    ident = [f"{name} 0x{d[key]:08X}" for key, name in (("vendor_id", "vendor"), ("product_code", "product"),
+                                                          ("revision", "revision")) if d.get(key) is not None]
+    return "found: " + ", ".join([str(d.get("device_name") or "CiA 402 drive"), *ident])
+
+
+def _odrive(drives: Sequence[Mapping[str, Any]]) -> str:
     out = ["drives:"]
-    for wheel, node, fw, direction in zip(("right", "left"), node_ids, firmwares, (1, -1), strict=True):
-        out += [f"  {wheel}:", "    type: odrive",
-                f"    node_id: {node}                  # TO CHECK: which wheel it turns (commission)",
-                "    gear_ratio: 1.0             # TO MEASURE: motor turns per wheel turn",
-                f"    direction: {direction}                # TO CHECK: +1 when positive motor turns drive forward",
-                f"    firmware: {_flow(fw)}             # as the scan found it"]
+    for wheel, d, direction in zip(("right", "left"), drives, (1, -1), strict=True):
+        firmware = "0.6" if str(d.get("firmware")).startswith("0.6") else "0.5"
+        out += [f"  {wheel}:", _line("    type: odrive", _found(d)),
+                _line(f"    node_id: {d['node_id']}", "TO CHECK: which wheel it turns (commission)"),
+                _line("    gear_ratio: 1.0", "TO MEASURE: motor turns per wheel turn"),
+                _line(f"    direction: {direction}", "TO CHECK: +1 when positive motor turns drive forward"),
+                _line(f"    firmware: {_flow(firmware)}", "as the scan found it")]
     return "\n".join(out) + "\n"
 
 
-def _cia402(node_ids: Sequence[int]) -> str:
+def _cia402(drives: Sequence[Mapping[str, Any]]) -> str:
     out = ["drives:"]
-    for wheel, node, direction in zip(("right", "left"), node_ids, (1, -1), strict=True):
-        out += [f"  {wheel}:", "    type: cia402",
-                f"    node_id: {node}                  # TO CHECK: which wheel it turns (commission)",
-                "    # eds: /etc/wmr-drive/drive.eds  # TO CHECK: the vendor's EDS (default: the generic one)",
+    for wheel, d, direction in zip(("right", "left"), drives, (1, -1), strict=True):
+        out += [f"  {wheel}:", _line("    type: cia402", _found(d)),
+                _line(f"    node_id: {d['node_id']}", "TO CHECK: which wheel it turns (commission)"),
+                _line("    # eds: /etc/wmr-drive/drive.eds", "TO CHECK: the vendor's EDS (default: the generic one)"),
                 "    mode: csv",
-                "    counts_per_rev: 4096        # TO CHECK: position units per motor turn",
-                "    gear_ratio: 1.0             # TO MEASURE: motor turns per wheel turn",
-                f"    direction: {direction}                # TO CHECK: +1 when positive motor turns drive forward"]
+                _line("    counts_per_rev: 4096", "TO CHECK: position units per motor turn"),
+                _line("    gear_ratio: 1.0", "TO MEASURE: motor turns per wheel turn"),
+                _line(f"    direction: {direction}", "TO CHECK: +1 when positive motor turns drive forward")]
     return "\n".join(out) + "\n"
 
 
-def _roboclaw(port: str, address: int, baudrate: int) -> str:
+def _roboclaw(r: Mapping[str, Any], baudrate: int) -> str:
     out = ["drives:"]
     for wheel, channel, direction in (("right", "M1", 1), ("left", "M2", -1)):
-        out += [f"  {wheel}:", "    type: roboclaw", f"    port: {_flow(port)}", f"    baudrate: {baudrate}",
-                f"    address: 0x{address:02X}", f"    channel: {channel}              # TO CHECK: which wheel "
-                "it turns (commission)",
-                "    counts_per_rev: 4096        # TO CHECK: quadrature counts per motor turn",
-                "    gear_ratio: 1.0             # TO MEASURE: motor turns per wheel turn",
-                f"    direction: {direction}                # TO CHECK: +1 when positive counts drive forward"]
+        out += [f"  {wheel}:", _line("    type: roboclaw", f"found: {r.get('version', 'RoboClaw')}"),
+                f"    port: {_flow(r['port'])}", f"    baudrate: {baudrate}", f"    address: 0x{r['address']:02X}",
+                _line(f"    channel: {channel}", "TO CHECK: which wheel it turns (commission)"),
+                _line("    counts_per_rev: 4096", "TO CHECK: quadrature counts per motor turn"),
+                _line("    gear_ratio: 1.0", "TO MEASURE: motor turns per wheel turn"),
+                _line(f"    direction: {direction}", "TO CHECK: +1 when positive counts drive forward")]
     return "\n".join(out) + "\n"
 
 
@@ -87,15 +103,11 @@ def skeleton(devs: Sequence[Mapping[str, Any]], bus: Mapping[str, Any] | None,
     counts = ", ".join(f"{sum(d['kind'] == k for d in drives)} {k}" for k in kinds) or "no drives"
     if kinds == ["roboclaw"] and len(drives) == 1:
         r = drives[0]
-        return (_HEADER + _roboclaw(r["port"], r["address"], roboclaw_baudrate),
+        return (_HEADER + _roboclaw(r, roboclaw_baudrate),
                 f"RoboClaw 0x{r['address']:02X} on {r['port']}: M1 right, M2 left")
     if len(kinds) == 1 and len(drives) == 2 and kinds[0] != "roboclaw" and bus is not None:
-        nodes = sorted(d["node_id"] for d in drives)
-        if kinds[0] == "odrive":
-            by_node = {d["node_id"]: d for d in drives}
-            fws = ["0.6" if str(by_node[n]["firmware"]).startswith("0.6") else "0.5" for n in nodes]
-            body = _odrive(nodes, fws)
-        else:
-            body = _cia402(nodes)
+        pair = sorted(drives, key=lambda d: int(d["node_id"]))  # the lower node id right
+        nodes = [d["node_id"] for d in pair]
+        body = _odrive(pair) if kinds[0] == "odrive" else _cia402(pair)
         return _HEADER + _bus(bus) + body, f"{kinds[0]} nodes {nodes[0]} (right) and {nodes[1]} (left)"
     return None, f"needs exactly one pair of drives of one kind, found {counts}"
