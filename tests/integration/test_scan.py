@@ -287,17 +287,27 @@ def test_bad_arguments_exit_2(capsys: pytest.CaptureFixture[str], args: list[str
 
 def test_a_roboclaw_on_a_pseudo_terminal_is_found_at_its_address(
         capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    """A RoboClaw at 0x82 (M1 right, M2 left) on a pty: found with its version text; the skeleton
+    written passes check-config, and `scan --config` of it reads the same port (nothing driven)."""
+    from sim_bus.roboclaw.controller import ChannelMount
     from sim_bus.roboclaw.pty_server import PtyRoboclawServer
     from sim_bus.roboclaw.robot import RoboclawSimParams, RoboclawSimRobot
 
-    params = RoboclawSimParams()
-    link = str(tmp_path / "roboclaw")
-    server = PtyRoboclawServer(RoboclawSimRobot(params), link, baudrate=115200).start()
+    params = RoboclawSimParams(right=ChannelMount(address=0x82, channel="M1"),
+                               left=ChannelMount(address=0x82, channel="M2", direction=-1))
+    link, out = str(tmp_path / "roboclaw"), tmp_path / "claw.yaml"
+    robot = RoboclawSimRobot(params)
+    server = PtyRoboclawServer(robot, link, baudrate=115200).start()
     try:
-        code, doc = scan_json(capsys, "--serial", link)
+        code, doc = scan_json(capsys, "--serial", link, "--write-config", str(out))
+        again, doc_again = scan_json(capsys, "--config", str(out))
+        counters = robot.counters()
     finally:
         server.stop()
-    assert code == 0
+    assert code == 0 and again == 0
     (claw,) = doc["devices"]
-    assert claw["kind"] == "roboclaw" and claw["port"] == link and claw["address"] == params.right.address
-    assert "roboclaw" in claw["version"].casefold()
+    assert claw["kind"] == "roboclaw" and claw["port"] == link and claw["address"] == 0x82
+    assert "roboclaw" in claw["version"].casefold() and doc_again["devices"] == doc["devices"]
+    assert main(["check-config", str(out)]) == 0
+    # one Read Version per scan accepted at 0x82, nothing else (no write, no speed command)
+    assert (counters["0x82.packets"], counters["0x82.speed_commands"]) == (2, 0), counters
