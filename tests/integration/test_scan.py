@@ -24,6 +24,7 @@ import pytest
 
 from drivers.cia402 import DEFAULT_EDS_PATH
 from sim_bus.cia402 import Cia402DriveSim, Cia402Mount
+from sim_bus.odrive.axis import AxisMount
 from sim_bus.odrive.axis06 import Odrive06Mount
 from sim_bus.robot import SimParams, SimRobot
 from sim_bus.runner import RealtimeSim, SimServer
@@ -181,6 +182,22 @@ def test_node_0_is_not_asked_on_id_0x000_when_canopen_heartbeats_are_heard(
     assert any("node 0" in s and "NMT" in s for s in doc["skipped"])
     assert not any(m.arbitration_id == 0x000 for m in sent_frames(log))
     assert [d["node_id"] for d in doc["devices"] if d["kind"] == "cia402"] == [7]
+
+
+def test_odrive_0_5_axes_are_listed_by_their_heartbeat_layout_with_their_bus_voltage(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    """0.5 does not answer Get_Version: node 0 (0.5 layout) is not asked at all, node 1 is asked in vain."""
+    log = tmp_path / "scan.asc"
+    params = SimParams(right_axis=AxisMount(node_id=0), left_axis=AxisMount(node_id=1, direction=-1),
+                       bus_voltage_v=11.2)
+    with virtual_bus(params, None) as (channel, _):
+        code, doc = scan_json(capsys, "--bus", f"{{interface: virtual, channel: {channel}}}", "--can-log", str(log))
+    assert code == 0
+    assert [(d["node_id"], d["firmware"], d["hardware"], d["bus_voltage_v"]) for d in doc["devices"]] == [
+        (0, "0.5", None, pytest.approx(11.2)), (1, "0.5", None, pytest.approx(11.2))]
+    assert {m.arbitration_id for m in sent_frames(log) if m.is_remote_frame} == {0x020, 0x017, 0x037}
+    assert any("node 0 with a 0.5 heartbeat layout" in s for s in doc["skipped"])
+    assert sum("below 12.0 V" in w for w in doc["warnings"]) == 2  # an undervolted supply
 
 
 def test_a_mixed_bus_has_no_phantom_canopen_nodes(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
