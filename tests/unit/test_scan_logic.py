@@ -22,6 +22,7 @@ from wmr_drive.tools.scan.report import (
     devices,
     document,
     emcy_warnings,
+    no_voltage_warning,
     table,
 )
 from wmr_drive.tools.scan.skeleton import skeleton
@@ -287,3 +288,10 @@ def test_the_skeleton_names_what_was_found_in_comments_only() -> None:
     claw = [{"kind": "roboclaw", "port": "/dev/ttyACM0", "address": 0x80, "version": "USB Roboclaw 2x7a v4.1.34\n"}]
     text, _ = skeleton(claw, None)
     assert text is not None and "# found: USB Roboclaw 2x7a v4.1.34\n" in text
+
+
+def test_a_missing_bus_voltage_of_a_0_5_axis_over_socketcand_says_why() -> None:
+    axis05, axis06 = OdriveFound(node_id=1, layout="0.5"), OdriveFound(node_id=2, layout="0.6")
+    assert "remote frames as empty data frames" in no_voltage_warning(axis05, "socketcand")
+    assert no_voltage_warning(axis05, "socketcan") == "ODrive node 1: no answer to Get_Bus_Voltage_Current"
+    assert "(" not in no_voltage_warning(axis06, "socketcand")

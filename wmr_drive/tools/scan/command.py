@@ -20,7 +20,14 @@ import yaml
 from wmr_drive.backends.can_links import rebuild_plan
 from wmr_drive.tools.scan import plan
 from wmr_drive.tools.scan.can_scan import DEFAULT_ANSWER_WAIT_S, CanScanResult, ScanBusError, scan_can
-from wmr_drive.tools.scan.report import RoboclawFound, devices, document, emcy_warnings, table
+from wmr_drive.tools.scan.report import (
+    RoboclawFound,
+    devices,
+    document,
+    emcy_warnings,
+    no_voltage_warning,
+    table,
+)
 from wmr_drive.tools.scan.roboclaw_scan import DEFAULT_BAUDRATES, ScanPortError, scan_roboclaw
 from wmr_drive.tools.scan.skeleton import skeleton
 
@@ -162,8 +169,8 @@ def _report(args: argparse.Namespace, can_result: CanScanResult | None, roboclaw
     warnings += [w for o in odrives if (w := plan.bus_voltage_warning(o.node_id, o.bus_voltage_v,
                                                                         args.min_bus_voltage_v)) is not None]
     asked = can_result.voltage_asked if can_result else set()
-    warnings += [f"ODrive node {o.node_id}: no answer to Get_Bus_Voltage_Current" for o in odrives
-                 if o.bus_voltage_v is None and o.node_id in asked]
+    interface = bus.get("interface") if bus else None
+    warnings += [no_voltage_warning(o, interface) for o in odrives if o.bus_voltage_v is None and o.node_id in asked]
     if args.write_config:
         text, what = skeleton(devs, bus, baud or 115200)
         if text is None:

@@ -109,6 +109,15 @@ def emcy_warnings(emcy_frames: Mapping[int, int], emcy_last: Mapping[int, bytes]
     return out
 
 
+def no_voltage_warning(odrive: OdriveFound, interface: object) -> str:
+    """An ODrive asked Get_Bus_Voltage_Current that did not answer, with the likely cause."""
+    text = f"ODrive node {odrive.node_id}: no answer to Get_Bus_Voltage_Current"
+    if odrive.layout == "0.5" and interface == "socketcand":
+        text += (" (python-can's socketcand interface sends remote frames as empty data frames, which "
+                 "firmware 0.5 ignores: scan on the adapter itself for the bus voltage)")
+    return text
+
+
 def _hex(value: Any, width: int = 8) -> str:
     return "-" if value is None else f"0x{int(value):0{width}X}"
 
