@@ -114,7 +114,7 @@ def no_voltage_warning(odrive: OdriveFound, interface: object) -> str:
     text = f"ODrive node {odrive.node_id}: no answer to Get_Bus_Voltage_Current"
     if odrive.layout == "0.5" and interface == "socketcand":
         text += (" (python-can's socketcand interface sends remote frames as empty data frames, which "
-                 "firmware 0.5 ignores: scan on the adapter itself for the bus voltage)")
+                 "firmware 0.5.2-0.5.4 and the emulated 0.5 axis ignore: scan on the adapter itself)")
     return text
 
 
