@@ -201,7 +201,10 @@ class OdriveAxis:
         if self._bring_up.codec is not None:
             self._send_arming(now_s)  # firmware set by hand, or detected at an earlier attempt
         else:
-            self._arming_deferred = True  # detection first: nothing configures or arms the axis before it
+            # Detection first: nothing configures or arms the axis before it. Zero speed (Set_Input_Vel
+            # means the same on 0.5 and 0.6) stops an axis an earlier run left turning in closed loop.
+            self._arming_deferred = True
+            self._send(encode_set_input_vel(self.node_id, 0.0))
         self._advance(now_s)
         self._refresh_status()
 

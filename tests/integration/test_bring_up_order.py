@@ -2,7 +2,9 @@
 
 The daemon (lock-step, the full stack) brings up two emulated axes; a plain python-can `virtual`
 bus on the same channel logs every frame in the order it crossed the bus. For each node, the
-only host frames before the detection had its evidence are Get_Version requests: on 0.6 the
+only host frames before the detection had its evidence are Get_Version requests and one zero
+speed (Set_Input_Vel 0: the same frame on both firmwares; it stops an axis an earlier run left
+turning and configures nothing): on 0.6 the
 first configuring frame follows the node's Get_Version reply; on 0.5 it follows the probe
 timeout after the request (node 0, whose Get_Version id is CANopen NMT, is never probed: its
 0.5 heartbeat layout decides).
@@ -20,7 +22,7 @@ from wmr_drive.core.state_machine_types import State
 from wmr_drive.tools.lockstep import LockstepSession
 
 REPO = Path(__file__).resolve().parents[2]
-GET_VERSION, HEARTBEAT, GET_ERROR, TX_SDO, ENCODER = 0x00, 0x01, 0x03, 0x05, 0x09
+GET_VERSION, HEARTBEAT, GET_ERROR, TX_SDO, ENCODER, SET_INPUT_VEL = 0x00, 0x01, 0x03, 0x05, 0x09, 0x0D
 # Ids on which an axis sends data (cyclic or as replies); the host's requests on them carry none.
 DEVICE_CMDS = {GET_VERSION, HEARTBEAT, GET_ERROR, TX_SDO, ENCODER, 0x14, 0x15, 0x17, 0x1C, 0x1D}
 
@@ -51,9 +53,12 @@ def _bring_up(*overrides: str) -> tuple[list[tuple[float, can.Message]], Lockste
 
 
 def _first_configuring(frames: list[tuple[float, can.Message]], node: int) -> int:
-    """Index of the first host frame to `node` that is not a Get_Version request; every one before it is."""
+    """Index of the first host frame to `node` that is neither a Get_Version request nor zero speed
+    (Set_Input_Vel 0, the same frame on 0.5 and 0.6: it stops an axis, it configures nothing)."""
     for i, (_, msg) in enumerate(frames):
-        if msg.arbitration_id >> 5 == node and _from_host(msg) and msg.arbitration_id & 0x1F != GET_VERSION:
+        cmd = msg.arbitration_id & 0x1F
+        zero_speed = cmd == SET_INPUT_VEL and bytes(msg.data) == bytes(8)
+        if msg.arbitration_id >> 5 == node and _from_host(msg) and cmd != GET_VERSION and not zero_speed:
             return i
     raise AssertionError(f"node {node}: no configuring frame at all")
 

@@ -62,6 +62,9 @@ def rig() -> Iterator[Rig]:
     r.drive.shutdown()
 
 
+ZERO_SPEED = struct.pack("<ff", 0.0, 0.0)  # Set_Input_Vel 0, torque feed-forward 0
+
+
 def cmds(frames: list[tuple[int, bytes, bool]]) -> list[int]:
     return [can_id & 0x1F for can_id, _, _ in frames]
 
@@ -70,7 +73,8 @@ def cmds(frames: list[tuple[int, bytes, bool]]) -> list[int]:
 def test_auto_probes_first_and_configures_or_arms_nothing_before_the_firmware_is_known(rig: Rig) -> None:
     axis = OdriveAxis("right", rig.port, 1, firmware="auto", wheel_speed_limit_rad_s=20.0)
     axis.request_enable(0.0)
-    assert rig.sent() == [(0x020, b"", True)]  # only the Get_Version request (RTR) on 1 << 5 | 0x00
+    # zero speed (the same frame on both firmwares: stops an axis left turning), then only Get_Version (RTR)
+    assert rig.sent() == [(0x02D, ZERO_SPEED, False), (0x020, b"", True)]
     axis.set_wheel_speed(0.0, 0.0)  # the loop's zero of every cycle: held back too (the axis is not armed)
     rig.heartbeat06(1, 0, IDLE)
     rig.poll(0.01)
@@ -189,7 +193,7 @@ def test_auto_node_0_asked_to_arm_before_any_heartbeat_sends_nothing_until_its_0
     axis = OdriveAxis("right", rig.port, 0, firmware="auto")
     axis.request_enable(0.0)
     rig.poll(0.05)
-    assert rig.sent() == []  # no probe (node 0 listens first, and a 0.5 layout needs none), no arming
+    assert rig.sent() == [(0x00D, ZERO_SPEED, False)]  # zero speed; no probe (node 0 listens first), no arming
     rig.heartbeat05(0, 0, IDLE)
     rig.poll(0.06)
     assert axis.firmware == "0.5"
@@ -203,7 +207,7 @@ def test_auto_node_0_on_0_6_is_probed_after_listening_and_configured_only_after_
         rig.heartbeat06(0, 0, IDLE)
         rig.poll(k * 0.01)
         axis.set_wheel_speed(0.0, k * 0.01)  # the loop's zero: held back while the arming waits
-    assert rig.sent() == []  # listening for CANopen traffic: not even the probe on 0x000
+    assert rig.sent() == [(0x00D, ZERO_SPEED, False)]  # listening for CANopen traffic: not even the probe on 0x000
     rig.poll(0.5)
     assert rig.sent() == [(0x000, b"", True)]
     rig.version(0)
