@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 # The pure core: no I/O, no clock. mypy --strict runs on exactly these files.
 CORE := wmr_drive/core
 
-.PHONY: venv run test lint typecheck clean paper acceptance fast lock
+.PHONY: venv run test lint typecheck clean paper acceptance fast lock docs
 
 LOCK := requirements.lock
 
@@ -44,13 +44,20 @@ typecheck: venv
 	$(BIN)/mypy $(CORE)
 	$(BIN)/mypy wmr_drive drivers sim_bus
 
+# The documentation site (docs/building-docs.md): Sphinx from docs/ into build/docs (git-ignored),
+# offline, warnings as errors (-W), every cross-reference checked (-n), the references generated
+# from the code on the way (docs/_ext/wmr_docs.py). Open build/docs/index.html.
+DOCS_OUT ?= build/docs
+docs: venv
+	$(BIN)/python -m sphinx -b html -W --keep-going -n -q -j 1 docs $(DOCS_OUT)
+
 # Two phases: everything that does not depend on the wall clock under pytest-xdist (TEST_WORKERS
 # processes), then the `realtime` tests (tests/conftest.py) one at a time, so that a busy
 # neighbour never stretches their deadlines. -m replaces the addopts selection of pyproject.toml,
 # hence DEFAULT_MARKS repeats it (the long suites stay behind their markers).
 TEST_WORKERS ?= 2
 DEFAULT_MARKS := not soak and not fuzz_long and not calibration_long and not compiled and not acceptance
-test: venv lint typecheck
+test: venv lint typecheck docs
 	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist worksteal -m "$(DEFAULT_MARKS) and not realtime"
 	$(BIN)/python -m pytest -q -p no:xdist -m "$(DEFAULT_MARKS) and realtime"
 

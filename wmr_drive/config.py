@@ -26,50 +26,52 @@ from wmr_drive.backends.odrive_schema import OdriveDriveConfig as OdriveDriveCon
 from wmr_drive.backends.registry import drive_schemas
 from wmr_drive.backends.roboclaw_schema import RoboclawDriveConfig as RoboclawDriveConfig
 from wmr_drive.config_base import ConfigError as ConfigError
-from wmr_drive.config_base import DriveSection
+from wmr_drive.config_base import DriveSection, doc
 from wmr_drive.config_base import Section as _Section
 from wmr_drive.config_base import WheelName as WheelName
 from wmr_drive.config_localization import LocalizationConfig
 from wmr_drive.config_sim import PoseFixesConfig, SlipEventConfig, WiringConfig, wiring_truth
 
 # Bounded types: an upper bound also rejects inf; every comparison rejects NaN.
-PositiveLength = Annotated[float, msgspec.Meta(gt=0.0, le=100.0, description="m")]
+PositiveLength = Annotated[float, msgspec.Meta(gt=0.0, le=100.0)]
 Multiplier = Annotated[float, msgspec.Meta(gt=0.1, le=10.0)]
 Gain = Annotated[float, msgspec.Meta(ge=0.0, le=1.0e6)]
-Seconds = Annotated[float, msgspec.Meta(ge=0.0, le=3600.0, description="s")]
-PositiveSeconds = Annotated[float, msgspec.Meta(gt=0.0, le=3600.0, description="s")]
+Seconds = Annotated[float, msgspec.Meta(ge=0.0, le=3600.0)]
+PositiveSeconds = Annotated[float, msgspec.Meta(gt=0.0, le=3600.0)]
 Fraction = Annotated[float, msgspec.Meta(ge=0.0, le=1.0)]
 Coordinate = Annotated[float, msgspec.Meta(ge=-1.0e6, le=1.0e6)]
 Port = Annotated[int, msgspec.Meta(ge=1, le=65535)]
 Byte = Annotated[int, msgspec.Meta(ge=0, le=255)]
 SimFirmware = Literal["0.5", "0.6"]
-DeadTime = Annotated[float, msgspec.Meta(ge=0.0, le=10.0, description="s")]
+DeadTime = Annotated[float, msgspec.Meta(ge=0.0, le=10.0)]
 
 ControllerName = Literal["conventional", "position_orientation", "proposed", "kanayama"]
 
 
 class RobotConfig(_Section, frozen=True):
-    id: Annotated[str, msgspec.Meta(pattern=r"^[A-Za-z0-9_-]{1,64}$")] = "wmr1"
-    wheel_radius_m: PositiveLength = 0.11  # nominal R (paper Table I)
-    track_half_width_m: PositiveLength = 0.32  # l_a, half the wheel separation (paper Table I)
-    right_radius_multiplier: Multiplier = 1.0  # C1: effective right radius = C1 * R
-    left_radius_multiplier: Multiplier = 1.0  # C2: effective left radius = C2 * R
+    id: Annotated[str, msgspec.Meta(pattern=r"^[A-Za-z0-9_-]{1,64}$"), doc(
+        "the robot's name: the Zenoh key prefix wmr/<id> and the systemd instance")] = "wmr1"
+    wheel_radius_m: Annotated[PositiveLength, doc("nominal R (paper Table I)")] = 0.11
+    track_half_width_m: Annotated[PositiveLength, doc("l_a, half the wheel separation (paper Table I)")] = 0.32
+    right_radius_multiplier: Annotated[Multiplier, doc("C1: effective right radius = C1 * R")] = 1.0
+    left_radius_multiplier: Annotated[Multiplier, doc("C2: effective left radius = C2 * R")] = 1.0
 
 
 class GainsConfig(_Section, frozen=True):
     """Controller gains keyed by the paper's symbols; unset ones take the controller's defaults."""
 
-    K: Gain | None = None  # conventional (eq. 9)
-    Kp: Gain | None = None  # position gain (eqs. 10, 15)
-    Ko: Gain | None = None  # orientation gain (eqs. 11, 15)
-    K1: Gain | None = None  # proposed: right wheel velocity-loop gain (eq. 23)
-    K2: Gain | None = None  # proposed: left wheel velocity-loop gain (eq. 23)
-    K3: Gain | None = None  # proposed: compensator proportional gain (eq. 22)
-    K4: Gain | None = None  # proposed: compensator integral gain (eq. 22)
-    Kx: Gain | None = None  # kanayama along-track gain
-    Ky: Gain | None = None  # kanayama cross-track gain
-    Ktheta: Gain | None = None  # kanayama heading gain
-    Kn: Gain | None = None  # proposed: cross-track gain [1/s] (lateral error steers the heading; 0: the paper)
+    K: Annotated[Gain | None, doc("conventional (eq. 9)")] = None
+    Kp: Annotated[Gain | None, doc("position gain (eqs. 10, 15)")] = None
+    Ko: Annotated[Gain | None, doc("orientation gain (eqs. 11, 15)")] = None
+    K1: Annotated[Gain | None, doc("proposed: right wheel velocity-loop gain (eq. 23)")] = None
+    K2: Annotated[Gain | None, doc("proposed: left wheel velocity-loop gain (eq. 23)")] = None
+    K3: Annotated[Gain | None, doc("proposed: compensator proportional gain (eq. 22)")] = None
+    K4: Annotated[Gain | None, doc("proposed: compensator integral gain (eq. 22)")] = None
+    Kx: Annotated[Gain | None, doc("kanayama along-track gain")] = None
+    Ky: Annotated[Gain | None, doc("kanayama cross-track gain")] = None
+    Ktheta: Annotated[Gain | None, doc("kanayama heading gain")] = None
+    Kn: Annotated[Gain | None, doc(
+        "proposed: cross-track gain [1/s] (lateral error steers the heading; 0: the paper)")] = None
 
     def as_dict(self) -> dict[str, float]:
         """The gains that are set, by symbol."""
@@ -77,34 +79,39 @@ class GainsConfig(_Section, frozen=True):
 
 
 class ControlConfig(_Section, frozen=True):
-    rate_hz: Annotated[float, msgspec.Meta(ge=1.0, le=1000.0)] = 100.0
-    controller: ControllerName = "proposed"
-    gains: GainsConfig = GainsConfig()
-    # Add the reference velocity (and, for proposed, acceleration) to the feedback law;
-    # unset: the controller's default (on for proposed, off for the paper's A and B).
-    feedforward: bool | None = None
-    compensator: Literal["reference", "literal"] = "reference"  # proposed controller's E_ref
-    realtime: bool = False  # SCHED_FIFO for the control thread and locked memory
-    realtime_priority: Annotated[int, msgspec.Meta(ge=1, le=99)] = 50
+    rate_hz: Annotated[float, msgspec.Meta(ge=1.0, le=1000.0), doc("control loop rate")] = 100.0
+    controller: Annotated[ControllerName, doc(
+        "the tracking law (docs/controllers.md): conventional, position_orientation, proposed, kanayama")] = "proposed"
+    gains: Annotated[GainsConfig, doc("controller gains by the paper's symbols")] = GainsConfig()
+    feedforward: Annotated[bool | None, doc(
+        "add the reference velocity (and, for proposed, acceleration) to the feedback law; unset: the "
+        "controller's default (on for proposed, off for the paper's A and B)")] = None
+    compensator: Annotated[Literal["reference", "literal"], doc("proposed controller's E_ref")] = "reference"
+    realtime: Annotated[bool, doc("SCHED_FIFO for the control thread and locked memory")] = False
+    realtime_priority: Annotated[int, msgspec.Meta(ge=1, le=99), doc(
+        "SCHED_FIFO priority of the control thread (with realtime)")] = 50
 
 
 class LimitsConfig(_Section, frozen=True):
-    wheel_speed_rad_s: Annotated[float, msgspec.Meta(gt=0.0, le=1.0e4)] = 20.0
-    wheel_accel_rad_s2: Annotated[float, msgspec.Meta(gt=0.0, le=1.0e6)] = 100.0
-    linear_speed_m_s: Annotated[float, msgspec.Meta(gt=0.0, le=100.0)] = 1.5
-    angular_speed_rad_s: Annotated[float, msgspec.Meta(gt=0.0, le=100.0)] = 6.0
-    # Reference acceleration along the path [m/s^2]: trajectories' speed profiles and cmd/stop.
-    linear_accel_m_s2: Annotated[float, msgspec.Meta(gt=0.0, le=1000.0)] = 0.5
+    wheel_speed_rad_s: Annotated[float, msgspec.Meta(gt=0.0, le=1.0e4), doc("largest wheel speed commanded")] = 20.0
+    wheel_accel_rad_s2: Annotated[float, msgspec.Meta(gt=0.0, le=1.0e6), doc(
+        "largest change of a wheel's commanded speed per second")] = 100.0
+    linear_speed_m_s: Annotated[float, msgspec.Meta(gt=0.0, le=100.0), doc(
+        "largest body speed of a reference or cmd_vel")] = 1.5
+    angular_speed_rad_s: Annotated[float, msgspec.Meta(gt=0.0, le=100.0), doc(
+        "largest body yaw rate of a reference or cmd_vel")] = 6.0
+    linear_accel_m_s2: Annotated[float, msgspec.Meta(gt=0.0, le=1000.0), doc(
+        "reference acceleration along the path [m/s^2]: trajectories' speed profiles and cmd/stop")] = 0.5
 
 
 class SafetyConfig(_Section, frozen=True):
-    feedback_timeout_s: PositiveSeconds = 0.05  # feedback older than this from either wheel: fault
-    heartbeat_timeout_s: PositiveSeconds = 0.3  # no heartbeat (proof of life) for this long: fault
-    cmd_vel_timeout_s: Seconds = 0.5  # teleop stops when cmd_vel is silent this long; 0 disables
-    arm_timeout_s: PositiveSeconds = 3.0  # start-up: drives must reach closed loop within this
-    # A gap between two control cycles longer than this faults: the supervisor was blind meanwhile.
-    loop_stall_timeout_s: PositiveSeconds = 0.2
-    stop_timeout_s: PositiveSeconds = 0.2  # shutdown: zero and IDLE must be sent within this
+    feedback_timeout_s: Annotated[PositiveSeconds, doc("feedback older than this from either wheel: fault")] = 0.05
+    heartbeat_timeout_s: Annotated[PositiveSeconds, doc("no heartbeat (proof of life) for this long: fault")] = 0.3
+    cmd_vel_timeout_s: Annotated[Seconds, doc("teleop stops when cmd_vel is silent this long; 0 disables")] = 0.5
+    arm_timeout_s: Annotated[PositiveSeconds, doc("start-up: drives must reach closed loop within this")] = 3.0
+    loop_stall_timeout_s: Annotated[PositiveSeconds, doc(
+        "a gap between two control cycles longer than this faults: the supervisor was blind meanwhile")] = 0.2
+    stop_timeout_s: Annotated[PositiveSeconds, doc("shutdown: zero and IDLE must be sent within this")] = 0.2
 
 
 # `drives.<wheel>`: one schema per drive type, each beside its backend (wmr_drive/backends/*_schema.py);
@@ -117,14 +124,16 @@ else:
 
 
 class DrivesConfig(_Section, frozen=True):
-    right: DriveConfig = OdriveDriveConfig(node_id=0, direction=1)
-    left: DriveConfig = OdriveDriveConfig(node_id=1, direction=-1)
+    right: Annotated[DriveConfig, doc(
+        "the right wheel's drive: its `type` selects the schema")] = OdriveDriveConfig(node_id=0, direction=1)
+    left: Annotated[DriveConfig, doc(
+        "the left wheel's drive, of the same type as the right one")] = OdriveDriveConfig(node_id=1, direction=-1)
 
 
 class HubConfig(_Section, frozen=True):
-    host: str = "127.0.0.1"
-    port: Port = 29536
-    channel: str = "can0"
+    host: Annotated[str, doc("address the simulator's socketcand hub listens on")] = "127.0.0.1"
+    port: Annotated[Port, doc("TCP port of the socketcand hub")] = 29536
+    channel: Annotated[str, doc("the CAN channel name the hub announces")] = "can0"
 
 
 class FaultsConfig(_Section, frozen=True):
@@ -135,51 +144,60 @@ class FaultsConfig(_Section, frozen=True):
     vanishes (adapter unplugged); silence/error: the controller stops answering / reports an error.
     """
 
-    drop_fraction: Fraction = 0.0  # share of frames (both directions) silently lost
-    delay_s: Seconds = 0.0  # extra latency of every frame the devices send
-    silence: list[WheelName] = msgspec.field(default_factory=list)  # these axes send no feedback and no heartbeat
-    deaf: list[WheelName] = msgspec.field(default_factory=list)  # these axes receive nothing (their watchdog trips)
-    error: list[WheelName] = msgspec.field(default_factory=list)  # these axes fall into an error state (and IDLE)
-    bus_stopped: bool = False  # the whole bus goes quiet
-    corrupt_fraction: Fraction = 0.0  # share of device frames sent corrupted
-    corrupt_mode: Literal["length", "nan"] = "nan"  # how a corrupted frame is broken
-    # The exception to "switchable at run time": a schedule in simulated time, fixed at start.
-    slip_events: list[SlipEventConfig] = msgspec.field(default_factory=list)
+    drop_fraction: Annotated[Fraction, doc("share of frames (both directions) silently lost")] = 0.0
+    delay_s: Annotated[Seconds, doc("extra latency of every frame the devices send")] = 0.0
+    silence: Annotated[list[WheelName], doc(
+        "these axes send no feedback and no heartbeat")] = msgspec.field(default_factory=list)
+    deaf: Annotated[list[WheelName], doc(
+        "these axes receive nothing (their watchdog trips)")] = msgspec.field(default_factory=list)
+    error: Annotated[list[WheelName], doc(
+        "these axes fall into an error state (and IDLE)")] = msgspec.field(default_factory=list)
+    bus_stopped: Annotated[bool, doc("the whole bus goes quiet")] = False
+    corrupt_fraction: Annotated[Fraction, doc("share of device frames sent corrupted")] = 0.0
+    corrupt_mode: Annotated[Literal["length", "nan"], doc("how a corrupted frame is broken")] = "nan"
+    slip_events: Annotated[list[SlipEventConfig], doc(
+        "the exception to 'switchable at run time': a schedule in simulated time, fixed at start",
+    )] = msgspec.field(default_factory=list)
 
 
 class SimConfig(_Section, frozen=True):
-    right_wheel_radius_m: PositiveLength = 0.11  # true radii; a worn wheel is one value
-    left_wheel_radius_m: PositiveLength = 0.11
-    motor_time_constant_s: Seconds = 0.0  # first-order motor velocity lag
-    right_motor_time_constant_s: Seconds | None = None  # None: motor_time_constant_s
-    left_motor_time_constant_s: Seconds | None = None
-    motor_delay_s: DeadTime = 0.0  # dead time of each wheel's speed response to its command
-    right_motor_delay_s: DeadTime | None = None  # None: motor_delay_s
-    left_motor_delay_s: DeadTime | None = None
-    encoder_counts_per_rev: Annotated[int, msgspec.Meta(ge=0, le=1 << 24)] = 0  # per motor rev; 0 exact
-    right_slip_fraction: Fraction = 0.0
-    left_slip_fraction: Fraction = 0.0
-    right_speed_loss_rad_s: Annotated[float, msgspec.Meta(ge=0.0, le=1000.0)] = 0.0
-    left_speed_loss_rad_s: Annotated[float, msgspec.Meta(ge=0.0, le=1000.0)] = 0.0
-    start_pose: tuple[Coordinate, Coordinate, Coordinate] = (0.0, 0.0, 0.0)  # x_m, y_m, theta_rad
-    # The true half track; None: the believed robot.track_half_width_m (a wrong-track test sets it).
-    track_half_width_m: PositiveLength | None = None
-    # Random slip: variance of each wheel's ground travel per metre rolled [m] (2.5e-5: 5 mm/m).
-    slip_noise_m: Annotated[float, msgspec.Meta(ge=0.0, le=1.0)] = 0.0
-    seed: Annotated[int, msgspec.Meta(ge=0, le=2**62)] = 0  # of the slip noise and the pose fixes
-    pose_fixes: PoseFixesConfig | None = None  # a simulated external pose reference from ground truth
-    watchdog_timeout_s: Seconds = 0.5  # emulated ODrive watchdog; 0 disables
-    # emulated ODrive firmware, for both wheels or per wheel ({right: "0.5", left: "0.6"}; unnamed: "0.5")
-    odrive_firmware: SimFirmware | dict[WheelName, SimFirmware] = "0.5"
-    odrive_product: Literal["pro", "s1", "micro"] = "s1"  # 0.6: the product line Get_Version reports
-    odrive_fw_version: tuple[Byte, Byte, Byte] = (0, 6, 10)  # 0.6: the firmware version Get_Version reports
-    bus_voltage_v: Annotated[float, msgspec.Meta(gt=0.0, le=200.0)] = 24.0  # ODrive DC bus: Get_Bus_Voltage_Current [V]
-    heartbeat_period_s: PositiveSeconds = 0.1
-    encoder_period_s: PositiveSeconds = 0.01
-    hub: HubConfig = HubConfig()
-    pty_link: str | None = None  # serial drives: the simulator links its pseudo-terminal at this path
-    faults: FaultsConfig = FaultsConfig()
-    wiring: WiringConfig = WiringConfig()  # the truth of what turns each wheel; absent: what `drives` says
+    right_wheel_radius_m: Annotated[PositiveLength, doc("true radii; a worn wheel is one value")] = 0.11
+    left_wheel_radius_m: Annotated[PositiveLength, doc("true left wheel radius")] = 0.11
+    motor_time_constant_s: Annotated[Seconds, doc("first-order motor velocity lag")] = 0.0
+    right_motor_time_constant_s: Annotated[Seconds | None, doc("None: motor_time_constant_s")] = None
+    left_motor_time_constant_s: Annotated[Seconds | None, doc("None: motor_time_constant_s")] = None
+    motor_delay_s: Annotated[DeadTime, doc("dead time of each wheel's speed response to its command")] = 0.0
+    right_motor_delay_s: Annotated[DeadTime | None, doc("None: motor_delay_s")] = None
+    left_motor_delay_s: Annotated[DeadTime | None, doc("None: motor_delay_s")] = None
+    encoder_counts_per_rev: Annotated[int, msgspec.Meta(ge=0, le=1 << 24), doc("per motor rev; 0 exact")] = 0
+    right_slip_fraction: Annotated[Fraction, doc("share of the right wheel's travel lost to slip")] = 0.0
+    left_slip_fraction: Annotated[Fraction, doc("share of the left wheel's travel lost to slip")] = 0.0
+    right_speed_loss_rad_s: Annotated[float, msgspec.Meta(ge=0.0, le=1000.0), doc(
+        "right wheel speed lost to friction at any command")] = 0.0
+    left_speed_loss_rad_s: Annotated[float, msgspec.Meta(ge=0.0, le=1000.0), doc(
+        "left wheel speed lost to friction at any command")] = 0.0
+    start_pose: Annotated[tuple[Coordinate, Coordinate, Coordinate], doc("x_m, y_m, theta_rad")] = (0.0, 0.0, 0.0)
+    track_half_width_m: Annotated[PositiveLength | None, doc(
+        "the true half track; None: the believed robot.track_half_width_m (a wrong-track test sets it)")] = None
+    slip_noise_m: Annotated[float, msgspec.Meta(ge=0.0, le=1.0), doc(
+        "random slip: variance of each wheel's ground travel per metre rolled [m] (2.5e-5: 5 mm/m)")] = 0.0
+    seed: Annotated[int, msgspec.Meta(ge=0, le=2**62), doc("of the slip noise and the pose fixes")] = 0
+    pose_fixes: Annotated[PoseFixesConfig | None, doc("a simulated external pose reference from ground truth")] = None
+    watchdog_timeout_s: Annotated[Seconds, doc("emulated ODrive watchdog; 0 disables")] = 0.5
+    odrive_firmware: Annotated[SimFirmware | dict[WheelName, SimFirmware], doc(
+        "emulated ODrive firmware, for both wheels or per wheel ({right: '0.5', left: '0.6'}; unnamed: '0.5')")] = "0.5"
+    odrive_product: Annotated[Literal["pro", "s1", "micro"], doc("0.6: the product line Get_Version reports")] = "s1"
+    odrive_fw_version: Annotated[tuple[Byte, Byte, Byte], doc(
+        "0.6: the firmware version Get_Version reports")] = (0, 6, 10)
+    bus_voltage_v: Annotated[float, msgspec.Meta(gt=0.0, le=200.0), doc(
+        "ODrive DC bus: Get_Bus_Voltage_Current [V]")] = 24.0
+    heartbeat_period_s: Annotated[PositiveSeconds, doc("period of the emulated drives' heartbeats")] = 0.1
+    encoder_period_s: Annotated[PositiveSeconds, doc("period of the emulated drives' encoder feedback")] = 0.01
+    hub: Annotated[HubConfig, doc("the socketcand hub of `wmr-drive sim`")] = HubConfig()
+    pty_link: Annotated[str | None, doc("serial drives: the simulator links its pseudo-terminal at this path")] = None
+    faults: Annotated[FaultsConfig, doc("fault injection, switchable at run time")] = FaultsConfig()
+    wiring: Annotated[WiringConfig, doc(
+        "the truth of what turns each wheel; absent: what `drives` says")] = WiringConfig()
 
 
 def _default_zenoh() -> dict[str, Any]:
@@ -198,42 +216,47 @@ Variance = Annotated[float, msgspec.Meta(gt=0.0, le=1.0e6)]
 class Ros2Config(_Section, frozen=True):
     """ROS 2 over Zenoh (telemetry.ros2): odom, tf, joint_states out, cmd_vel in."""
 
-    enabled: bool = False
-    prefix: Annotated[str, msgspec.Meta(pattern=ROS_NAMESPACE_PATTERN)] = ""  # ROS namespace, e.g. robot1
-    key_layout: Literal["bridge", "rmw_zenoh"] = "bridge"  # zenoh-bridge-ros2dds or rmw_zenoh keys
-    domain_id: Annotated[int, msgspec.Meta(ge=0, le=232)] = 0  # ROS_DOMAIN_ID (rmw_zenoh layout)
-    odom_frame: RosName = "odom"
-    base_frame: RosName = "base_link"
-    publish_tf: bool = True  # false when another node (e.g. robot_localization) publishes odom -> base
-    cmd_vel: bool = True  # false: publish only, never driven from ROS
-    cmd_vel_type: Literal["twist", "twist_stamped", "auto"] = "auto"
-    joint_names: tuple[RosName, RosName] = ("right_wheel_joint", "left_wheel_joint")
-    pose_variance: tuple[Variance, Variance, Variance] = (1e-3, 1e-3, 1e-2)  # x m², y m², yaw rad²
-    twist_variance: tuple[Variance, Variance] = (1e-3, 1e-2)  # v (m/s)², omega (rad/s)²
+    enabled: Annotated[bool, doc(
+        "publish odom, tf and joint_states and take cmd_vel as ROS 2 messages over Zenoh")] = False
+    prefix: Annotated[str, msgspec.Meta(pattern=ROS_NAMESPACE_PATTERN), doc("ROS namespace, e.g. robot1")] = ""
+    key_layout: Annotated[Literal["bridge", "rmw_zenoh"], doc("zenoh-bridge-ros2dds or rmw_zenoh keys")] = "bridge"
+    domain_id: Annotated[int, msgspec.Meta(ge=0, le=232), doc("ROS_DOMAIN_ID (rmw_zenoh layout)")] = 0
+    odom_frame: Annotated[RosName, doc("frame id of the odometry")] = "odom"
+    base_frame: Annotated[RosName, doc("frame id of the robot body")] = "base_link"
+    publish_tf: Annotated[bool, doc("false when another node (e.g. robot_localization) publishes odom -> base")] = True
+    cmd_vel: Annotated[bool, doc("false: publish only, never driven from ROS")] = True
+    cmd_vel_type: Annotated[Literal["twist", "twist_stamped", "auto"], doc(
+        "geometry_msgs type of cmd_vel: Twist, TwistStamped, or auto (either)")] = "auto"
+    joint_names: Annotated[tuple[RosName, RosName], doc(
+        "joint_states names of the right and left wheel")] = ("right_wheel_joint", "left_wheel_joint")
+    pose_variance: Annotated[tuple[Variance, Variance, Variance], doc("x m², y m², yaw rad²")] = (1e-3, 1e-3, 1e-2)
+    twist_variance: Annotated[tuple[Variance, Variance], doc("v (m/s)², omega (rad/s)²")] = (1e-3, 1e-2)
 
 
 class FoxgloveConfig(_Section, frozen=True):
     """The Foxglove WebSocket server (telemetry.foxglove); present: served."""
 
-    host: str = "127.0.0.1"
-    port: Port = 8765
+    host: Annotated[str, doc("address the Foxglove WebSocket server listens on")] = "127.0.0.1"
+    port: Annotated[Port, doc("TCP port of the Foxglove WebSocket server")] = 8765
 
 
 class TelemetryConfig(_Section, frozen=True):
-    enabled: bool = True
-    key_prefix: str | None = None  # default: wmr/<robot.id>
-    rate_hz: Annotated[float, msgspec.Meta(gt=0.0, le=1000.0)] = 50.0
-    status_rate_hz: Annotated[float, msgspec.Meta(gt=0.0, le=100.0)] = 2.0
-    # The control thread makes the telemetry puts itself, after each cycle (no publisher thread):
-    # less CPU, but a later loop on a loaded machine (docs/performance.md, second round).
-    publish_on_control_thread: bool = False
-    # Inserted key by key into zenoh.Config (keys are Zenoh config paths such as "listen/endpoints").
-    zenoh: dict[str, Any] = msgspec.field(default_factory=_default_zenoh)
-    zenoh_config_file: str | None = None  # a JSON5 Zenoh config; replaces `zenoh` when set
-    ros2: Ros2Config = Ros2Config()
-    foxglove: FoxgloveConfig | None = None
-    ros2_odom: bool = False  # alias of ros2.enabled (older configs)
-    ros2_prefix: str = ""  # alias of ros2.prefix (older configs)
+    enabled: Annotated[bool, doc("open a Zenoh session: telemetry, presence and commands")] = True
+    key_prefix: Annotated[str | None, doc("default: wmr/<robot.id>")] = None
+    rate_hz: Annotated[float, msgspec.Meta(gt=0.0, le=1000.0), doc("rate of pose, errors and wheels")] = 50.0
+    status_rate_hz: Annotated[float, msgspec.Meta(gt=0.0, le=100.0), doc(
+        "rate of status (also sent on every state change)")] = 2.0
+    publish_on_control_thread: Annotated[bool, doc(
+        "the control thread makes the telemetry puts itself, after each cycle (no publisher thread): less "
+        "CPU, but a later loop on a loaded machine (docs/performance.md, second round)")] = False
+    zenoh: Annotated[dict[str, Any], doc(
+        "inserted key by key into zenoh.Config (keys are Zenoh config paths such as 'listen/endpoints')",
+    )] = msgspec.field(default_factory=_default_zenoh)
+    zenoh_config_file: Annotated[str | None, doc("a JSON5 Zenoh config; replaces `zenoh` when set")] = None
+    ros2: Annotated[Ros2Config, doc("ROS 2 messages over Zenoh")] = Ros2Config()
+    foxglove: Annotated[FoxgloveConfig | None, doc("the Foxglove WebSocket server; present: served")] = None
+    ros2_odom: Annotated[bool, doc("alias of ros2.enabled (older configs)")] = False
+    ros2_prefix: Annotated[str, doc("alias of ros2.prefix (older configs)")] = ""
 
     def __post_init__(self) -> None:
         if not re.match(ROS_NAMESPACE_PATTERN, self.ros2_prefix):
@@ -256,16 +279,18 @@ def _default_bus() -> dict[str, Any]:
 
 
 class Config(_Section, frozen=True):
-    robot: RobotConfig = RobotConfig()
-    control: ControlConfig = ControlConfig()
-    limits: LimitsConfig = LimitsConfig()
-    safety: SafetyConfig = SafetyConfig()
-    # Passed as keyword arguments to can.Bus, e.g. {interface: socketcan, channel: can0}.
-    bus: dict[str, Any] = msgspec.field(default_factory=_default_bus)
-    drives: DrivesConfig = DrivesConfig()
-    sim: SimConfig | None = None  # present: a simulated robot can run (embedded or `wmr-drive sim`)
-    telemetry: TelemetryConfig = TelemetryConfig()
-    localization: LocalizationConfig = LocalizationConfig()  # external pose fixes, online calibration (off)
+    robot: Annotated[RobotConfig, doc("the robot's geometry and name")] = RobotConfig()
+    control: Annotated[ControlConfig, doc("the control loop and its controller")] = ControlConfig()
+    limits: Annotated[LimitsConfig, doc("speed and acceleration limits of every command")] = LimitsConfig()
+    safety: Annotated[SafetyConfig, doc("the deadlines that fault the daemon (docs/drives.md)")] = SafetyConfig()
+    bus: Annotated[dict[str, Any], doc(
+        "passed as keyword arguments to can.Bus, e.g. {interface: socketcan, channel: can0}",
+    )] = msgspec.field(default_factory=_default_bus)
+    drives: Annotated[DrivesConfig, doc("the two wheels' drives")] = DrivesConfig()
+    sim: Annotated[SimConfig | None, doc("present: a simulated robot can run (embedded or `wmr-drive sim`)")] = None
+    telemetry: Annotated[TelemetryConfig, doc("Zenoh telemetry, commands, ROS 2 and Foxglove")] = TelemetryConfig()
+    localization: Annotated[LocalizationConfig, doc(
+        "external pose fixes, online calibration (off)")] = LocalizationConfig()
 
 
 _PATH_RE = re.compile(r" - at `\$(.*)`$")

@@ -17,6 +17,15 @@ GearRatio = Annotated[float, msgspec.Meta(gt=0.0, le=1000.0)]  # motor turns per
 Direction = Literal[1, -1]  # +1: positive motor turns drive the robot forward
 
 
+def doc(description: str) -> msgspec.Meta:
+    """A field's one-line description, written beside it: `key: Annotated[T, doc("...")] = default`.
+
+    msgspec keeps it in the schema (msgspec.inspect, JSON schema); the config reference of the
+    docs (reference/generated/config.md) is generated from it, and a test fails on a key without one.
+    """
+    return msgspec.Meta(description=description)
+
+
 class ConfigError(Exception):
     """A config file or override is invalid; the message names file, key path and expectation."""
 

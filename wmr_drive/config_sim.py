@@ -13,18 +13,18 @@ from typing import Annotated, Any, Literal
 
 import msgspec
 
-from wmr_drive.config_base import Direction, DriveSection, GearRatio, Section, WheelName
+from wmr_drive.config_base import Direction, DriveSection, GearRatio, Section, WheelName, doc
 
-SimSeconds = Annotated[float, msgspec.Meta(ge=0.0, le=1.0e6, description="s, simulated time")]
+SimSeconds = Annotated[float, msgspec.Meta(ge=0.0, le=1.0e6)]  # simulated time
 
 
 class SlipEventConfig(Section, frozen=True):
     """One wheel loses `fraction` of its ground travel from start_s for duration_s (a patch of ice)."""
 
-    wheel: WheelName
-    start_s: SimSeconds
-    duration_s: Annotated[float, msgspec.Meta(gt=0.0, le=1.0e6, description="s")]
-    fraction: Annotated[float, msgspec.Meta(ge=0.0, le=1.0)]
+    wheel: Annotated[WheelName, doc("the wheel that slips")]
+    start_s: Annotated[SimSeconds, doc("start of the slip (simulated time)")]
+    duration_s: Annotated[float, msgspec.Meta(gt=0.0, le=1.0e6), doc("how long the wheel slips")]
+    fraction: Annotated[float, msgspec.Meta(ge=0.0, le=1.0), doc("share of the wheel's ground travel lost meanwhile")]
 
 
 class PoseFixesConfig(Section, frozen=True):
@@ -35,22 +35,23 @@ class PoseFixesConfig(Section, frozen=True):
     the key a real source uses.
     """
 
-    rate_hz: Annotated[float, msgspec.Meta(gt=0.0, le=1000.0)] = 5.0
-    sigma_xy_m: Annotated[float, msgspec.Meta(ge=0.0, le=100.0)] = 0.01  # true noise per axis
-    sigma_theta_rad: Annotated[float, msgspec.Meta(ge=0.0, le=10.0)] | None = None  # None: no heading
-    latency_s: Annotated[float, msgspec.Meta(ge=0.0, le=10.0)] = 0.1  # capture to arrival
-    jitter_s: Annotated[float, msgspec.Meta(ge=0.0, le=10.0)] = 0.0  # arrival +- U(jitter)
-    clock_offset_s: Annotated[float, msgspec.Meta(ge=-3600.0, le=3600.0)] = 0.0  # source clock - true
-    outlier_fraction: Annotated[float, msgspec.Meta(ge=0.0, le=1.0)] = 0.0
-    outlier_m: Annotated[float, msgspec.Meta(ge=0.0, le=1000.0)] = 0.5  # outlier displacement [m]
-    start_s: SimSeconds = 0.0  # first capture (simulated time)
-    stop_s: Annotated[float, msgspec.Meta(gt=0.0, le=1.0e6)] | None = None  # None: never stops
-    lever_arm_m: tuple[float, float] = (0.0, 0.0)  # the marker in the robot frame (x forward, y left)
-    frame_scale: Annotated[float, msgspec.Meta(gt=0.5, lt=2.0)] = 1.0  # the reference frame's scale error
-    phase_s: Annotated[float, msgspec.Meta(ge=0.0, le=10.0)] = 0.0  # capture offset to the control ticks
-    std_xy_m: Annotated[float, msgspec.Meta(gt=0.0, le=100.0)] | None = None  # reported; None: the true
-    std_theta_rad: Annotated[float, msgspec.Meta(gt=0.0, le=10.0)] | None = None  # reported; None: the true
-    source: Annotated[str, msgspec.Meta(max_length=64)] = "sim"
+    rate_hz: Annotated[float, msgspec.Meta(gt=0.0, le=1000.0), doc("fix rate")] = 5.0
+    sigma_xy_m: Annotated[float, msgspec.Meta(ge=0.0, le=100.0), doc("true noise per axis")] = 0.01
+    sigma_theta_rad: Annotated[Annotated[float, msgspec.Meta(ge=0.0, le=10.0)] | None, doc("None: no heading")] = None
+    latency_s: Annotated[float, msgspec.Meta(ge=0.0, le=10.0), doc("capture to arrival")] = 0.1
+    jitter_s: Annotated[float, msgspec.Meta(ge=0.0, le=10.0), doc("arrival +- U(jitter)")] = 0.0
+    clock_offset_s: Annotated[float, msgspec.Meta(ge=-3600.0, le=3600.0), doc("source clock - true")] = 0.0
+    outlier_fraction: Annotated[float, msgspec.Meta(ge=0.0, le=1.0), doc("share of fixes displaced by outlier_m")] = 0.0
+    outlier_m: Annotated[float, msgspec.Meta(ge=0.0, le=1000.0), doc("outlier displacement [m]")] = 0.5
+    start_s: Annotated[SimSeconds, doc("first capture (simulated time)")] = 0.0
+    stop_s: Annotated[Annotated[float, msgspec.Meta(gt=0.0, le=1.0e6)] | None, doc("None: never stops")] = None
+    lever_arm_m: Annotated[tuple[float, float], doc("the marker in the robot frame (x forward, y left)")] = (0.0, 0.0)
+    frame_scale: Annotated[float, msgspec.Meta(gt=0.5, lt=2.0), doc("the reference frame's scale error")] = 1.0
+    phase_s: Annotated[float, msgspec.Meta(ge=0.0, le=10.0), doc("capture offset to the control ticks")] = 0.0
+    std_xy_m: Annotated[Annotated[float, msgspec.Meta(gt=0.0, le=100.0)] | None, doc("reported; None: the true")] = None
+    std_theta_rad: Annotated[Annotated[float, msgspec.Meta(gt=0.0, le=10.0)] | None, doc(
+        "reported; None: the true")] = None
+    source: Annotated[str, msgspec.Meta(max_length=64), doc("the `source` field of each fix")] = "sim"
 
     def __post_init__(self) -> None:
         # A window that ends before it starts would give no fix at all, silently.
@@ -68,11 +69,15 @@ class WheelWiringConfig(Section, frozen=True):
     turn (the encoder counts motor turns, so a wrong belief shows as a scale error).
     """
 
-    node_id: Annotated[int, msgspec.Meta(ge=0, le=127)] | None = None
-    address: Annotated[int, msgspec.Meta(ge=0x80, le=0x87)] | None = None
-    channel: Literal["M1", "M2", 1, 2] | None = None
-    direction: Direction | None = None
-    gear_ratio: GearRatio | None = None
+    node_id: Annotated[Annotated[int, msgspec.Meta(ge=0, le=127)] | None, doc(
+        "the node id of the drive that really turns this wheel (ODrive, CiA 402)")] = None
+    address: Annotated[Annotated[int, msgspec.Meta(ge=0x80, le=0x87)] | None, doc(
+        "RoboClaw: the address of the controller that really turns this wheel")] = None
+    channel: Annotated[Literal["M1", "M2", 1, 2] | None, doc(
+        "RoboClaw: the channel that really turns this wheel")] = None
+    direction: Annotated[Direction | None, doc(
+        "the true sign: +1: positive motor turns drive the robot forward")] = None
+    gear_ratio: Annotated[GearRatio | None, doc("the true motor turns per wheel turn")] = None
 
     @property
     def channel_name(self) -> str | None:
@@ -87,8 +92,8 @@ class WheelWiringConfig(Section, frozen=True):
 class WiringConfig(Section, frozen=True):
     """`sim.wiring`: the simulated robot built as it really is (swapped, reversed, wrongly geared)."""
 
-    right: WheelWiringConfig = WheelWiringConfig()
-    left: WheelWiringConfig = WheelWiringConfig()
+    right: Annotated[WheelWiringConfig, doc("what really turns the right wheel")] = WheelWiringConfig()
+    left: Annotated[WheelWiringConfig, doc("what really turns the left wheel")] = WheelWiringConfig()
 
     def wheel(self, name: WheelName) -> WheelWiringConfig:
         return self.right if name == "right" else self.left

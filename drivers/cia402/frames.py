@@ -66,25 +66,25 @@ __all__ = [
     "pdo_mapping_entry",
 ]
 
-COB_NMT: Final = 0x000
-COB_SYNC: Final = 0x080
-COB_EMCY: Final = 0x080  # + node id
-COB_TPDO: Final = (0x180, 0x280, 0x380, 0x480)  # + node id
-COB_RPDO: Final = (0x200, 0x300, 0x400, 0x500)  # + node id
+COB_NMT: Final = 0x000  # network management, host -> all nodes: u8 command, u8 node id
+COB_SYNC: Final = 0x080  # host -> all nodes, no payload: csv mode, once per control cycle
+COB_EMCY: Final = 0x080  # + node id; drive -> host: u16 error code, u8 error register, 5 bytes
+COB_TPDO: Final = (0x180, 0x280, 0x380, 0x480)  # + node id; drive -> host (TPDO1 and TPDO2 mapped)
+COB_RPDO: Final = (0x200, 0x300, 0x400, 0x500)  # + node id; host -> drive (RPDO1 mapped)
 COB_SDO_TX: Final = 0x580  # server (drive) -> client (us), + node id
 COB_SDO_RX: Final = 0x600  # client -> server, + node id
-COB_HEARTBEAT: Final = 0x700  # + node id
+COB_HEARTBEAT: Final = 0x700  # + node id; both ways: u8 NMT state (the drive's, and the host's own)
 
-NMT_START: Final = 0x01
-NMT_STOP: Final = 0x02
-NMT_ENTER_PRE_OPERATIONAL: Final = 0x80
-NMT_RESET_NODE: Final = 0x81
-NMT_RESET_COMMUNICATION: Final = 0x82
+NMT_START: Final = 0x01  # to OPERATIONAL: PDOs flow
+NMT_STOP: Final = 0x02  # to STOPPED
+NMT_ENTER_PRE_OPERATIONAL: Final = 0x80  # to PRE-OPERATIONAL: SDOs only (the bring-up configures here)
+NMT_RESET_NODE: Final = 0x81  # reset the application
+NMT_RESET_COMMUNICATION: Final = 0x82  # reset the communication objects
 
-NMT_STATE_BOOT_UP: Final = 0x00
-NMT_STATE_STOPPED: Final = 0x04
-NMT_STATE_OPERATIONAL: Final = 0x05
-NMT_STATE_PRE_OPERATIONAL: Final = 0x7F
+NMT_STATE_BOOT_UP: Final = 0x00  # heartbeat state: just booted
+NMT_STATE_STOPPED: Final = 0x04  # heartbeat state
+NMT_STATE_OPERATIONAL: Final = 0x05  # heartbeat state
+NMT_STATE_PRE_OPERATIONAL: Final = 0x7F  # heartbeat state
 
 _SDO_HEAD = struct.Struct("<BHB")  # command specifier, index, subindex
 _SDO_ABORT = struct.Struct("<BHBI")

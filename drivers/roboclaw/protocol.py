@@ -91,10 +91,10 @@ __all__ = [
 CMD_SET_SERIAL_TIMEOUT: Final = 14  # write: u8 [x 100 ms]
 CMD_READ_SERIAL_TIMEOUT: Final = 15  # read: u8
 CMD_READ_ENCODER_M1: Final = 16  # read: u32 count, u8 status
-CMD_READ_ENCODER_M2: Final = 17
+CMD_READ_ENCODER_M2: Final = 17  # read: u32 count, u8 status
 CMD_READ_VERSION: Final = 21  # read: text + "\n" + NUL (<= 48 bytes), CRC16
 CMD_DRIVE_M1_SPEED: Final = 35  # write: i32 counts/s
-CMD_DRIVE_M2_SPEED: Final = 36
+CMD_DRIVE_M2_SPEED: Final = 36  # write: i32 counts/s
 CMD_DRIVE_M1M2_SPEED: Final = 37  # write: i32 M1 counts/s, i32 M2 counts/s
 CMD_READ_ENCODERS: Final = 78  # read: u32 M1, u32 M2 (no status byte)
 CMD_READ_ISPEEDS: Final = 79  # read: i32 M1, i32 M2 counts/s over 1/300 s

@@ -8,23 +8,27 @@ from typing import Annotated, Literal
 import msgspec
 
 from wmr_drive.backends.can_schema import check_can_pair
-from wmr_drive.config_base import Direction, DriveSection, GearRatio
+from wmr_drive.config_base import Direction, DriveSection, GearRatio, doc
 
 OdriveFirmware = Literal["0.5", "0.6"]
 
 
 class OdriveDriveConfig(DriveSection, frozen=True, tag="odrive", tag_field="type"):
-    node_id: Annotated[int, msgspec.Meta(ge=0, le=63)]
-    gear_ratio: GearRatio = 1.0  # motor turns per wheel turn
-    direction: Direction = 1  # +1: positive motor turns drive the robot forward
-    # "0.5" (ODrive v3.x), "0.6" (Pro, S1, Micro), or "auto": detected while arming (Get_Version + heartbeat)
-    firmware: OdriveFirmware | Literal["auto"] = "auto"
-    version_request: Literal["rtr", "empty"] = "rtr"  # Get_Version/Get_Error requests: RTR, or an empty frame
-    current_limit_a: Annotated[float, msgspec.Meta(gt=0.0, le=1000.0)] = 10.0  # sent with Set_Limits at arming
-    # 0.6 only: enable the drive's own CAN watchdog with this timeout [s] at arming, through the
-    # endpoint ids of the drive's flat_endpoints.json (of its firmware and hardware version)
-    watchdog_timeout_s: Annotated[float, msgspec.Meta(ge=0.02, le=60.0)] | None = None
-    flat_endpoints: str | None = None
+    node_id: Annotated[int, msgspec.Meta(ge=0, le=63), doc(
+        "the axis' CANSimple node id (arbitration id = node_id << 5 | cmd_id)")]
+    gear_ratio: Annotated[GearRatio, doc("motor turns per wheel turn")] = 1.0
+    direction: Annotated[Direction, doc("+1: positive motor turns drive the robot forward")] = 1
+    firmware: Annotated[OdriveFirmware | Literal["auto"], doc(
+        "'0.5' (ODrive v3.x), '0.6' (Pro, S1, Micro), or 'auto': detected while arming (Get_Version + "
+        "heartbeat)")] = "auto"
+    version_request: Annotated[Literal["rtr", "empty"], doc(
+        "get_Version/Get_Error requests: RTR, or an empty frame")] = "rtr"
+    current_limit_a: Annotated[float, msgspec.Meta(gt=0.0, le=1000.0), doc("sent with Set_Limits at arming")] = 10.0
+    watchdog_timeout_s: Annotated[Annotated[float, msgspec.Meta(ge=0.02, le=60.0)] | None, doc(
+        "0.6 only: enable the drive's own CAN watchdog with this timeout [s] at arming, through the endpoint "
+        "ids of the drive's flat_endpoints.json (of its firmware and hardware version)")] = None
+    flat_endpoints: Annotated[str | None, doc(
+        "path of the drive's flat_endpoints.json (0.6: endpoint ids for the watchdog setup)")] = None
 
     def check_pair(self, left: OdriveDriveConfig, bus: Mapping[str, object]) -> None:
         check_can_pair(self.node_id, left.node_id, bus)

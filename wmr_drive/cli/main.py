@@ -85,8 +85,9 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     _add_config_args(p)
 
     p = sub.add_parser("check-config", help="validate a config file: prints OK or the errors")
-    p.add_argument("file")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY.PATH=VALUE")
+    p.add_argument("file", help="robot config YAML file")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY.PATH=VALUE",
+                   help="override a config value (parsed as YAML) before validating")
 
     for name, (module, help_text) in _PLUGIN_COMMANDS.items():
         if command is not None and name != command:

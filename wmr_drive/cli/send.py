@@ -47,12 +47,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                        ("calibration", "print the estimated wheel multipliers and track as a config snippet")):
         sub.add_parser(name, help=text)
     pose = sub.add_parser("pose", help="reset odometry to a pose")
-    pose.add_argument("x_m", type=float, metavar="X")
-    pose.add_argument("y_m", type=float, metavar="Y")
-    pose.add_argument("theta_rad", type=float, metavar="THETA")
+    pose.add_argument("x_m", type=float, metavar="X", help="x of the new pose [m]")
+    pose.add_argument("y_m", type=float, metavar="Y", help="y of the new pose [m]")
+    pose.add_argument("theta_rad", type=float, metavar="THETA", help="heading of the new pose [rad]")
     vel = sub.add_parser("cmd_vel", help="one teleoperation setpoint (put, no reply)")
-    vel.add_argument("v_m_s", type=float, metavar="V")
-    vel.add_argument("omega_rad_s", type=float, metavar="OMEGA")
+    vel.add_argument("v_m_s", type=float, metavar="V", help="body linear speed [m/s]")
+    vel.add_argument("omega_rad_s", type=float, metavar="OMEGA", help="body angular speed [rad/s]")
 
 
 def _read_spec(text: str) -> str:

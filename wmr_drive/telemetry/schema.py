@@ -1,26 +1,9 @@
 """The JSON payloads of the Zenoh key space (all `application/json`) and command validation.
 
-Key space under a prefix P (default ``wmr/<robot.id>``):
-
-=================  =========  ===============================================================
-key                kind       payload
-=================  =========  ===============================================================
-P/pose             put        `Pose` at telemetry.rate_hz
-P/errors           put        `Errors` at telemetry.rate_hz
-P/wheels           put        `Wheels` at telemetry.rate_hz
-P/status           put        `Status` at telemetry.status_rate_hz and on every state change
-P/alive            token      liveliness token while the daemon runs
-P/cmd/trajectory   queryable  a trajectory mapping (checked by runtime.trajectory_specs)
-P/cmd/stop         queryable  empty or ``{}``
-P/cmd/estop        queryable  empty or ``{}``
-P/cmd/reset        queryable  empty or ``{}``
-P/cmd/pose         queryable  `PoseCommand`
-P/cmd/config       queryable  empty or ``{}``; the reply carries the running config
-P/cmd/calibration  queryable  empty or ``{}``; configured and estimated geometry (localization)
-P/cmd_vel          subscriber `CmdVel` (no reply)
-P/fix              subscriber `FixMessage`, an external pose fix (no reply; localization only)
-P/odom_raw         put        `OdomRaw`, the raw dead reckoning (localization only)
-=================  =========  ===============================================================
+The key space under a prefix P (default ``wmr/<robot.id>``) is `KEY_SPACE` at the end of this
+module: each key's kind (put, liveliness token, queryable, subscriber), payload and rate. The
+docs' Zenoh reference (reference/generated/zenoh.md) is generated from it and from the payload
+structs' field descriptions.
 
 With localization on, `P/pose` is the pose the controller uses and says which (`source`:
 ``fused`` or ``odometry``), and `P/status` carries `localization` (mode, geometry configured /
@@ -39,6 +22,7 @@ from typing import Annotated, Any, TypeVar, cast
 
 import msgspec
 
+from wmr_drive.config_base import doc
 from wmr_drive.runtime.api import CycleSample, StatusSnapshot
 from wmr_drive.runtime.trajectory_specs import KINDS as TRAJECTORY_KINDS
 
@@ -48,8 +32,8 @@ MAX_NESTING = 32  # a trajectory mapping is shallow; deeper JSON is rejected as 
 T = TypeVar("T")
 
 # An upper bound also rejects inf; every comparison rejects NaN (msgspec.json never yields NaN).
-FiniteCoordinate = Annotated[float, msgspec.Meta(ge=-1.0e6, le=1.0e6, description="m")]
-FiniteAngle = Annotated[float, msgspec.Meta(ge=-1.0e3, le=1.0e3, description="rad")]
+FiniteCoordinate = Annotated[float, msgspec.Meta(ge=-1.0e6, le=1.0e6)]
+FiniteAngle = Annotated[float, msgspec.Meta(ge=-1.0e3, le=1.0e3)]
 FiniteSpeed = Annotated[float, msgspec.Meta(ge=-1.0e3, le=1.0e3)]
 
 
@@ -61,70 +45,70 @@ class _Payload(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=
 
 
 class Pose(_Payload, frozen=True, omit_defaults=True):
-    t: float  # s, UNIX time of the control cycle
-    seq: int  # control cycle number
-    x_m: float
-    y_m: float
-    theta_rad: float
-    v_m_s: float  # body linear speed
-    omega_rad_s: float  # body angular speed
-    source: str | None = None  # localization on: "fused" or "odometry" (absent when off)
+    t: Annotated[float, doc("UNIX time of the control cycle")]
+    seq: Annotated[int, doc("control cycle number")]
+    x_m: Annotated[float, doc("x of the pose in the odometry (or fused) frame")]
+    y_m: Annotated[float, doc("y of the pose")]
+    theta_rad: Annotated[float, doc("heading, counter-clockwise from x")]
+    v_m_s: Annotated[float, doc("body linear speed")]
+    omega_rad_s: Annotated[float, doc("body angular speed")]
+    source: Annotated[str | None, doc("localization on: 'fused' or 'odometry' (absent when off)")] = None
 
 
 class OdomRaw(_Payload, frozen=True):
     """The raw dead reckoning (spec eq. 14, configured geometry), published beside the fused pose."""
 
-    t: float  # s, UNIX time
-    seq: int
-    x_m: float
-    y_m: float
-    theta_rad: float
+    t: Annotated[float, doc("UNIX time of the control cycle")]
+    seq: Annotated[int, doc("control cycle number")]
+    x_m: Annotated[float, doc("x of the raw dead-reckoned pose")]
+    y_m: Annotated[float, doc("y of the raw dead-reckoned pose")]
+    theta_rad: Annotated[float, doc("heading of the raw dead-reckoned pose")]
 
 
 class Errors(_Payload, frozen=True):
     """Tracking errors (docs/controllers.md §5) and the reference pose they are measured against."""
 
-    t: float  # s, UNIX time
-    seq: int
-    along_track_m: float
-    cross_track_m: float
-    distance_m: float
-    heading_rad: float
-    # The reference at this instant (equal to the pose when nothing is tracked).
-    x_ref_m: float = 0.0
-    y_ref_m: float = 0.0
-    theta_ref_rad: float = 0.0
-    v_ref_m_s: float = 0.0  # the reference's speed along its path (0 when nothing is tracked)
-    omega_ref_rad_s: float = 0.0  # the reference's yaw rate
+    t: Annotated[float, doc("UNIX time of the control cycle")]
+    seq: Annotated[int, doc("control cycle number")]
+    along_track_m: Annotated[float, doc("error along the reference's path (positive: ahead)")]
+    cross_track_m: Annotated[float, doc("error across the path (positive: left of it)")]
+    distance_m: Annotated[float, doc("distance from the reference point")]
+    heading_rad: Annotated[float, doc("heading error, wrapped to (-pi, pi]")]
+    x_ref_m: Annotated[float, doc("the reference at this instant (equal to the pose when nothing is tracked)")] = 0.0
+    y_ref_m: Annotated[float, doc("y of the reference")] = 0.0
+    theta_ref_rad: Annotated[float, doc("heading of the reference")] = 0.0
+    v_ref_m_s: Annotated[float, doc("the reference's speed along its path (0 when nothing is tracked)")] = 0.0
+    omega_ref_rad_s: Annotated[float, doc("the reference's yaw rate")] = 0.0
 
 
 class Wheel(_Payload, frozen=True):
-    cmd_rad_s: float  # speed commanded this cycle
-    rad_s: float  # measured speed
-    angle_rad: float  # measured wheel angle (accumulated)
+    cmd_rad_s: Annotated[float, doc("speed commanded this cycle")]
+    rad_s: Annotated[float, doc("measured speed")]
+    angle_rad: Annotated[float, doc("measured wheel angle (accumulated)")]
 
 
 class Wheels(_Payload, frozen=True):
-    t: float  # s, UNIX time
-    seq: int
-    right: Wheel
-    left: Wheel
+    t: Annotated[float, doc("UNIX time of the control cycle")]
+    seq: Annotated[int, doc("control cycle number")]
+    right: Annotated[Wheel, doc("the right wheel")]
+    left: Annotated[Wheel, doc("the left wheel")]
 
 
 class Status(_Payload, frozen=True, omit_defaults=True):
-    t: float  # s, UNIX time of publication
-    seq: int  # status message number (own counter, strictly increasing)
-    state: str
-    fault: str | None
-    controller: str
-    trajectory: dict[str, Any] | None
-    loop: dict[str, float]  # rate_hz, lateness_p99_us, cycle_p99_us, overruns
-    drives: dict[str, dict[str, Any]]
-    counters: dict[str, int]  # the daemon's plus rejected_commands, telemetry_dropped, commands_handled
-    # No defaults (omit_defaults would drop them): every status says how its links are.
-    link: str  # the worst link state: "connected", "reconnecting" or "lost"
-    links: list[dict[str, Any]]  # each: name, state, error, losses, ...
-    localization: dict[str, Any] | None = None  # localization on: see the module docstring
+    t: Annotated[float, doc("UNIX time of publication")]
+    seq: Annotated[int, doc("status message number (own counter, strictly increasing)")]
+    state: Annotated[str, doc("the daemon's state: STARTING, IDLE, TRACKING, TELEOP, FAULT, ESTOP or STOPPING")]
+    fault: Annotated[str | None, doc("the fault's reason while in FAULT, else null")]
+    controller: Annotated[str, doc("the controller in use")]
+    trajectory: Annotated[dict[str, Any] | None, doc("the trajectory being tracked (its spec) or null")]
+    loop: Annotated[dict[str, float], doc("rate_hz, lateness_p99_us, cycle_p99_us, overruns")]
+    drives: Annotated[dict[str, dict[str, Any]], doc("per wheel: the drive's own state, errors and counters")]
+    counters: Annotated[dict[str, int], doc("the daemon's plus rejected_commands, telemetry_dropped, commands_handled")]
+    link: Annotated[str, doc(
+        "the worst link state: 'connected', 'reconnecting' or 'lost' (always present)")]
+    links: Annotated[list[dict[str, Any]], doc("every link: name, state, error, losses, ... (always present)")]
+    localization: Annotated[dict[str, Any] | None, doc(
+        "localization on: mode, geometry (configured, estimated, applied), NIS, fix counts")] = None
 
 
 def pose_of(s: CycleSample) -> Pose:
@@ -174,28 +158,32 @@ class Empty(_Payload, frozen=True):
 
 
 class PoseCommand(_Payload, frozen=True):
-    x_m: FiniteCoordinate
-    y_m: FiniteCoordinate
-    theta_rad: FiniteAngle
+    x_m: Annotated[FiniteCoordinate, doc("x of the pose to set")]
+    y_m: Annotated[FiniteCoordinate, doc("y of the pose to set")]
+    theta_rad: Annotated[FiniteAngle, doc("heading of the pose to set")]
 
 
 class CmdVel(_Payload, frozen=True):
-    v_m_s: FiniteSpeed  # body linear speed setpoint (limits are applied by the daemon)
-    omega_rad_s: FiniteSpeed  # body angular speed setpoint
+    v_m_s: Annotated[FiniteSpeed, doc("body linear speed setpoint (limits are applied by the daemon)")]
+    omega_rad_s: Annotated[FiniteSpeed, doc("body angular speed setpoint")]
 
 
 class FixMessage(_Payload, frozen=True):
     """An external pose fix on `P/fix`: the measured pose of the fix point (localization.lever_arm_m)."""
 
-    x_m: FiniteCoordinate
-    y_m: FiniteCoordinate
-    theta_rad: FiniteAngle | None = None  # used only with std_theta_rad or localization.fix_std_theta_rad
-    # UNIX time of the capture; absent: arrival minus localization.latency_s. Must not be in the future
-    # unless localization.source_clock is unsynchronised (then any clock: its offset is estimated).
-    t_capture_s: Annotated[float, msgspec.Meta(gt=0.0, le=1.0e11, description="s")] | None = None
-    std_xy_m: Annotated[float, msgspec.Meta(gt=0.0, le=100.0, description="m")] | None = None
-    std_theta_rad: Annotated[float, msgspec.Meta(gt=0.0, le=10.0, description="rad")] | None = None
-    source: Annotated[str, msgspec.Meta(max_length=64)] = ""
+    x_m: Annotated[FiniteCoordinate, doc("measured x of the fix point")]
+    y_m: Annotated[FiniteCoordinate, doc("measured y of the fix point")]
+    theta_rad: Annotated[FiniteAngle | None, doc(
+        "used only with std_theta_rad or localization.fix_std_theta_rad")] = None
+    t_capture_s: Annotated[Annotated[float, msgspec.Meta(gt=0.0, le=1.0e11)] | None, doc(
+        "UNIX time of the capture; absent: arrival minus localization.latency_s. Must not be in the future "
+        "unless localization.source_clock is unsynchronised (then any clock: its offset is estimated)")] = None
+    std_xy_m: Annotated[Annotated[float, msgspec.Meta(gt=0.0, le=100.0)] | None, doc(
+        "the source's standard deviation per axis; absent: localization.fix_std_xy_m")] = None
+    std_theta_rad: Annotated[Annotated[float, msgspec.Meta(gt=0.0, le=10.0)] | None, doc(
+        "the source's heading standard deviation; absent: no heading unless configured")] = None
+    source: Annotated[str, msgspec.Meta(max_length=64), doc(
+        "name of the fix source (free text, for logs and counters)")] = ""
 
 
 class Reply(msgspec.Struct, frozen=True, kw_only=True):
@@ -294,3 +282,50 @@ def ok_reply(result: dict[str, Any] | None = None) -> bytes:
 
 def error_reply(reason: str) -> bytes:
     return msgspec.json.encode(Reply(ok=False, error=reason))
+
+
+# --- the key space -----------------------------------------------------------------------
+
+
+class KeySpec(msgspec.Struct, frozen=True, kw_only=True):
+    """One key under the prefix P: `suffix` as in ``P/<suffix>``; `payload` a struct of this module or a text."""
+
+    suffix: str
+    kind: str  # put, token, queryable, subscriber
+    payload: type[msgspec.Struct] | str
+    rate: str
+    description: str
+
+
+KEY_SPACE: tuple[KeySpec, ...] = (
+    KeySpec(suffix="pose", kind="put", payload=Pose, rate="telemetry.rate_hz",
+            description="the pose the controller uses (with localization: fused or odometry, see `source`)"),
+    KeySpec(suffix="errors", kind="put", payload=Errors, rate="telemetry.rate_hz",
+            description="tracking errors and the reference pose"),
+    KeySpec(suffix="wheels", kind="put", payload=Wheels, rate="telemetry.rate_hz",
+            description="commanded and measured wheel speeds and angles"),
+    KeySpec(suffix="status", kind="put", payload=Status, rate="telemetry.status_rate_hz and on every state change",
+            description="state, fault, loop figures, drives, counters and links"),
+    KeySpec(suffix="odom_raw", kind="put", payload=OdomRaw, rate="telemetry.rate_hz (localization only)",
+            description="the raw dead reckoning beside the fused pose"),
+    KeySpec(suffix="alive", kind="token", payload="liveliness token", rate="while the daemon runs",
+            description="presence: `wmr-drive monitor` lists the robots holding it"),
+    KeySpec(suffix="cmd/trajectory", kind="queryable", payload="a trajectory mapping (`kind` and its fields)",
+            rate="on request", description="start tracking a trajectory (checked by runtime.trajectory_specs)"),
+    KeySpec(suffix="cmd/stop", kind="queryable", payload=Empty, rate="on request",
+            description="decelerate to rest, then IDLE"),
+    KeySpec(suffix="cmd/estop", kind="queryable", payload=Empty, rate="on request",
+            description="zero and IDLE at once: ESTOP until reset"),
+    KeySpec(suffix="cmd/reset", kind="queryable", payload=Empty, rate="on request",
+            description="leave FAULT or ESTOP: re-arm the drives"),
+    KeySpec(suffix="cmd/pose", kind="queryable", payload=PoseCommand, rate="on request",
+            description="set the odometry's pose"),
+    KeySpec(suffix="cmd/config", kind="queryable", payload=Empty, rate="on request",
+            description="the reply carries the running config"),
+    KeySpec(suffix="cmd/calibration", kind="queryable", payload=Empty, rate="on request",
+            description="configured and estimated geometry (localization only)"),
+    KeySpec(suffix="cmd_vel", kind="subscriber", payload=CmdVel, rate="as sent (TELEOP; no reply)",
+            description="body speed setpoints; silence for safety.cmd_vel_timeout_s stops"),
+    KeySpec(suffix="fix", kind="subscriber", payload=FixMessage, rate="as sent (no reply; localization only)",
+            description="an external pose fix"),
+)

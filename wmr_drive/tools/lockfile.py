@@ -3,7 +3,7 @@
 The lock is pip's requirements format with exact versions and hashes, in three sections, in this
 order: `runtime` (the package's own dependencies: `make install` on a robot), `build` (the build
 backend of pyproject's [build-system]: the project is installed without build isolation, so its
-backend is locked too) and `test` (the rest of the `test` extra: `make venv`). `make lock` writes it
+backend is locked too) and `test` (the rest: the `test` and `docs` extras, `make venv`). `make lock` writes it
 with uv (`python -m wmr_drive.tools.lockfile write`), resolving for every Python >= 3.11 and every
 platform at once (`--universal`); entries that differ by Python version carry environment markers.
 
@@ -31,6 +31,8 @@ LOCK_NAME = "requirements.lock"
 WHEEL_TARGETS = tuple((python, f"{arch}-unknown-linux-gnu") for python in ("3.11", "3.12", "3.13")
                       for arch in ("x86_64", "aarch64"))
 SECTIONS = ("runtime", "build", "test")
+# The extras of the development venv, all in the lock's `test` section: the test tools and the docs build.
+_EXTRAS = ("--extra", "test", "--extra", "docs")
 _MARK = "# --- section: "
 _ENTRY = re.compile(  # name==version [; marker] [\]
     r"^(?P<name>[A-Za-z0-9][A-Za-z0-9._-]*)==(?P<version>[^\s;\\]+)\s*(?:;\s*(?P<marker>[^\\]+?))?\s*\\?$")
@@ -41,7 +43,8 @@ HEADER = """\
 # Run `make lock` after changing a dependency in pyproject.toml, or to take new releases on purpose
 # (then `make test` before committing the new lock). Resolved for CPython >= 3.11 on every platform;
 # `make lock` checks that CPython 3.11-3.13 on Linux x86_64 and aarch64 install it from wheels alone.
-# Sections, in order: runtime (`make install`), build (pyproject's [build-system]), test (`make venv`).
+# Sections, in order: runtime (`make install`), build (pyproject's [build-system]), test (the test
+# and docs extras: `make venv`).
 """
 
 
@@ -174,13 +177,13 @@ def write_lock(root: Path) -> Path:
     with tempfile.TemporaryDirectory() as tmp:
         t = Path(tmp)
         (t / "build.in").write_text("\n".join(build_requires) + "\n", encoding="utf-8")
-        full = _uv(pyproject, t / "full.txt", "pyproject.toml", str(t / "build.in"), "--extra", "test")
+        full = _uv(pyproject, t / "full.txt", "pyproject.toml", str(t / "build.in"), *_EXTRAS)
         (t / "pins.txt").write_text("".join(f"{e.name}=={e.version} ; {e.marker}\n" if e.marker
                                             else f"{e.name}=={e.version}\n" for e in full), encoding="utf-8")
         runtime = _uv(pyproject, t / "runtime.txt", "pyproject.toml", "-c", str(t / "pins.txt"))
         build = _uv(pyproject, t / "build.txt", str(t / "build.in"), "-c", str(t / "pins.txt"))
         for python, platform in WHEEL_TARGETS:  # each target installs from wheels within these pins
-            _uv(pyproject, t / "target.txt", "pyproject.toml", str(t / "build.in"), "--extra", "test",
+            _uv(pyproject, t / "target.txt", "pyproject.toml", str(t / "build.in"), *_EXTRAS,
                 "--python-version", python, "--python-platform", platform, "--only-binary", ":all:",
                 "-c", str(t / "pins.txt"), universal=False)
     lock = root / LOCK_NAME

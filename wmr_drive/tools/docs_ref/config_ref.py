@@ -1,0 +1,60 @@
+"""The config reference (docs: reference/generated/config.md) from the msgspec schema of wmr_drive.config.
+
+Every key of every section with its type, default, unit (from the key's name), bounds (what msgspec
+checks) and its one-line description, which lives once beside the field in the schema
+(`Annotated[T, msgspec.Meta(description=...)]`). `undocumented()` lists the keys without one: a
+test fails on any.
+"""
+
+from __future__ import annotations
+
+import msgspec.inspect as mi
+
+from wmr_drive.config import Config
+from wmr_drive.tools.docs_ref.markdown import code, table
+from wmr_drive.tools.docs_ref.schema_walk import FieldRow, rows, walk
+
+_INTRO = """\
+# Config reference
+
+Every key of a robot config file (YAML), generated from the schema in `wmr_drive/config*.py` and
+the drive schemas in `wmr_drive/backends/*_schema.py` when the documentation is built: the type,
+the default, the unit (every quantity's name ends in its unit), the bounds that `check-config`
+enforces and the key's description, which is written once, beside the field. Unknown keys are
+errors. Validate a file with `wmr-drive check-config FILE`; `--set key.path=value` overrides one key.
+
+`drives.<wheel>` stands for `drives.right` and `drives.left` (both of the same `type`), and
+`sim.wiring.<wheel>` for `sim.wiring.right` and `sim.wiring.left`.
+"""
+
+
+def config_rows() -> list[tuple[str, mi.StructType, list[FieldRow]]]:
+    """(section path, struct, its rows) for every section of the config, in document order."""
+    return [(path.rstrip("."), struct, list(rows(struct, path))) for path, struct in walk(Config)]
+
+
+def undocumented() -> list[str]:
+    """The key paths whose field has no description."""
+    return [r.path for _, _, section in config_rows() for r in section if not r.description]
+
+
+def _title(path: str, struct: mi.StructType) -> str:
+    if not path:
+        return "Top level"
+    tag = struct.cls.__struct_config__.tag
+    if tag is not None:
+        return f"{path.split('[')[0]} with type: {tag}"
+    return path
+
+
+def render() -> str:
+    parts = [_INTRO]
+    for path, struct, section in config_rows():
+        parts.append(f"\n## {_title(path, struct)}\n\n")
+        doc = (struct.cls.__doc__ or "").strip().split("\n\n")[0]
+        if doc and struct.cls.__module__.startswith("wmr_drive"):
+            parts.append(" ".join(doc.split()) + "\n\n")
+        parts.append(table(("key", "type", "default", "unit", "bounds", "description"),
+                           ((code(r.path), r.type, code(r.default), r.unit, r.bounds, r.description)
+                            for r in section)))
+    return "".join(parts)
