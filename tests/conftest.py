@@ -12,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+from wmr_drive.core.state_machine_types import State
+
 TESTS = Path(__file__).resolve().parent
 REALTIME_DIRS = ("system",)  # every test there runs the daemon or telemetry in real time
 REALTIME_MODULES = frozenset({  # modules elsewhere whose tests wait on real time
@@ -40,3 +42,19 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     for item in items:
         if is_realtime(item.path):
             item.add_marker(pytest.mark.realtime)
+
+
+@pytest.fixture(autouse=True)
+def _state_changes_follow_the_diagram(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every state change of every test is one of wmr_drive.core.state_transitions.TRANSITIONS, the
+    diagram the docs draw (docs/building-docs.md): a new transition must be added there."""
+    from wmr_drive.core.state_machine import StateMachine
+    from wmr_drive.core.state_transitions import allowed
+
+    original = StateMachine.set_state
+
+    def checked(self: StateMachine, state: State) -> None:
+        assert allowed(self.state, state), f"state change {self.state} -> {state} is not in TRANSITIONS"
+        original(self, state)
+
+    monkeypatch.setattr(StateMachine, "set_state", checked)

@@ -156,3 +156,18 @@ def test_the_frame_reference_names_what_each_driver_sends() -> None:
                                             ("heartbeat_ms", "ms"), ("current_limit_a", "A"), ("seed", "")])
 def test_units_come_from_the_names(name: str, unit: str) -> None:
     assert unit_of(name) == unit
+
+
+def test_the_state_machine_picture_has_every_state_and_transition() -> None:
+    from wmr_drive.core.state_machine_types import State
+    from wmr_drive.core.state_transitions import TRANSITIONS, allowed
+    from wmr_drive.tools.docs_ref import state_ref
+
+    picture, page = state_ref.svg(), state_ref.render()
+    for state in State:
+        assert f">{state.value}</text>" in picture and f"`{state.value}`" in page
+    drawn = {n for _, _, numbers in state_ref.edges() for n in numbers}
+    assert drawn == set(range(1, len(TRANSITIONS) + 1))  # every row of the table has an arrow
+    assert picture.count("marker-end=") == len(state_ref.edges())
+    assert not allowed(State.STOPPING, State.IDLE) and not allowed(State.FAULT, State.TRACKING)
+    assert allowed(State.FAULT, State.IDLE) and allowed(State.TRACKING, State.FAULT)

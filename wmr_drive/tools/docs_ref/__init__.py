@@ -13,14 +13,17 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
-from wmr_drive.tools.docs_ref import can_ref, cli_ref, config_ref, zenoh_ref
+from wmr_drive.tools.docs_ref import can_ref, cli_ref, config_ref, state_ref, zenoh_ref
 
 PAGES: dict[str, Callable[[], str]] = {
     "cli": cli_ref.render,
     "config": config_ref.render,
     "zenoh": zenoh_ref.render,
     "can": can_ref.render,
+    "state-machine": state_ref.render,
 }
+# Pictures beside the pages, by file name.
+FILES: dict[str, Callable[[], str]] = {state_ref.SVG_NAME: state_ref.svg}
 
 
 def write_pages(folder: Path) -> list[Path]:
@@ -28,8 +31,8 @@ def write_pages(folder: Path) -> list[Path]:
     (Sphinx would rebuild it)."""
     folder.mkdir(parents=True, exist_ok=True)
     written = []
-    for name, render in PAGES.items():
-        path = folder / f"{name}.md"
+    for filename, render in [*((f"{name}.md", r) for name, r in PAGES.items()), *FILES.items()]:
+        path = folder / filename
         text = render()
         if not path.exists() or path.read_text(encoding="utf-8") != text:
             path.write_text(text, encoding="utf-8")
