@@ -7,9 +7,13 @@ jitter fixes arrive out of order). The reported position is in the reference's o
 by frame_scale about its origin (a mis-surveyed frame) plus N(0, sigma_xy_m^2) per axis; the
 heading (when sigma_theta_rad is set) plus N(0, sigma_theta_rad^2). With probability
 outlier_fraction a fix is an outlier: its position moved by outlier_m [m] in a random direction
-(a mis-detection). The stamp is the capture instant on the source's clock: simulated time plus
-clock_offset_s (an unsynchronised source). Its reported sigmas are std_xy_m / std_theta_rad
-(default: the true ones; set them to mis-state the noise).
+(a mis-detection). The first first_offset_count fixes are moved by first_offset_m (a misdetected
+tag at start-up); from simulated time frame_shift.at_s on, every fix is reported in a shifted
+frame: its position rotated by frame_shift.theta_rad about the frame's origin, then moved by
+(x_m, y_m), its heading plus theta_rad (the reference re-surveyed, a map re-anchored). The stamp
+is the capture instant on the source's clock: simulated time plus clock_offset_s (an
+unsynchronised source). Its reported sigmas are std_xy_m / std_theta_rad (default: the true
+ones; set them to mis-state the noise).
 
 The source never sees the plant: the robot hands it (t, pose) after every plant step and it
 interpolates the capture instants between the two samples around them (a step is <= 10 ms; the
@@ -25,6 +29,26 @@ import random
 from dataclasses import dataclass
 
 Pose = tuple[float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class FrameShift:
+    """From capture time at_s [s] on, fixes are rotated by theta_rad about the origin, then moved by (x_m, y_m)."""
+
+    at_s: float
+    x_m: float = 0.0
+    y_m: float = 0.0
+    theta_rad: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("at_s", "x_m", "y_m", "theta_rad"):
+            value = getattr(self, name)
+            if not math.isfinite(value):
+                raise ValueError(f"pose_fixes.frame_shift.{name}: expected a finite number, got {value!r}")
+
+    def apply(self, x_m: float, y_m: float) -> tuple[float, float]:
+        c, s = math.cos(self.theta_rad), math.sin(self.theta_rad)
+        return (c * x_m - s * y_m + self.x_m, s * x_m + c * y_m + self.y_m)
 
 
 @dataclass(frozen=True, slots=True)
@@ -48,6 +72,9 @@ class PoseFixParams:
     std_theta_rad: float | None = None  # reported sigma; None: sigma_theta_rad
     source: str = "sim"
     seed: int = 0
+    first_offset_m: tuple[float, float] = (0.0, 0.0)  # added to the first first_offset_count fixes [m]
+    first_offset_count: int = 0
+    frame_shift: FrameShift | None = None
 
     def __post_init__(self) -> None:
         positive = {"rate_hz": self.rate_hz, "frame_scale": self.frame_scale}
@@ -66,6 +93,9 @@ class PoseFixParams:
             raise ValueError(f"pose_fixes.sigma_theta_rad: expected >= 0 or None, got {self.sigma_theta_rad!r}")
         if not math.isfinite(self.clock_offset_s):
             raise ValueError(f"pose_fixes.clock_offset_s: expected a finite number, got {self.clock_offset_s!r}")
+        if self.first_offset_count < 0 or not all(math.isfinite(v) for v in self.first_offset_m):
+            raise ValueError(f"pose_fixes.first_offset_m/first_offset_count: expected finite metres and a count >= 0, "
+                             f"got {self.first_offset_m!r}, {self.first_offset_count!r}")
         if not self.stop_s > self.start_s:
             raise ValueError(f"pose_fixes.stop_s: expected > start_s {self.start_s!r}, got {self.stop_s!r}")
 
@@ -140,8 +170,16 @@ class PoseFixSource:
         is_outlier = rng.random() < p.outlier_fraction
         direction = rng.uniform(-math.pi, math.pi)
         jitter = rng.uniform(-p.jitter_s, p.jitter_s) if p.jitter_s > 0.0 else 0.0
-        zx = p.frame_scale * mx + p.sigma_xy_m * nx
-        zy = p.frame_scale * my + p.sigma_xy_m * ny
+        zx, zy = p.frame_scale * mx, p.frame_scale * my
+        shift = p.frame_shift
+        if shift is not None and tc >= shift.at_s:
+            zx, zy = shift.apply(zx, zy)
+            th += shift.theta_rad
+        zx += p.sigma_xy_m * nx
+        zy += p.sigma_xy_m * ny
+        if self.captured < p.first_offset_count:
+            zx += p.first_offset_m[0]
+            zy += p.first_offset_m[1]
         if is_outlier:
             zx += p.outlier_m * math.cos(direction)
             zy += p.outlier_m * math.sin(direction)

@@ -25,6 +25,18 @@ class SlipEventConfig(Section, frozen=True):
     fraction: Annotated[float, msgspec.Meta(ge=0.0, le=1.0)]
 
 
+_Offset = Annotated[float, msgspec.Meta(ge=-1.0e4, le=1.0e4, description="m, in the fix frame")]
+
+
+class FrameShiftConfig(Section, frozen=True):
+    """From simulated time at_s on, every fix in a frame rotated by theta_rad about the origin, then moved."""
+
+    at_s: SimSeconds
+    x_m: _Offset = 0.0
+    y_m: _Offset = 0.0
+    theta_rad: Annotated[float, msgspec.Meta(ge=-10.0, le=10.0)] = 0.0
+
+
 class PoseFixesConfig(Section, frozen=True):
     """A simulated external pose reference fed by ground truth (sim_bus/pose_fixes.py).
 
@@ -49,6 +61,9 @@ class PoseFixesConfig(Section, frozen=True):
     std_xy_m: Annotated[float, msgspec.Meta(gt=0.0, le=100.0)] | None = None  # reported; None: the true
     std_theta_rad: Annotated[float, msgspec.Meta(gt=0.0, le=10.0)] | None = None  # reported; None: the true
     source: Annotated[str, msgspec.Meta(max_length=64)] = "sim"
+    first_offset_m: tuple[_Offset, _Offset] = (0.0, 0.0)  # the first first_offset_count fixes moved by it [m]
+    first_offset_count: Annotated[int, msgspec.Meta(ge=0, le=1_000_000)] = 0
+    frame_shift: FrameShiftConfig | None = None  # None: the fix frame never moves
 
     def __post_init__(self) -> None:
         # A window that ends before it starts would give no fix at all, silently.

@@ -9,7 +9,7 @@ from dataclasses import replace
 import can
 import pytest
 
-from sim_bus.pose_fixes import PoseFixParams, PoseFixSource, SimFix
+from sim_bus.pose_fixes import FrameShift, PoseFixParams, PoseFixSource, SimFix
 from sim_bus.roboclaw import RoboclawSimParams, RoboclawSimRobot
 from sim_bus.robot import SimParams, SimRobot
 
@@ -103,6 +103,27 @@ def test_lever_arm_and_frame_scale() -> None:
         assert (f.x_m, f.y_m) == pytest.approx((1.01 * mx, 1.01 * my), abs=2e-5)
 
 
+def test_the_first_fixes_are_displaced_by_the_first_offset() -> None:
+    fixes = _drive(replace(EXACT, first_offset_m=(0.5, -0.2), first_offset_count=2), 2.0)
+    for i, f in enumerate(fixes):
+        x, y, _ = _pose(f.true_capture_s, 0.1, 0.0)
+        offset = (0.5, -0.2) if i < 2 else (0.0, 0.0)
+        assert (f.x_m - x, f.y_m - y) == pytest.approx(offset, abs=2e-5)
+
+
+def test_from_the_frame_shift_on_the_fixes_are_in_the_moved_frame() -> None:
+    shift = FrameShift(at_s=4.0, x_m=0.3, y_m=-0.1, theta_rad=0.2)
+    fixes = _drive(replace(EXACT, sigma_theta_rad=0.0, frame_shift=shift), 8.0, speed_m_s=0.2, omega_rad_s=0.3)
+    assert any(f.true_capture_s < 4.0 for f in fixes) and any(f.true_capture_s >= 4.0 for f in fixes)
+    for f in fixes:
+        x, y, th = _pose(f.true_capture_s, 0.2, 0.3)
+        if f.true_capture_s >= 4.0:
+            c, s = math.cos(0.2), math.sin(0.2)
+            x, y, th = c * x - s * y + 0.3, s * x + c * y - 0.1, th + 0.2
+        assert (f.x_m, f.y_m) == pytest.approx((x, y), abs=2e-5)
+        assert f.theta_rad is not None and math.remainder(f.theta_rad - th, math.tau) == pytest.approx(0.0, abs=1e-6)
+
+
 def test_the_same_seed_gives_the_same_fixes() -> None:
     params = replace(PoseFixParams(), jitter_s=0.02, outlier_fraction=0.1, sigma_theta_rad=0.01, seed=5)
     assert _drive(params, 10.0) == _drive(params, 10.0)
@@ -110,7 +131,8 @@ def test_the_same_seed_gives_the_same_fixes() -> None:
 
 
 @pytest.mark.parametrize(("field", "value"), [("rate_hz", 0.0), ("sigma_xy_m", -1.0), ("outlier_fraction", 2.0),
-                                              ("stop_s", 0.0), ("frame_scale", math.inf)])
+                                              ("stop_s", 0.0), ("frame_scale", math.inf),
+                                              ("first_offset_count", -1)])
 def test_bad_parameters_are_refused(field: str, value: float) -> None:
     with pytest.raises(ValueError, match=field):
         replace(PoseFixParams(), **{field: value})

@@ -56,6 +56,17 @@ def test_pose_fixes_map_onto_the_source_parameters() -> None:
     assert _sim_params("sim.yaml", "sim.pose_fixes={}").pose_fixes.stop_s == math.inf
 
 
+def test_first_offset_and_frame_shift_reach_the_source() -> None:
+    p = _sim_params("sim.yaml", "sim.pose_fixes={first_offset_m: [0.5, 0], first_offset_count: 2, "
+                    "frame_shift: {at_s: 60, x_m: 0.3, theta_rad: 0.1}}")
+    f = p.pose_fixes
+    assert f.first_offset_m == (0.5, 0.0) and f.first_offset_count == 2
+    assert f.frame_shift is not None
+    assert (f.frame_shift.at_s, f.frame_shift.x_m, f.frame_shift.y_m, f.frame_shift.theta_rad) == (60.0, 0.3, 0.0, 0.1)
+    default = _sim_params("sim.yaml", "sim.pose_fixes={}").pose_fixes
+    assert default.first_offset_count == 0 and default.frame_shift is None
+
+
 @pytest.mark.parametrize(("override", "message"), [
     ("sim.track_half_width_m=0", "sim.track_half_width_m"),
     ("sim.slip_noise_m=-1", "sim.slip_noise_m"),
@@ -64,6 +75,9 @@ def test_pose_fixes_map_onto_the_source_parameters() -> None:
     ("sim.pose_fixes={rate_hz: 0}", "sim.pose_fixes.rate_hz"),
     ("sim.pose_fixes={sigma_xy: 0.01}", "sigma_xy"),
     ("sim.pose_fixes={frame_scale: 3}", "frame_scale"),
+    ("sim.pose_fixes={first_offset_count: -1}", "sim.pose_fixes.first_offset_count"),
+    ("sim.pose_fixes={frame_shift: {x_m: 0.3}}", "at_s"),
+    ("sim.pose_fixes={first_offset_m: [1e9, 0]}", "sim.pose_fixes.first_offset_m"),
 ])
 def test_bad_values_name_their_key(override: str, message: str) -> None:
     with pytest.raises(ConfigError, match=message):

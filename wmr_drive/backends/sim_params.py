@@ -81,14 +81,17 @@ def sim_pose_fix_params(sim: SimConfig) -> PoseFixParams | None:
 def _pose_fix_params(f: PoseFixesConfig, seed: int) -> PoseFixParams:
     import math
 
-    from sim_bus.pose_fixes import PoseFixParams
+    from sim_bus.pose_fixes import FrameShift, PoseFixParams
 
+    fs = f.frame_shift
+    shift = None if fs is None else FrameShift(fs.at_s, fs.x_m, fs.y_m, fs.theta_rad)
     return PoseFixParams(
         rate_hz=f.rate_hz, sigma_xy_m=f.sigma_xy_m, sigma_theta_rad=f.sigma_theta_rad, latency_s=f.latency_s,
         jitter_s=f.jitter_s, clock_offset_s=f.clock_offset_s, outlier_fraction=f.outlier_fraction,
         outlier_m=f.outlier_m, start_s=f.start_s, stop_s=math.inf if f.stop_s is None else f.stop_s,
         lever_arm_m=f.lever_arm_m, frame_scale=f.frame_scale, phase_s=f.phase_s, std_xy_m=f.std_xy_m,
-        std_theta_rad=f.std_theta_rad, source=f.source, seed=seed,
+        std_theta_rad=f.std_theta_rad, source=f.source, seed=seed, first_offset_m=f.first_offset_m,
+        first_offset_count=f.first_offset_count, frame_shift=shift,
     )
 
 
