@@ -57,6 +57,7 @@ class LocalizationConfig(_Section, frozen=True):
     fused_timeout_s: _PositiveSeconds = 1.0  # fused while a fix was accepted within this
     lost_after_rejects: Annotated[int, msgspec.Meta(ge=1, le=1000)] = 10
     reacquire_fixes: Annotated[int, msgspec.Meta(ge=1, le=100)] = 3
+    initial_fixes: Annotated[int, msgspec.Meta(ge=1, le=100)] = 3  # agreeing fixes for the first pose; 1: unchecked
     probe_distance_m: Annotated[float, msgspec.Meta(ge=0.0, le=10.0)] = 0.3  # heading probe after lost; 0: none
     probe_speed_m_s: Annotated[float, msgspec.Meta(gt=0.0, le=2.0)] = 0.1
     # --- what reaches the controller
@@ -66,6 +67,8 @@ class LocalizationConfig(_Section, frozen=True):
     apply_max_step_per_s: Annotated[float, msgspec.Meta(gt=0.0, le=1.0)] = 0.01  # rate limit (fraction per s)
     max_correction_m_per_s: _Positive = 0.5  # a fused-pose jump reaches the controller at most this fast
     max_correction_rad_per_s: _Positive = 0.87
+    reanchor: bool = True  # after a re-acquisition, re-anchor the reference along its path (no surge)
+    reanchor_lateral_fraction: Annotated[float, msgspec.Meta(gt=0.0, le=1.0)] = 0.15  # across: x path speed
     # --- persistence (`run`; `simulate` only with --state-file)
     state_file: str | None = None  # default: $STATE_DIRECTORY or $XDG_STATE_HOME/wmr-drive/<robot.id>/calibration.json
     save_period_s: _PositiveSeconds = 300.0  # also written on stop

@@ -133,7 +133,8 @@ def test_the_least_recently_heard_source_is_forgotten_beyond_the_limit() -> None
 
 def _localizer(source_clock: str) -> Localizer:
     params = LocalizationParams(wheel_radius_m=0.11, track_half_width_m=0.32, prior=Prior(1.0, 1.0, 0.32),
-                                source_clock=source_clock, min_latency_s=0.1, clock_window_s=30.0)
+                                source_clock=source_clock, min_latency_s=0.1, clock_window_s=30.0,
+                                initial_fixes=1)  # the first fix starts the filter (the stamps are tested)
     loc = Localizer(params, DiffDriveGeometry(0.11, 0.32), (0.0, 0.0, 0.0))
     for k in range(101):  # 1 s parked: history from 0 to 1 s
         loc.on_wheels(0.01 * k, 0.0, 0.0)

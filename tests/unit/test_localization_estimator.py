@@ -22,7 +22,7 @@ def _fresh(**overrides: object) -> Estimator:
 def test_worn_right_wheel_is_learnt_on_a_straight_line_and_l_a_is_left_alone(seed: int) -> None:
     est, drive = _fresh(), Drive(seed=seed)
     outcomes = run(est, drive, 60.0)
-    assert outcomes[0] == "initialized"
+    assert outcomes[:3] == ["acquiring", "acquiring", "initialized"]  # three agreeing fixes give the first pose
     assert abs(est.x[CR] / WORN_RIGHT - 1.0) < 0.006
     assert abs(est.x[CL] - 1.0) < 0.006
     for i, truth in ((CR, WORN_RIGHT), (CL, 1.0)):  # consistent: the error is within 3.5 sigma
@@ -60,7 +60,7 @@ def test_a_fix_applied_150_ms_late_gives_the_state_a_timely_one_gives() -> None:
             late.apply_fix(in_flight.pop(0)[1])
     for _, fix in in_flight:  # still within history_s: applied at their capture time too
         late.apply_fix(fix)
-    assert late.counters == timely.counters and late.counters["accepted"] == 149  # the first one initialises
+    assert late.counters == timely.counters and late.counters["accepted"] == 147  # the first three initialise
     assert late.x == pytest.approx(timely.x, rel=1e-12, abs=1e-12)
     for row_t, row_l in zip(timely.p, late.p, strict=True):
         assert row_l == pytest.approx(row_t, rel=1e-9, abs=1e-18)
@@ -189,12 +189,12 @@ def test_set_pose_forgets_the_fixes_and_the_next_fix_initialises_again() -> None
     run(est, drive, 5.0)
     est.set_pose(0.0, 0.0, 0.0)
     assert not est.initialized and est.last_fix_t_s is None
-    assert est.apply_fix(drive.fix()) == "initialized"
+    assert run(est, drive, 0.8)[:3] == ["acquiring", "acquiring", "initialized"]
     assert est.x[0] == pytest.approx(drive.x_m, abs=0.05)
 
 
 def test_a_numerically_broken_fix_is_dropped_and_counted_never_raised_into_the_loop() -> None:
-    loc = Localizer(params(), DiffDriveGeometry(0.11, LA_M), (0.0, 0.0, 0.0))
+    loc = Localizer(params(initial_fixes=1), DiffDriveGeometry(0.11, LA_M), (0.0, 0.0, 0.0))
     drive = Drive(seed=15)
     angles = [0.0, 0.0]
     for k in range(30):

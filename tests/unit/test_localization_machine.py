@@ -135,8 +135,10 @@ def test_the_estimated_geometry_reaches_the_kinematics_only_converged_and_rate_l
     assert applied[-1] == pytest.approx(status.right_radius_multiplier, abs=0.003)
 
 
-def test_lost_holds_the_trajectory_and_a_reacquisition_resumes_it() -> None:
-    loop = Loop(seed=3, probe_distance_m=0.0)  # no heading probe (test_localization_probe.py has it)
+@pytest.mark.parametrize("reanchor", [False, True])
+def test_lost_holds_the_trajectory_and_a_reacquisition_resumes_it(reanchor: bool) -> None:
+    # no heading probe (test_localization_probe.py has it)
+    loop = Loop(seed=3, probe_distance_m=0.0, reanchor=reanchor)
     loop.track(25.0)
     machine = loop.machine
     loop.track(0.2 * 10, offset_m=1.0)  # ten fixes 1 m off: rejected ten times in a row
@@ -150,9 +152,19 @@ def test_lost_holds_the_trajectory_and_a_reacquisition_resumes_it() -> None:
     assert machine.localizer.mode == "fused"
     loop.track(2.0)
     last = loop.samples[-1]
-    # It resumed where it stopped: 2 s of tracking since the re-acquisition moved the reference 0.2 m.
-    assert math.hypot(last.x_ref_m - held_ref[0], last.y_ref_m - held_ref[1]) == pytest.approx(0.2, abs=0.011)
+    moved_m = math.hypot(last.x_ref_m - held_ref[0], last.y_ref_m - held_ref[1])
     assert last.localization is not None and last.localization.reacquired == 1
+    if not reanchor:  # it resumed where it stopped: 2 s of tracking since moved the reference 0.2 m
+        assert moved_m == pytest.approx(0.2, abs=0.011) and last.localization.reanchors == 0
+        return
+    # Re-anchored: the fixes put the robot 1 m further along x, 0.707 m of it along the diagonal,
+    # which the reference took at once (the robot never drives it); then it resumed from rest,
+    # its clock ramped up at the acceleration limit: 2 s at 0.1 m/s less half the ramp's time.
+    ramp_s = 0.1 / machine.motion.accel_m_s2
+    assert last.localization.reanchors == 1 and last.localization.reanchor_m == pytest.approx(math.sqrt(0.5), abs=0.03)
+    assert moved_m == pytest.approx(last.localization.reanchor_m + 0.1 * (2.0 - 0.5 * ramp_s), abs=0.011)
+    speeds = [0.5 * R_M * (s.right_cmd_rad_s * WORN_RIGHT + s.left_cmd_rad_s) for s in loop.samples[-200:]]
+    assert min(speeds) >= 0.0 and max(speeds) <= 0.1 + 0.05  # no surge after the jump, never backwards
 
 
 def test_set_pose_puts_the_controller_back_on_odometry() -> None:

@@ -19,7 +19,7 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 def _anchored(ticks: int, travel_m: float = 0.0) -> Estimator:
-    est = Estimator(params(), (0.0, 0.0, 0.0))
+    est = Estimator(params(initial_fixes=1), (0.0, 0.0, 0.0))  # one fix starts it: its instant is tested
     for k in range(ticks):  # the anchor at t = 0 (no travel), then 10 ms ticks
         est.predict(0.01 * k, 0.0 if k == 0 else travel_m, 0.0 if k == 0 else travel_m)
     return est
@@ -59,4 +59,5 @@ def test_a_clean_lockstep_run_counts_no_fix_too_old() -> None:
                                               "sim.pose_fixes={rate_hz: 5, sigma_xy_m: 0.01, latency_s: 0.1}"])
     summary = simulate(cfg, {"kind": "line", "start": [0, 0], "end": [1, 0], "speed": 0.2}, 2.0)
     fixes = summary["localization"]["fixes"]
-    assert fixes["too_old"] == 0 and fixes["accepted"] >= 8  # the t = 0 capture initialised the filter
+    # The t = 0 capture is applied too (not too old): it is one of the three that give the first pose.
+    assert fixes["too_old"] == 0 and fixes["accepted"] >= 7

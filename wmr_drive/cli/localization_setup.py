@@ -167,10 +167,12 @@ def localization_params_from(cfg: Config, prior: Prior | None = None) -> Localiz
         multiplier_bounds=(loc.multiplier_bounds[0], loc.multiplier_bounds[1]),
         track_bounds_fraction=(loc.track_bounds_fraction[0], loc.track_bounds_fraction[1]),
         fused_timeout_s=loc.fused_timeout_s, lost_after_rejects=loc.lost_after_rejects,
-        reacquire_fixes=loc.reacquire_fixes, apply_max_sigma_multiplier=loc.apply_max_sigma_multiplier,
+        reacquire_fixes=loc.reacquire_fixes, initial_fixes=loc.initial_fixes,
+        apply_max_sigma_multiplier=loc.apply_max_sigma_multiplier,
         apply_max_sigma_track_fraction=loc.apply_max_sigma_track_fraction, apply_period_s=loc.apply_period_s,
         apply_max_step_per_s=loc.apply_max_step_per_s, max_correction_m_per_s=loc.max_correction_m_per_s,
-        max_correction_rad_per_s=loc.max_correction_rad_per_s,
+        max_correction_rad_per_s=loc.max_correction_rad_per_s, reanchor=loc.reanchor,
+        reanchor_lateral_fraction=loc.reanchor_lateral_fraction,
         probe_distance_m=loc.probe_distance_m, probe_speed_m_s=loc.probe_speed_m_s,
     )
 

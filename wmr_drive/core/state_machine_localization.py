@@ -7,7 +7,9 @@ before, byte for byte.
   the limiter and the teleop/body-speed kinematics (the raw Odometry keeps the configured one:
   it is the uncalibrated reference published as odom_raw).
 * `hold_while_lost`: in TRACKING, mode `lost` holds the robot and stops the trajectory's clock;
-  when the filter re-acquires, the trajectory resumes where it stopped. A stop's deceleration
+  when the filter re-acquires, the trajectory resumes where it stopped, re-anchored along its
+  path at the fused pose (`localization.reanchor`, core/reanchor.py): the along-track part of the
+  re-acquisition's jump moves the trajectory's clock instead of the robot. A stop's deceleration
   keeps its clock (zero wheels while lost), so the stop ends in IDLE as any stop does.
 * `lost_wheel_speeds`: what a held robot is given: zero (the limiter decelerates), or, while the
   filter probes for its heading (heading-less source), the probe's straight run at the motion
@@ -27,14 +29,16 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from wmr_drive.core.kinematics import DiffDriveGeometry
+from wmr_drive.core.reanchor import MIN_SPEED_M_S, along_track_m, reanchored_time_s
 from wmr_drive.core.samples import CycleSample
 from wmr_drive.core.state_machine_types import CycleInputs
+from wmr_drive.core.trajectories import Reference
 
 if TYPE_CHECKING:
     from wmr_drive.core.localization import Localizer
     from wmr_drive.core.state_machine import StateMachine
 
-__all__ = ["fill_localization", "hold_while_lost", "localize", "lost_wheel_speeds"]
+__all__ = ["fill_localization", "hold_while_lost", "localize", "lost_wheel_speeds", "ramp_reference", "reanchor"]
 
 
 def localize(machine: StateMachine, loc: Localizer, inputs: CycleInputs, dt_s: float) -> None:
@@ -59,7 +63,49 @@ def hold_while_lost(machine: StateMachine, loc: Localizer, now_s: float) -> bool
     elif not freeze and since is not None:
         machine.trajectory_t0_s += now_s - since  # resume where the reference stopped
         machine.lost_since_s = None
+        if not lost and loc.params.reanchor:
+            reanchor(machine, loc, now_s)
     return lost
+
+
+def reanchor(machine: StateMachine, loc: Localizer, now_s: float) -> None:
+    """Re-acquired: move the trajectory's clock so that the reference is level with the fused pose;
+    the rest of the jump (across the path) is absorbed at a rate tied to the path's speed."""
+    traj = machine.trajectory
+    if traj is None:
+        return
+    t_s = now_s - machine.trajectory_t0_s
+    x_m, y_m, _ = loc.fused_pose
+    t_new = reanchored_time_s(traj, t_s, x_m, y_m)
+    speed_m_s = abs(traj.sample(t_new).v_m_s)
+    if speed_m_s < MIN_SPEED_M_S:  # a reference at rest (at the start, the end, on the spot): as before
+        return
+    before, _, _ = along_track_m(traj, t_s, x_m, y_m)
+    after, ux, uy = along_track_m(traj, t_new, x_m, y_m)
+    machine.trajectory_t0_s -= t_new - t_s
+    loc.reanchored(ux, uy, before - after, speed_m_s)
+    # The held robot is at rest; the reference resumes from rest too, its clock ramped up to full
+    # rate at the acceleration limit (ramp_reference), so the robot does not fall behind and chase it.
+    loc.resume_ramp = (traj, now_s, speed_m_s / machine.motion.accel_m_s2)
+
+
+def ramp_reference(machine: StateMachine, loc: Localizer, ref: Reference, now_s: float, dt_s: float) -> None:
+    """After a re-anchoring: the trajectory's clock runs at k = (now - resumed) / ramp of its rate
+    (the robot starts from rest); the reference's speeds scaled by k, its acceleration that of the ramp."""
+    ramp = loc.resume_ramp
+    if ramp is None:
+        return
+    traj, since_s, ramp_s = ramp
+    k = (now_s - since_s) / ramp_s
+    if traj is not machine.trajectory or machine.stopping or k >= 1.0:
+        loc.resume_ramp = None
+        return
+    k = max(k, 0.0)
+    machine.trajectory_t0_s += (1.0 - k) * dt_s  # the next cycle's reference advances k dt
+    ref.a_m_s2 = k * k * ref.a_m_s2 + ref.v_m_s / ramp_s
+    ref.alpha_rad_s2 = k * k * ref.alpha_rad_s2 + ref.omega_rad_s / ramp_s
+    ref.v_m_s *= k
+    ref.omega_rad_s *= k
 
 
 def lost_wheel_speeds(machine: StateMachine, now_s: float) -> tuple[float, float]:

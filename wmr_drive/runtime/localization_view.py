@@ -37,9 +37,12 @@ def status_dict(status: LocalizationStatus, configured: DiffDriveGeometry,
         "last_fix_age_s": _num(status.last_fix_age_s),
         "clamped": status.clamped,
         "reacquired": status.reacquired,
+        "acquiring": status.acquiring,  # start-up: fixes came, not yet enough that agree (no pose yet)
         "probing": status.probing,  # mode lost, the heading probe under way (added later: optional)
         "probes": status.probes,
         "probe_failures": status.probe_failures,
+        "reanchors": status.reanchors,  # re-acquisitions after which the reference was re-anchored
+        "reanchor_m": status.reanchor_m,  # the last one's shift of the reference along the path [m]
         "lost_reason": status.lost_reason,
         "guard_holds": status.guard_holds,
         "failed": status.failed,

@@ -2,8 +2,10 @@
 
 # spec: calibration.md §1.6-1.9.
 * predict(t, u_r, u_l) every control tick (nominal rim travels R dphi [m]).
-* apply_fix(fix): the first fix initialises the pose (no gate); later ones are applied at their
-  capture time through the history (replay), after a chi-square gate at gate_probability.
+* apply_fix(fix): the first pose comes from initial_fixes fixes that agree with each other and
+  with the wheels' motion between them (agreement.py; a misdetected first fix starts nothing);
+  later ones are applied at their capture time through the history (replay), after a chi-square
+  gate at gate_probability.
 * Transient guard: an accepted fix with d2 above the guard quantile freezes the parameters
   (pose-only, Schmidt update) for guard_hold_s; if the previous fix was also above it, or was
   rejected, the pose covariance is boosted first, so the pose re-converges without dragging the
@@ -15,8 +17,9 @@
 * Bounds: C in multiplier_bounds, l_a in track_bounds_fraction x l_a (the mean is clamped and
   counted: a clamp is a fault indicator).
 * Modes: fused (a fix accepted within fused_timeout_s), dead_reckoning, lost (lost_after_rejects
-  rejections in a row): then the fixes are collected until reacquire_fixes of them agree; the
-  pose is re-initialised at their mean, the parameter covariance inflated x4 (means kept).
+  rejections in a row): then the fixes are collected until reacquire_fixes of them agree (the
+  same test as the first pose); the pose is re-initialised there, the parameter covariance
+  inflated x4 (means kept).
   Heading-less fixes (probe_distance_m > 0): first the heading probe (probe.py), still lost; a
   failed one stays lost (lost_reason), _PROBE_MAX_FAILURES in a row hold until set_pose.
 """
@@ -28,8 +31,9 @@ from collections.abc import Callable
 
 from wmr_drive.core.angles import unwrap_near
 from wmr_drive.core.localization import ekf
+from wmr_drive.core.localization.agreement import Agreed, Candidate, agreed_pose
 from wmr_drive.core.localization.ekf import CL, CR, LA, TH, Matrix
-from wmr_drive.core.localization.fix import PoseFix
+from wmr_drive.core.localization.fix import PoseFix, axle_from_fix, is_finite, usable_heading
 from wmr_drive.core.localization.history import Applied, Decision, History, Tick
 from wmr_drive.core.localization.params import GUARD_REFERENCE_INTERVAL_S, LocalizationParams
 from wmr_drive.core.localization.probe import Probe, TrackPoint
@@ -80,7 +84,7 @@ class Estimator:
         self._prev_big = False
         self._prev_rejected = False
         self._rejects_in_row = 0
-        self._reacquire: list[tuple[float, float, float, float | None, float]] = []
+        self._candidates: list[Candidate] = []  # fixes towards the first pose or a re-acquisition
         self._gate = {2: params.gate(2), 3: params.gate(3)}
         self._guard: dict[tuple[int, int], float] = {}  # (dof, fix interval [ms]) -> threshold
         p_lo, p_hi = params.multiplier_bounds
@@ -113,9 +117,9 @@ class Estimator:
 
     # ------------------------------------------------------------------ fixes
     def apply_fix(self, fix: PoseFix) -> str:
-        """Apply one fix; the outcome: initialized, accepted, rejected, too_old, out_of_range,
+        """Apply one fix; the outcome: acquiring, initialized, accepted, rejected, too_old, out_of_range,
         before_start (no wheel reading yet), reacquiring, reacquired, probing or probe_failed."""
-        if not _finite_fix(fix):
+        if not is_finite(fix):
             return self._count("out_of_range")
         hist = self.history
         if not len(hist):  # before the first wheel reading (start-up), not a late fix
@@ -136,9 +140,7 @@ class Estimator:
         if self.lost:
             return self._collect_for_reacquire(fix, t_s)
         if not self.initialized:
-            self._reset_pose_at(t_s, fix, None, inflate_params=1.0)
-            self.initialized = True
-            return "initialized"
+            return self._collect_for_first_pose(fix, t_s)
         return self._fuse(fix, t_s)
 
     def _fuse(self, fix: PoseFix, t_s: float) -> str:
@@ -173,7 +175,7 @@ class Estimator:
             if self._rejects_in_row >= prm.lost_after_rejects:
                 self.lost = True
                 self.lost_reason = f"{self._rejects_in_row} fixes rejected in a row"
-                self._reacquire.clear()
+                self._candidates.clear()
             return None
         if big:
             if t_s >= self._guard_until_s:
@@ -269,7 +271,7 @@ class Estimator:
                 theta = x[TH]
                 sig_th = max(math.sqrt(max(0.0, p[TH][TH])), prm.initial_sigma_theta_rad)
             if pose is None:
-                px, py = _axle_from_fix(fix.x_m, fix.y_m, theta, prm.lever_arm_m)
+                px, py = axle_from_fix(fix.x_m, fix.y_m, theta, prm.lever_arm_m)
             else:
                 px, py = pose[0], pose[1]
             x = [px, py, theta, x[CR], x[CL], x[LA]]
@@ -290,36 +292,56 @@ class Estimator:
         self._prev_big = self._prev_rejected = False
         self._rejects_in_row = 0
 
+    def _collect_for_first_pose(self, fix: PoseFix, t_s: float) -> str:
+        """Start-up: the first pose from initial_fixes fixes that agree (agreement.py), not from one."""
+        agreed = self._agreeing(fix, t_s, self.params.initial_fixes)
+        if agreed is None:
+            return "acquiring"
+        t_last, (px, py, theta) = agreed
+        heading = None if theta is None else theta + self.params.yaw_offset_rad
+        self._reset_pose_at(t_last, fix, (px, py, heading), inflate_params=1.0)
+        self.initialized = True
+        return "initialized"
+
     def _collect_for_reacquire(self, fix: PoseFix, t_s: float) -> str:
-        """Lost: keep the last reacquire_fixes fixes; when they agree, re-initialise at their mean."""
+        """Lost: when the last reacquire_fixes fixes agree, re-initialise where they put the robot."""
         prm = self.params
-        heading = _fix_heading(fix)
-        theta = self.x[TH] if heading is None else heading - prm.yaw_offset_rad
-        px, py = _axle_from_fix(fix.x_m, fix.y_m, theta, prm.lever_arm_m)
-        self._reacquire.append((t_s, px, py, None if heading is None else theta, fix.std_xy_m))
-        del self._reacquire[:-prm.reacquire_fixes]
-        if len(self._reacquire) < prm.reacquire_fixes:
+        agreed = self._agreeing(fix, t_s, prm.reacquire_fixes)
+        if agreed is None:
             return "reacquiring"
-        n = len(self._reacquire)
-        mx = sum(r[1] for r in self._reacquire) / n
-        my = sum(r[2] for r in self._reacquire) / n
-        spread = max(math.hypot(r[1] - mx, r[2] - my) for r in self._reacquire)
-        if spread > _REACQUIRE_SPREAD_SIGMAS * max(r[4] for r in self._reacquire):
-            return "reacquiring"
-        headings = [r[3] for r in self._reacquire]
-        mean_heading: float | None = None
-        if all(h is not None for h in headings):
-            known = [h for h in headings if h is not None]
-            mean_heading = math.atan2(sum(math.sin(h) for h in known),
-                                      sum(math.cos(h) for h in known)) + prm.yaw_offset_rad
-        t_last = max(r[0] for r in self._reacquire)
-        self._reacquire.clear()
-        if mean_heading is None and prm.probe_distance_m > 0.0:
+        t_last, (px, py, theta) = agreed
+        if theta is None and prm.probe_distance_m > 0.0:
             return self._start_probe()
         self.lost, self.lost_reason = False, None
-        self._reset_pose_at(t_last, fix, (mx, my, mean_heading), inflate_params=4.0)
+        heading = None if theta is None else theta + prm.yaw_offset_rad
+        self._reset_pose_at(t_last, fix, (px, py, heading), inflate_params=4.0)
         self._count("reacquired")
         return "reacquired"
+
+    def _agreeing(self, fix: PoseFix, t_s: float, needed: int) -> tuple[float, Agreed] | None:
+        """Keep the last `needed` fixes; (the newest one's time, the pose they agree on then) or None."""
+        prm = self.params
+        odo = self.history.pose_at(t_s)  # no fix is fused meanwhile: the filter's dead reckoning
+        heading = usable_heading(fix)
+        theta = odo[2] if heading is None else heading - prm.yaw_offset_rad
+        px, py = axle_from_fix(fix.x_m, fix.y_m, theta, prm.lever_arm_m)
+        cands = self._candidates
+        cands.append(Candidate(t_s, px, py, None if heading is None else theta, fix.std_xy_m,
+                               None if heading is None else fix.std_theta_rad, odo))
+        del cands[:-needed]
+        if len(cands) < needed:
+            return None
+        pose = agreed_pose(cands, _REACQUIRE_SPREAD_SIGMAS, max(self.sigma(CR), self.sigma(CL)))
+        if pose is None:
+            return None
+        t_last = max(c.t_s for c in cands)
+        cands.clear()
+        return t_last, pose
+
+    @property
+    def acquiring(self) -> bool:
+        """Start-up: fixes came, but not yet initial_fixes that agree (the filter has no pose yet)."""
+        return not self.initialized and bool(self._candidates)
 
     # ------------------------------------------------------------------ the heading probe
     def _start_probe(self) -> str:
@@ -370,6 +392,7 @@ class Estimator:
         self.p = [[p[i][k] if i >= CR and k >= CR else 0.0 for k in range(6)] for i in range(6)]
         self.initialized = False
         self.lost = False
+        self._candidates.clear()
         self.lost_reason, self.probe, self._probe_failures_in_row = None, None, 0
         self.last_fix_t_s = None
         self.history.forget_fixes()
@@ -380,7 +403,7 @@ class Estimator:
     # ------------------------------------------------------------------ helpers
     def _innovation(self, fix: PoseFix, x: list[float], p: Matrix) -> ekf.Innovation:
         prm = self.params
-        heading = _fix_heading(fix)
+        heading = usable_heading(fix)
         var_th = None if heading is None or fix.std_theta_rad is None else fix.std_theta_rad ** 2
         return ekf.innovation(x, p, (fix.x_m, fix.y_m, heading), fix.std_xy_m ** 2, var_th,
                               prm.lever_arm_m, prm.yaw_offset_rad)
@@ -425,26 +448,3 @@ class Estimator:
     def _count(self, name: str) -> str:
         self.counters[name] += 1
         return name
-
-
-def _axle_from_fix(x_m: float, y_m: float, theta_rad: float, lever_arm_m: tuple[float, float]) -> tuple[float, float]:
-    """The axle centre whose fix point (lever arm in the robot frame) is at (x_m, y_m)."""
-    c, s = math.cos(theta_rad), math.sin(theta_rad)
-    dx, dy = lever_arm_m
-    return (x_m - dx * c + dy * s, y_m - dx * s - dy * c)
-
-
-def _fix_heading(fix: PoseFix) -> float | None:
-    """The fix's heading [rad] if it is usable (given with its sigma), else None."""
-    return fix.theta_rad if fix.theta_rad is not None and fix.std_theta_rad is not None else None
-
-
-def _finite_fix(fix: PoseFix) -> bool:
-    values = [fix.x_m, fix.y_m, fix.t_capture_s, fix.std_xy_m]
-    if fix.theta_rad is not None:
-        values.append(fix.theta_rad)
-    if fix.std_theta_rad is not None:
-        values.append(fix.std_theta_rad)
-        if not fix.std_theta_rad > 0.0:
-            return False
-    return all(math.isfinite(v) for v in values) and fix.std_xy_m > 0.0

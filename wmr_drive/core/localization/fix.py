@@ -17,9 +17,10 @@ two (clock.ClockOffset) before the estimator sees it. t_arrival_s is None for ev
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
-__all__ = ["PoseFix"]
+__all__ = ["PoseFix", "axle_from_fix", "is_finite", "usable_heading"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -38,3 +39,26 @@ class PoseFix:
     std_theta_rad: float | None
     source: str = ""
     t_arrival_s: float | None = None  # loop clock; set only for an unsynchronised source's own stamp
+
+
+def axle_from_fix(x_m: float, y_m: float, theta_rad: float, lever_arm_m: tuple[float, float]) -> tuple[float, float]:
+    """The axle centre whose fix point (lever arm in the robot frame) is at (x_m, y_m)."""
+    c, s = math.cos(theta_rad), math.sin(theta_rad)
+    dx, dy = lever_arm_m
+    return (x_m - dx * c + dy * s, y_m - dx * s - dy * c)
+
+
+def usable_heading(fix: PoseFix) -> float | None:
+    """The fix's heading [rad] if it is usable (given with its sigma), else None."""
+    return fix.theta_rad if fix.theta_rad is not None and fix.std_theta_rad is not None else None
+
+
+def is_finite(fix: PoseFix) -> bool:
+    values = [fix.x_m, fix.y_m, fix.t_capture_s, fix.std_xy_m]
+    if fix.theta_rad is not None:
+        values.append(fix.theta_rad)
+    if fix.std_theta_rad is not None:
+        values.append(fix.std_theta_rad)
+        if not fix.std_theta_rad > 0.0:
+            return False
+    return all(math.isfinite(v) for v in values) and fix.std_xy_m > 0.0

@@ -13,6 +13,9 @@
   is re-read at most every apply_period_s and the applied values move toward it at most
   apply_max_step_per_s (l_a: x l_a) per second, so the commands never step. Once applied, a
   value is held (not reverted) while its sigma is above the threshold again.
+* After a re-acquisition the state machine re-anchors the reference along its path at the fused
+  pose (core/reanchor.py, `reanchored`): the along-track part of the held offset is dropped, the
+  rest is absorbed at reanchor_lateral_fraction x the path's speed.
 * A source whose clock is not synchronised (`source_clock: unsynchronised`): each fix that carries
   its own stamp and its arrival time is re-stamped on the loop clock (clock.ClockOffset) before
   the estimator sees it, so lock-step and Zenoh fixes are treated alike.
@@ -36,6 +39,7 @@ from wmr_drive.core.localization.params import LocalizationParams
 __all__ = ["LocalizationStatus", "Localizer"]
 
 Pose = tuple[float, float, float]
+_MIN_ABSORB_M_PER_S = 0.005  # a re-anchored jump is absorbed at least this fast
 
 
 @dataclass(slots=True)
@@ -74,6 +78,9 @@ class LocalizationStatus:
     clock_offset_s: float | None = None  # unsynchronised source: loop clock minus its clock [s]; None: n/a
     clock_offset_fixes: int = 0  # the fixes that estimate is the minimum over (its window)
     before_start: int = 0  # fixes dropped before the first wheel reading (start-up; not too_old)
+    acquiring: bool = False  # start-up: fixes came, not yet initial_fixes that agree (no first pose yet)
+    reanchors: int = 0  # re-acquisitions after which the reference was re-anchored along its path
+    reanchor_m: float = 0.0  # the last one's shift of the reference along the path [m] (+: forward)
 
 
 class Localizer:
@@ -100,6 +107,10 @@ class Localizer:
         # the first fix, so that without fixes and without a state file nothing changes.
         self._dead_reckons_at_start = pr.apply_multipliers or pr.apply_track
         self.controls = self._dead_reckons_at_start  # the estimator's pose drives the controller
+        self.reanchors, self.reanchor_m = 0, 0.0
+        self._absorb_m_per_s: float | None = None  # after a re-anchoring: the slower rate [m/s]
+        # After a re-anchoring: (the trajectory, since [s], ramp [s]): its clock ramps up (the state machine's).
+        self.resume_ramp: tuple[object, float, float] | None = None
         self.status = self._status(0.0, start_pose)
 
     # ------------------------------------------------------------------ inputs
@@ -181,14 +192,35 @@ class Localizer:
     def mode(self) -> str:
         return self.status.mode
 
+    @property
+    def fused_pose(self) -> Pose:
+        """The estimator's pose [m, m, rad] (without the offset that is still being absorbed)."""
+        x = self.estimator.x
+        return (x[0], x[1], x[2])
+
+    def reanchored(self, ux: float, uy: float, shift_m: float, path_speed_m_s: float) -> None:
+        """The reference was moved shift_m [m] along the path (direction (ux, uy), unit): the part of the
+        held position offset along it is dropped (the reference took it); the rest (across the path)
+        is absorbed at reanchor_lateral_fraction x the path's speed [m/s] until it is gone."""
+        ox, oy, oth = self._offset
+        along = ox * ux + oy * uy
+        self._offset = (ox - along * ux, oy - along * uy, oth)
+        self._absorb_m_per_s = max(self.params.reanchor_lateral_fraction * path_speed_m_s, _MIN_ABSORB_M_PER_S)
+        self.reanchors += 1
+        self.reanchor_m = shift_m
+        self.status = dataclasses.replace(self.status, reanchors=self.reanchors, reanchor_m=shift_m)
+
     # ------------------------------------------------------------------ rate limits
     def _decay_offset(self, dt_s: float) -> None:
         ox, oy, oth = self._offset
         if ox == 0.0 and oy == 0.0 and oth == 0.0:
             return
-        step_m = self.params.max_correction_m_per_s * dt_s
+        rate = self.params.max_correction_m_per_s if self._absorb_m_per_s is None else self._absorb_m_per_s
+        step_m = rate * dt_s
         norm = math.hypot(ox, oy)
         scale = 0.0 if norm <= step_m else 1.0 - step_m / norm
+        if scale == 0.0:
+            self._absorb_m_per_s = None  # absorbed: later jumps at max_correction_m_per_s again
         step_rad = self.params.max_correction_rad_per_s * dt_s
         oth = 0.0 if abs(oth) <= step_rad else oth - math.copysign(step_rad, oth)
         self._offset = (ox * scale, oy * scale, oth)
@@ -235,7 +267,8 @@ class Localizer:
             probing=est.probe is not None, probes=c["probes"], probe_failures=c["probe_failures"],
             lost_reason=est.lost_reason if est.lost else None,
             clock_offset_s=None if self.clock is None else self.clock.offset_s(),
-            clock_offset_fixes=0 if self.clock is None else self.clock.samples(),
+            clock_offset_fixes=0 if self.clock is None else self.clock.samples(), acquiring=est.acquiring,
+            reanchors=self.reanchors, reanchor_m=self.reanchor_m,
         )
 
 

@@ -94,6 +94,7 @@ class LocalizationParams:
     fused_timeout_s: float = 1.0  # fused while a fix was accepted within this; then dead_reckoning
     lost_after_rejects: int = 10
     reacquire_fixes: int = 3  # consistent fixes averaged to re-initialise after `lost`
+    initial_fixes: int = 3  # consistent fixes the first pose comes from (1: the first fix, unchecked)
     probe_distance_m: float = 0.3  # heading-less fixes: straight probe before resuming (0: none)
     probe_speed_m_s: float = 0.1
     # --- what reaches the controller
@@ -103,12 +104,14 @@ class LocalizationParams:
     apply_max_step_per_s: float = 0.01  # applied C moves at most this much per second (l_a: x l_a)
     max_correction_m_per_s: float = 0.5  # a fused-pose jump reaches the controller at most this fast
     max_correction_rad_per_s: float = 0.87
+    reanchor: bool = True  # after a re-acquisition the reference is re-anchored along its path (reanchor.py)
+    reanchor_lateral_fraction: float = 0.15  # ... and the jump across it absorbed at this x the path speed
 
     def __post_init__(self) -> None:
         for name in ("wheel_radius_m", "track_half_width_m", "history_s", "guard_hold_s", "turn_window_s",
                      "fused_timeout_s", "apply_period_s", "apply_max_step_per_s", "max_correction_m_per_s",
                      "max_correction_rad_per_s", "default_std_xy_m", "apply_max_sigma_multiplier",
-                     "apply_max_sigma_track_fraction"):
+                     "apply_max_sigma_track_fraction", "reanchor_lateral_fraction"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"localization.{name}: expected a finite number > 0, got {value!r}")
@@ -125,8 +128,8 @@ class LocalizationParams:
         if not (math.isfinite(self.min_latency_s) and self.min_latency_s >= 0.0
                 and math.isfinite(self.clock_window_s) and self.clock_window_s > 0.0):
             raise ValueError("localization: expected min_latency_s >= 0 and clock_window_s > 0")
-        if self.lost_after_rejects < 1 or self.reacquire_fixes < 1:
-            raise ValueError("localization: lost_after_rejects and reacquire_fixes must be >= 1")
+        if self.lost_after_rejects < 1 or self.reacquire_fixes < 1 or self.initial_fixes < 1:
+            raise ValueError("localization: lost_after_rejects, reacquire_fixes and initial_fixes must be >= 1")
         if not (0.0 <= self.probe_distance_m < math.inf and 0.0 < self.probe_speed_m_s < math.inf):
             raise ValueError("localization: expected probe_distance_m >= 0 and probe_speed_m_s > 0")
 
