@@ -3,6 +3,8 @@
 Robots are found through their liveliness tokens `wmr/<id>/alive` (a liveliness get for the ones
 already there, a liveliness subscriber for those that come and go). `--once --json` prints one
 snapshot as JSON and exits: 0 when at least one robot was found within --timeout, else 1.
+With localization on, each robot's `localization` (monitor_localization.py): the mode and what it
+is doing, the probe, re-acquisitions, and the counters that rose since the previous refresh.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from typing import Any, TextIO
 import msgspec
 import zenoh
 
+from wmr_drive.cli.monitor_localization import localization_line, localization_view
 from wmr_drive.runtime.process import ProcessGuard
 from wmr_drive.telemetry.session import (
     ZenohConfigError,
@@ -130,6 +133,15 @@ class Monitor:
             return any(v.alive for v in self.robots.values())
 
 
+def annotate(robots: list[dict[str, Any]], previous: dict[str, dict[str, int]]) -> None:
+    """Add each robot's `localization` view; `previous` (robot id -> counters) is read and updated."""
+    for r in robots:
+        view = localization_view(r.get("status") or {}, previous.get(r["id"]))
+        if view is not None:
+            r["localization"] = view
+            previous[r["id"]] = view["counters"]
+
+
 def _num(value: Any, fmt: str) -> str:
     return format(value, fmt) if isinstance(value, int | float) else "-"
 
@@ -173,6 +185,9 @@ def render(robots: list[dict[str, Any]], now_wall_s: float | None = None) -> str
         loc = status.get("localization")
         if isinstance(loc, dict):
             lines.append(calibration_line(loc))
+            view = r.get("localization") or localization_view(status, None)
+            if view is not None:
+                lines.append(localization_line(view))
     return "\n".join(lines) + "\n"
 
 
@@ -229,6 +244,7 @@ def _once(monitor: Monitor, args: argparse.Namespace, stream: TextIO) -> int:
     while time.monotonic() < deadline_s and not monitor.complete():
         time.sleep(0.05)
     robots = monitor.snapshot()
+    annotate(robots, {})  # one look: nothing to compare with, nothing rose
     if args.json:
         stream.write(json.dumps({"robots": robots}) + "\n")
     else:
@@ -240,8 +256,10 @@ def _once(monitor: Monitor, args: argparse.Namespace, stream: TextIO) -> int:
 def _live(monitor: Monitor, args: argparse.Namespace, stream: TextIO) -> int:
     with ProcessGuard(crashes=False) as guard:  # a stop signal ends the display cleanly
         stop = guard.stop
+        previous: dict[str, dict[str, int]] = {}  # each robot's localization counters at the last refresh
         while not stop.is_set():
             robots = monitor.snapshot()
+            annotate(robots, previous)
             if args.json:
                 stream.write(json.dumps({"t": time.time(), "robots": robots}) + "\n")
             else:
