@@ -26,6 +26,7 @@ from wmr_drive.tools.calibration_metrics import (
     relative_errors,
     rms,
     settle_time_s,
+    shift_figures,
     value_at,
     window_stats,
 )
@@ -50,11 +51,23 @@ def truth_of(cfg: Config) -> tuple[float, float, float]:
     return (t.right_radius_multiplier, t.left_radius_multiplier, t.track_half_width_m)
 
 
+def _fix_frame(cfg: Config) -> Callable[[float, float, float], tuple[float, float]]:
+    """(t, true x, true y) -> the true position in the frame the fixes report at t (frame_shift)."""
+    fixes = None if cfg.sim is None else cfg.sim.pose_fixes
+    shift = None if fixes is None else fixes.frame_shift
+    if shift is None:
+        return lambda _t, x, y: (x, y)
+    c, s = math.cos(shift.theta_rad), math.sin(shift.theta_rad)
+    return lambda t, x, y: (x, y) if t < shift.at_s else (c * x - s * y + shift.x_m, s * x + c * y + shift.y_m)
+
+
 def record_run(cfg: Config, trajectory: dict[str, Any]) -> Trace:
     """Run `trajectory` to its end (+ SETTLE_S) and record every cycle."""
     trace = Trace()
     configured = (cfg.robot.right_radius_multiplier, cfg.robot.left_radius_multiplier,
                   cfg.robot.track_half_width_m, math.nan)
+    in_fix_frame = _fix_frame(cfg)
+    radius_m = cfg.robot.wheel_radius_m
     with LockstepSession(cfg) as session:
         core = session.core
 
@@ -63,9 +76,15 @@ def record_run(cfg: Config, trajectory: dict[str, Any]) -> Trace:
             if sample is None:
                 return
             x, y, _ = session.truth
+            x, y = in_fix_frame(t_s, x, y)
             loc = sample.localization
             est = configured if loc is None else (loc.right_radius_multiplier, loc.left_radius_multiplier,
                                                   loc.track_half_width_m, loc.track_half_width_sigma_m)
+            c_r, c_l = configured[:2] if loc is None else (loc.applied_right_radius_multiplier,
+                                                           loc.applied_left_radius_multiplier)
+            trace.cmd_v_m_s.append(0.5 * radius_m * (c_r * sample.right_cmd_rad_s + c_l * sample.left_cmd_rad_s))
+            trace.ref_theta_rad.append(sample.theta_ref_rad)
+            trace.ref_v_m_s.append(sample.v_ref_m_s)
             progress = core.trajectory_progress()
             trace.t_s.append(t_s)
             trace.true_x_m.append(x)
@@ -114,6 +133,10 @@ def run_figures(s: Scenario, cfg: Config, trace: Trace) -> dict[str, float]:
         figures["l_a_err_one_loop"] = abs(value_at(t, err_a, FIGURE8_LOOP_S))
     prior_sigma = next((v for v in trace.l_a_sigma_m if math.isfinite(v)), math.nan)
     figures["l_a_move_per_prior_sigma"] = abs(trace.l_a_m[-1] - trace.l_a_m[0]) / prior_sigma
+    figures["cross_rms_10s_m"] = window_stats(trace, cross, 10.0, end_s)[0]
+    figures["cross_max_all_m"] = window_stats(trace, cross, 0.0, end_s)[1]
+    if s.shift_at_s is not None:
+        figures.update(shift_figures(trace, s.shift_at_s, float(s.trajectory["speed"])))
     if s.outage_from_s is not None:
         figures["outage_cross_rms_m"], figures["outage_cross_max_m"] = window_stats(
             trace, cross, s.outage_from_s, s.outage_from_s + 80.0)  # 8 m at 0.1 m/s

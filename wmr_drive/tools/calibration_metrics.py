@@ -3,7 +3,9 @@
 Everything is judged on ground truth (docs/calibration.md §4.4, trap 3): the cross-track error
 is the *true* position against the reference (a line: the perpendicular distance to it; any
 other path: the distance to the reference point of the same instant), never the fused pose.
-Parameter errors are the estimate against the simulated truth, as fractions.
+Parameter errors are the estimate against the simulated truth, as fractions. With the fixes'
+frame shifted during the run (sim.pose_fixes.frame_shift) the truth is taken in the frame the
+fixes report from then on: the frame the robot is told its path is in.
 """
 
 from __future__ import annotations
@@ -25,6 +27,9 @@ class Trace:
     true_y_m: list[float] = field(default_factory=list)
     ref_x_m: list[float] = field(default_factory=list)
     ref_y_m: list[float] = field(default_factory=list)
+    ref_theta_rad: list[float] = field(default_factory=list)
+    cmd_v_m_s: list[float] = field(default_factory=list)  # the commanded body speed (applied geometry)
+    ref_v_m_s: list[float] = field(default_factory=list)  # the reference's speed
     est_x_m: list[float] = field(default_factory=list)  # the pose the controller tracks (fused once fixes come)
     est_y_m: list[float] = field(default_factory=list)
     c_r: list[float] = field(default_factory=list)  # estimates (the configured value until the filter starts)
@@ -123,3 +128,30 @@ def rms(values: Sequence[float]) -> float:
     if len(finite) < len(values) or not finite:
         return math.inf if values else math.nan
     return math.sqrt(sum(v * v for v in finite) / len(finite))
+
+
+def along_track_m(trace: Trace) -> list[float]:
+    """True along-track error per cycle [m]: the truth ahead (+) or behind the reference along its heading."""
+    return [math.cos(th) * (x - rx) + math.sin(th) * (y - ry) for x, y, rx, ry, th in
+            zip(trace.true_x_m, trace.true_y_m, trace.ref_x_m, trace.ref_y_m, trace.ref_theta_rad, strict=True)]
+
+
+def shift_figures(trace: Trace, from_s: float, path_speed_m_s: float, within_m: float = 0.02) -> dict[str, float]:
+    """From from_s on, while the trajectory runs: the commanded body speed's excess over the path
+    speed and how far it went backwards [m/s], up to the reference's final deceleration (at the
+    path's end the controller settles its last millimetres, backwards too, as in every run); the
+    along-track error's largest size after it first came within within_m of zero [m] (inf if it
+    never did), and when that was [s after from_s]."""
+    sel = [i for i, (t, moving) in enumerate(zip(trace.t_s, trace.moving, strict=True)) if t >= from_s and moving]
+    if not sel:
+        return {}
+    cruise_end = max((i for i in sel if trace.ref_v_m_s[i] >= 0.99 * path_speed_m_s), default=sel[-1])
+    speeds = [trace.cmd_v_m_s[i] for i in sel if i <= cruise_end]
+    along = along_track_m(trace)
+    first = next((i for i in sel if abs(along[i]) < within_m), None)
+    return {
+        "shift_v_over_path_m_s": max(speeds) - path_speed_m_s,
+        "shift_backward_m_s": max(0.0, -min(speeds)),
+        "shift_along_after_m": math.inf if first is None else max(abs(along[i]) for i in sel if i >= first),
+        "shift_within_after_s": math.inf if first is None else trace.t_s[first] - from_s,
+    }

@@ -19,6 +19,7 @@ TRACK_M = 0.32 * 1.03  # true half track 3 % wider than believed
 DIAGONAL: dict[str, Any] = {"kind": "line", "start": [0.0, 0.0], "end": [10.0, 10.0], "speed": 0.1}
 DIAGONAL_LINE = ((0.0, 0.0), (10.0, 10.0))
 FIGURE8: dict[str, Any] = {"kind": "figure8", "radius": 1.0, "speed": 0.2, "loops": 2}
+SHIFT_AT_S = 60.0  # the frame-shift scenario's shift [s]
 FIGURE8_LOOP_S = 4.0 * math.pi * 1.0 / 0.2  # one figure-8 (two circles) [s]
 
 BASE: tuple[str, ...] = (
@@ -63,6 +64,7 @@ class Scenario:
     worn: str = "right"  # the wheel whose C the settle time and the 60 s error are about
     checks: tuple[Check, ...] = ()
     outage_from_s: float | None = None  # fixes stop here: the dead-reckoning window's start
+    shift_at_s: float | None = None  # the fixes' frame shifts here (sim.pose_fixes.frame_shift)
     kind: str = "run"  # run | umbmark
 
 
@@ -74,6 +76,12 @@ def _tracking_checks(worn: str) -> tuple[Check, ...]:
         Check("true cross-track RMS <= 5 mm after 30 s", "cross_rms_m", 0.005),
         Check("true cross-track max <= 20 mm after 30 s", "cross_max_m", 0.020),
     )
+
+
+def _first_fix_checks() -> tuple[Check, ...]:
+    return (Check("true cross-track RMS after 10 s <= 1.5x the no-offset case", "cross_rms_10s_m", 1.5, "rms",
+                  "worn-R"),
+            Check("true cross-track never above 5 cm", "cross_max_all_m", 0.05))
 
 
 def _within_twice_clean(params: tuple[str, ...] = ("c_r", "c_l")) -> tuple[Check, ...]:
@@ -119,6 +127,21 @@ SCENARIOS: tuple[Scenario, ...] = (
     Scenario("clock-offset", "worn right, the source's clock 50 ms ahead, source_clock unsynchronised", _worn_right(
         "sim.pose_fixes.clock_offset_s=0.05", "localization.source_clock=unsynchronised",
         "localization.min_latency_s=0.08"), checks=_tracking_checks("right")),
+    # Localization at its edges (issue 26): a misdetected first fix (and the first two), 0.5 m off,
+    # must not start the filter away from the robot; a frame shift must not make the robot surge.
+    Scenario("first-fix-off", "worn right, the first fix 0.5 m off", _worn_right(
+        "sim.pose_fixes.first_offset_m=[0.5, 0]", "sim.pose_fixes.first_offset_count=1"),
+        checks=_first_fix_checks()),
+    Scenario("first-two-off", "worn right, the first two fixes 0.5 m off", _worn_right(
+        "sim.pose_fixes.first_offset_m=[0.5, 0]", "sim.pose_fixes.first_offset_count=2"),
+        checks=_first_fix_checks()),
+    Scenario("frame-shift", "worn right, the fixes' frame moved 0.3 m along x at 60 s", _worn_right(
+        f"sim.pose_fixes.frame_shift={{at_s: {SHIFT_AT_S}, x_m: 0.3}}"), shift_at_s=SHIFT_AT_S, checks=(
+        Check("commanded body speed <= path speed + 0.05 m/s from the shift to the path's end",
+              "shift_v_over_path_m_s", 0.05),
+        Check("commanded body speed never below -1 mm/s (backwards) from the shift to the path's end",
+              "shift_backward_m_s", 0.001),
+        Check("along-track error, once within 2 cm, stays within 2 cm", "shift_along_after_m", 0.02))),
     Scenario("raw-odometry", "worn right, localization off (today's behaviour, for comparison)", _worn_right(
         "localization.enabled=false")),
     Scenario("umbmark", "calibrate umbmark --from-truth, worn right, from the nominal", WORN_RIGHT, kind="umbmark",
