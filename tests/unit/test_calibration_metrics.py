@@ -13,6 +13,7 @@ from wmr_drive.tools.calibration_metrics import (
     estimate_cross_error_m,
     percentile,
     settle_time_s,
+    shift_figures,
     window_stats,
 )
 
@@ -71,3 +72,31 @@ def test_percentile_interpolates_and_sorts_inf_last() -> None:
     assert percentile([1.0, 2.0], 0.25) == 1.25
     assert percentile([1.0, math.inf], 1.0) == math.inf
     assert math.isnan(percentile([], 0.5))
+
+
+def _moving_trace(along: list[float], cmd_v: list[float], ref_v: list[float]) -> Trace:
+    """A reference on +x at 0.1 m/s per 1 s sample, the truth `along` ahead of it."""
+    tr = Trace()
+    for i, (a, v, rv) in enumerate(zip(along, cmd_v, ref_v, strict=True)):
+        tr.t_s.append(float(i))
+        tr.ref_x_m.append(0.1 * i)
+        tr.ref_y_m.append(0.0)
+        tr.ref_theta_rad.append(0.0)
+        tr.true_x_m.append(0.1 * i + a)
+        tr.true_y_m.append(0.5)  # across the path: no along-track part
+        tr.cmd_v_m_s.append(v)
+        tr.ref_v_m_s.append(rv)
+        tr.moving.append(True)
+    return tr
+
+
+def test_shift_figures_speed_bounds_up_to_the_final_deceleration_and_along_track_after_first_within() -> None:
+    along = [0.0, 0.3, 0.1, 0.015, -0.019, 0.012, 0.025, 0.0]
+    cmd_v = [0.1, 0.0, 0.13, 0.11, 0.1, 0.1, 0.05, -0.004]
+    ref_v = [0.1, 0.0, 0.05, 0.1, 0.1, 0.1, 0.05, 0.0]  # decelerating from t = 6 s
+    f = shift_figures(_moving_trace(along, cmd_v, ref_v), 1.0, 0.1)
+    assert f["shift_v_over_path_m_s"] == pytest.approx(0.03)
+    assert f["shift_backward_m_s"] == 0.0  # the -4 mm/s at the end settles the arrival: not counted
+    assert f["shift_within_after_s"] == 2.0 and f["shift_along_after_m"] == pytest.approx(0.025)
+    never = shift_figures(_moving_trace([0.3] * 3, [0.1] * 3, [0.1] * 3), 0.0, 0.1)
+    assert never["shift_along_after_m"] == math.inf and never["shift_within_after_s"] == math.inf
