@@ -27,9 +27,10 @@ def test_a_flood_of_fixes_applies_the_newest_and_counts_the_rest() -> None:
     loop.cycle()
     loc = loop.core.localization_status()
     assert loc is not None and loc.too_old == 0
-    # The first fix initialises the filter (not counted as accepted); the gate may refuse some of
-    # the others (their positions differ by millimetres: accepted).
-    assert loc.accepted + loc.rejected == MAX_FIXES_PER_CYCLE - 1
+    # The first three (they agree) give the first pose (not counted as accepted); the gate may refuse
+    # some of the others (their positions differ by millimetres: accepted).
+    initial = loop.core.machine.localizer.params.initial_fixes if loop.core.machine.localizer else 0
+    assert initial == 3 and loc.accepted + loc.rejected == MAX_FIXES_PER_CYCLE - initial
     assert loop.core.status().counters["dropped_fixes"] == n - MAX_FIXES_PER_CYCLE
     assert len(loop.core._fixes) == 0 and n > MAX_QUEUED_FIXES
     # The newest were applied: the filter's position is the last fix's, not the first's.
@@ -44,5 +45,5 @@ def test_at_the_loop_rate_nothing_is_dropped() -> None:
         loop.core.submit_fix(_fix(0.0, loop.t_s - 0.005))
         loop.cycle()
     loc = loop.core.localization_status()
-    assert loc is not None and loc.accepted == 49
+    assert loc is not None and loc.accepted == 47  # the first three give the first pose
     assert "dropped_fixes" not in loop.core.status().counters
