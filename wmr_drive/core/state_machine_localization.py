@@ -97,8 +97,8 @@ def ramp_reference(machine: StateMachine, loc: Localizer, ref: Reference, now_s:
         return
     traj, since_s, ramp_s = ramp
     k = (now_s - since_s) / ramp_s
-    if traj is not machine.trajectory or machine.stopping or k >= 1.0:
-        loc.resume_ramp = None
+    if traj is not machine.trajectory or machine.stopping or machine.lost_since_s is not None or k >= 1.0:
+        loc.resume_ramp = None  # done, or another trajectory, a stop, lost again (its clock stands still)
         return
     k = max(k, 0.0)
     machine.trajectory_t0_s += (1.0 - k) * dt_s  # the next cycle's reference advances k dt
