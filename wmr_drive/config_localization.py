@@ -69,6 +69,7 @@ class LocalizationConfig(_Section, frozen=True):
     max_correction_rad_per_s: _Positive = 0.87
     reanchor: bool = True  # after a re-acquisition, re-anchor the reference along its path (no surge)
     reanchor_lateral_fraction: Annotated[float, msgspec.Meta(gt=0.0, le=1.0)] = 0.15  # across: x path speed
+    reanchor_lateral_max_s: _PositiveSeconds = 15.0  # ... or faster, to be absorbed within this
     # --- persistence (`run`; `simulate` only with --state-file)
     state_file: str | None = None  # default: $STATE_DIRECTORY or $XDG_STATE_HOME/wmr-drive/<robot.id>/calibration.json
     save_period_s: _PositiveSeconds = 300.0  # also written on stop

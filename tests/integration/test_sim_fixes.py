@@ -26,8 +26,9 @@ def test_simulated_fixes_reach_the_estimator_through_the_fix_queue(tmp_path: Pat
     summary, _ = _simulate(tmp_path, "fused", "localization.enabled=true", "sim.right_wheel_radius_m=0.09",
                            FIXES, seconds=40.0)
     loc = summary["localization"]
-    # 5 Hz from t = 0.003 s, arriving 80-120 ms later: 200 fixes by 40 s, give or take the last one.
-    assert 199 <= loc["fixes"]["accepted"] + loc["fixes"]["rejected"] <= 201
+    # 5 Hz from t = 0.003 s, arriving 80-120 ms later: 200 fixes by 40 s, give or take the last one;
+    # the first three (they agree) give the first pose and count as neither.
+    assert 199 - 3 <= loc["fixes"]["accepted"] + loc["fixes"]["rejected"] <= 201 - 3
     assert loc["fixes"]["too_old"] == 0 and loc["mode"] == "fused"
     # The worn wheel (C_r = 0.818) learnt from the nominal, on ground truth's fixes alone.
     assert loc["right_radius_multiplier"] == pytest.approx(0.09 / 0.11, rel=0.01)

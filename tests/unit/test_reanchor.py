@@ -10,7 +10,7 @@ from typing import Any
 
 import pytest
 
-from wmr_drive.core.reanchor import along_track_m, reanchored_time_s
+from wmr_drive.core.reanchor import Resume, along_track_m, reanchored_time_s
 from wmr_drive.core.state_machine_localization import ramp_reference
 from wmr_drive.core.trajectories import circle, hold_at, line
 
@@ -52,7 +52,7 @@ def test_it_stays_within_the_trajectory_and_leaves_a_resting_reference_alone() -
 
 def _ramping(ramp_s: float = 0.2) -> tuple[Any, Any]:
     machine = SimpleNamespace(trajectory=DIAGONAL, stopping=False, lost_since_s=None, trajectory_t0_s=0.0)
-    loc = SimpleNamespace(resume_ramp=(DIAGONAL, 10.0, ramp_s))
+    loc = SimpleNamespace(resume_ramp=Resume(DIAGONAL, 10.0, ramp_s))
     return machine, loc
 
 

@@ -172,7 +172,7 @@ def localization_params_from(cfg: Config, prior: Prior | None = None) -> Localiz
         apply_max_sigma_track_fraction=loc.apply_max_sigma_track_fraction, apply_period_s=loc.apply_period_s,
         apply_max_step_per_s=loc.apply_max_step_per_s, max_correction_m_per_s=loc.max_correction_m_per_s,
         max_correction_rad_per_s=loc.max_correction_rad_per_s, reanchor=loc.reanchor,
-        reanchor_lateral_fraction=loc.reanchor_lateral_fraction,
+        reanchor_lateral_fraction=loc.reanchor_lateral_fraction, reanchor_lateral_max_s=loc.reanchor_lateral_max_s,
         probe_distance_m=loc.probe_distance_m, probe_speed_m_s=loc.probe_speed_m_s,
     )
 

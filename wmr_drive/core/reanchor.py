@@ -14,14 +14,25 @@ approach, not a swerve); the heading part at decision 6's rate. docs/localizatio
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 from wmr_drive.core.trajectories import Trajectory
 
-__all__ = ["MIN_SPEED_M_S", "along_track_m", "reanchored_time_s"]
+__all__ = ["MIN_SPEED_M_S", "Resume", "along_track_m", "reanchored_time_s"]
 
 _TOLERANCE_M = 1e-4  # along-track residual at which the search stops
 MIN_SPEED_M_S = 0.02  # a reference slower than this (at rest, turning on the spot) is not re-timed
 _ITERATIONS = 8
+
+
+@dataclass(slots=True)
+class Resume:
+    """A re-anchored trajectory resuming: since [s] (loop clock), its clock's ramp from rest [s]
+    (state_machine_localization.ramp_reference)."""
+
+    trajectory: Trajectory
+    since_s: float
+    ramp_s: float
 
 
 def along_track_m(trajectory: Trajectory, t_s: float, x_m: float, y_m: float) -> tuple[float, float, float]:

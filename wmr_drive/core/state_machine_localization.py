@@ -29,7 +29,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from wmr_drive.core.kinematics import DiffDriveGeometry
-from wmr_drive.core.reanchor import MIN_SPEED_M_S, along_track_m, reanchored_time_s
+from wmr_drive.core.reanchor import MIN_SPEED_M_S, Resume, along_track_m, reanchored_time_s
 from wmr_drive.core.samples import CycleSample
 from wmr_drive.core.state_machine_types import CycleInputs
 from wmr_drive.core.trajectories import Reference
@@ -86,24 +86,24 @@ def reanchor(machine: StateMachine, loc: Localizer, now_s: float) -> None:
     loc.reanchored(ux, uy, before - after, speed_m_s)
     # The held robot is at rest; the reference resumes from rest too, its clock ramped up to full
     # rate at the acceleration limit (ramp_reference), so the robot does not fall behind and chase it.
-    loc.resume_ramp = (traj, now_s, speed_m_s / machine.motion.accel_m_s2)
+    loc.resume_ramp = Resume(traj, now_s, speed_m_s / machine.motion.accel_m_s2)
 
 
 def ramp_reference(machine: StateMachine, loc: Localizer, ref: Reference, now_s: float, dt_s: float) -> None:
     """After a re-anchoring: the trajectory's clock runs at k = (now - resumed) / ramp of its rate
     (the robot starts from rest); the reference's speeds scaled by k, its acceleration that of the ramp."""
-    ramp = loc.resume_ramp
-    if ramp is None:
+    resume = loc.resume_ramp
+    if resume is None:
         return
-    traj, since_s, ramp_s = ramp
-    k = (now_s - since_s) / ramp_s
-    if traj is not machine.trajectory or machine.stopping or machine.lost_since_s is not None or k >= 1.0:
+    k = (now_s - resume.since_s) / resume.ramp_s
+    if resume.trajectory is not machine.trajectory or machine.stopping or machine.lost_since_s is not None \
+            or k >= 1.0:
         loc.resume_ramp = None  # done, or another trajectory, a stop, lost again (its clock stands still)
         return
     k = max(k, 0.0)
     machine.trajectory_t0_s += (1.0 - k) * dt_s  # the next cycle's reference advances k dt
-    ref.a_m_s2 = k * k * ref.a_m_s2 + ref.v_m_s / ramp_s
-    ref.alpha_rad_s2 = k * k * ref.alpha_rad_s2 + ref.omega_rad_s / ramp_s
+    ref.a_m_s2 = k * k * ref.a_m_s2 + ref.v_m_s / resume.ramp_s
+    ref.alpha_rad_s2 = k * k * ref.alpha_rad_s2 + ref.omega_rad_s / resume.ramp_s
     ref.v_m_s *= k
     ref.omega_rad_s *= k
 

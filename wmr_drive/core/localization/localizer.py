@@ -35,6 +35,7 @@ from wmr_drive.core.localization.ekf import CL, CR, LA
 from wmr_drive.core.localization.estimator import Estimator
 from wmr_drive.core.localization.fix import PoseFix
 from wmr_drive.core.localization.params import LocalizationParams
+from wmr_drive.core.reanchor import Resume
 
 __all__ = ["LocalizationStatus", "Localizer"]
 
@@ -109,8 +110,7 @@ class Localizer:
         self.controls = self._dead_reckons_at_start  # the estimator's pose drives the controller
         self.reanchors, self.reanchor_m = 0, 0.0
         self._absorb_m_per_s: float | None = None  # after a re-anchoring: the slower rate [m/s]
-        # After a re-anchoring: (the trajectory, since [s], ramp [s]): its clock ramps up (the state machine's).
-        self.resume_ramp: tuple[object, float, float] | None = None
+        self.resume_ramp: Resume | None = None  # after a re-anchoring: how the trajectory resumes (the machine's)
         self.status = self._status(0.0, start_pose)
 
     # ------------------------------------------------------------------ inputs
@@ -201,11 +201,15 @@ class Localizer:
     def reanchored(self, ux: float, uy: float, shift_m: float, path_speed_m_s: float) -> None:
         """The reference was moved shift_m [m] along the path (direction (ux, uy), unit): the part of the
         held position offset along it is dropped (the reference took it); the rest (across the path)
-        is absorbed at reanchor_lateral_fraction x the path's speed [m/s] until it is gone."""
+        is absorbed at reanchor_lateral_fraction x the path's speed [m/s] (in reanchor_lateral_max_s at
+        the most) until it is gone."""
         ox, oy, oth = self._offset
         along = ox * ux + oy * uy
         self._offset = (ox - along * ux, oy - along * uy, oth)
-        self._absorb_m_per_s = max(self.params.reanchor_lateral_fraction * path_speed_m_s, _MIN_ABSORB_M_PER_S)
+        # Tied to the path's speed, but within reanchor_lateral_max_s: a robot far off its path returns in bounded time.
+        prm = self.params
+        self._absorb_m_per_s = max(prm.reanchor_lateral_fraction * path_speed_m_s,
+                                   math.hypot(*self._offset[:2]) / prm.reanchor_lateral_max_s, _MIN_ABSORB_M_PER_S)
         self.reanchors += 1
         self.reanchor_m = shift_m
         self.status = dataclasses.replace(self.status, reanchors=self.reanchors, reanchor_m=shift_m)

@@ -106,12 +106,14 @@ class LocalizationParams:
     max_correction_rad_per_s: float = 0.87
     reanchor: bool = True  # after a re-acquisition the reference is re-anchored along its path (reanchor.py)
     reanchor_lateral_fraction: float = 0.15  # ... and the jump across it absorbed at this x the path speed
+    reanchor_lateral_max_s: float = 15.0  # ... or faster, to be absorbed within this [s]
 
     def __post_init__(self) -> None:
         for name in ("wheel_radius_m", "track_half_width_m", "history_s", "guard_hold_s", "turn_window_s",
                      "fused_timeout_s", "apply_period_s", "apply_max_step_per_s", "max_correction_m_per_s",
                      "max_correction_rad_per_s", "default_std_xy_m", "apply_max_sigma_multiplier",
-                     "apply_max_sigma_track_fraction", "reanchor_lateral_fraction"):
+                     "apply_max_sigma_track_fraction", "reanchor_lateral_fraction",
+                     "reanchor_lateral_max_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"localization.{name}: expected a finite number > 0, got {value!r}")
