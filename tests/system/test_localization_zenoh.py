@@ -120,8 +120,9 @@ def test_fixes_over_zenoh_are_validated_counted_fused_and_the_calibration_saved(
     rig.put_fix({"x_m": 0.0, "y_m": 0.0, "colour": "red"})  # unknown field
     rig.put_fix(b'{"x_m": NaN, "y_m": 0}')  # not JSON's numbers
     rig.put_fix({"x_m": 0.0, "y_m": 0.0, "t_capture_s": time.time() + 60.0})  # from the future
+    # 11 valid fixes: the first three (they agree) give the first pose, the other 8 are accepted.
     status = rig.wait("status", lambda s: s["counters"].get("rejected_fixes", 0) >= 3
-                      and s["localization"]["fixes"]["accepted"] >= 9)
+                      and s["localization"]["fixes"]["accepted"] >= 8)
     loc = status["localization"]
     assert status["counters"]["fixes_received"] >= 11 and status["counters"]["rejected_fixes"] == 3
     assert loc["mode"] == "fused" and loc["source"] == "fused" and loc["fixes"]["rejected"] == 0
@@ -131,7 +132,7 @@ def test_fixes_over_zenoh_are_validated_counted_fused_and_the_calibration_saved(
     odom = rig.wait("odom_raw", lambda o: True)
     assert set(odom) == {"t", "seq", "x_m", "y_m", "theta_rad"}
     reply = rig.query("calibration")
-    assert reply["ok"] is True and reply["accepted_fixes"] >= 9
+    assert reply["ok"] is True and reply["accepted_fixes"] >= 8
     snippet = subprocess.run(
         [sys.executable, "-m", "wmr_drive.cli", "send", "--connect", f"tcp/127.0.0.1:{rig.port}", "sim1",
          "calibration"], capture_output=True, text=True, timeout=30, cwd=REPO, check=False)
@@ -141,4 +142,4 @@ def test_fixes_over_zenoh_are_validated_counted_fused_and_the_calibration_saved(
     code, out = rig.stop()
     assert code == 0, out
     saved = json.loads((tmp_path / "state" / "calibration.json").read_text())
-    assert saved["robot_id"] == "sim1" and saved["accepted_fixes"] >= 9
+    assert saved["robot_id"] == "sim1" and saved["accepted_fixes"] >= 8
