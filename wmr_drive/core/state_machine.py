@@ -58,6 +58,7 @@ from wmr_drive.core.state_machine_types import (
     StartTrajectory,
     State,
     Stop,
+    WheelTest,
 )
 from wmr_drive.core.tracking import TrackingErrors, tracking_errors
 from wmr_drive.core.trajectories import MotionLimits, Reference, Trajectory
@@ -109,7 +110,7 @@ class StateMachine:
         self.startup_failure: str | None = None  # set when arming at start-up failed (not by an e-stop)
         self.counters: dict[str, int] = {"faults": 0, "commands": 0}
         self.now_s: float | None = None  # the last step's now_s
-        self.cmd_vel: CmdVel | None = None
+        self.cmd_vel: CmdVel | WheelTest | None = None
         self.trajectory: Trajectory | None = None
         self.trajectory_t0_s = 0.0
         self.pending_trajectory: Trajectory | None = None  # queued during STARTING
@@ -237,7 +238,7 @@ class StateMachine:
                 self.set_state(State.IDLE)  # the limiter decelerates within its limits
                 want_r, want_l = 0.0, 0.0
             else:
-                want_r, want_l = self.geometry.inverse(cmd.v_m_s, cmd.omega_rad_s)
+                want_r, want_l = cmd.wheel_speeds(self.geometry)  # a wheel test: its own wheel speeds
         elif self.state == State.TRACKING and self.trajectory is not None:
             held = self.localizer is not None and sm_loc.hold_while_lost(self, self.localizer, now_s)
             t_now_s = self.lost_since_s if held and self.lost_since_s is not None else now_s  # lost: waits

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 from wmr_drive.core.state_machine_types import (
     ARMED_STATES,
     COMMAND_NAMES,
+    WHEEL_TEST_MAX_RIM_SPEED_M_S,
     Accepted,
     CmdVel,
     CommandError,
@@ -28,6 +29,7 @@ from wmr_drive.core.state_machine_types import (
     StartTrajectory,
     State,
     Stop,
+    WheelTest,
 )
 from wmr_drive.core.tracking import tracking_errors
 from wmr_drive.core.trajectories import TrajectoryError, decelerate
@@ -82,7 +84,32 @@ def _dispatch(machine: StateMachine, queued: QueuedCommand, inputs: CycleInputs)
         machine.stopping = False
         machine.set_state(State.TELEOP)
         return Accepted({"ok": True})
+    if isinstance(command, WheelTest):
+        return _wheel_test(machine, command)
     raise CommandError(f"unknown command {command!r}")
+
+
+def _wheel_test(machine: StateMachine, command: WheelTest) -> Reply:
+    """Per-wheel speeds as a teleop setpoint: finite, within the wheel speed limit and at most
+    WHEEL_TEST_MAX_RIM_SPEED_M_S at the rim (the configured radius of each wheel)."""
+    if machine.state not in ARMED_STATES:
+        raise CommandError(machine.not_armed_reason())
+    g = machine.geometry
+    for name, speed_rad_s, radius_m in (("right", command.right_rad_s, g.right_radius_m),
+                                        ("left", command.left_rad_s, g.left_radius_m)):
+        if not math.isfinite(speed_rad_s):
+            raise CommandError(f"wheel_test: {name} speed must be a finite number")
+        if abs(speed_rad_s) > machine.params.wheel_speed_limit_rad_s:
+            raise CommandError(f"wheel_test: |{name}| {speed_rad_s} rad/s exceeds the wheel speed limit "
+                               f"{machine.params.wheel_speed_limit_rad_s} rad/s")
+        if abs(speed_rad_s) * radius_m > WHEEL_TEST_MAX_RIM_SPEED_M_S + 1e-9:
+            raise CommandError(f"wheel_test: the {name} rim would move at {abs(speed_rad_s) * radius_m:.3f} m/s, "
+                               f"more than {WHEEL_TEST_MAX_RIM_SPEED_M_S} m/s")
+    machine.cmd_vel = command
+    machine.trajectory = None
+    machine.stopping = False
+    machine.set_state(State.TELEOP)
+    return Accepted({"ok": True})
 
 
 def _ok(machine: StateMachine) -> Accepted:
@@ -122,6 +149,10 @@ def _stop(machine: StateMachine, inputs: CycleInputs) -> Reply:
     says how long the deceleration takes (`stop_s`, 0 when already at rest)."""
     if machine.state not in ARMED_STATES:
         return _ok(machine)
+    if isinstance(machine.cmd_vel, WheelTest):
+        machine.cmd_vel = None  # IDLE: the limiter ramps both wheels to zero, no controller involved
+        machine.set_state(State.IDLE)
+        return Accepted({"ok": True, "state": machine.state.value, "stop_s": 0.0})
     fb_r, fb_l = inputs.right_feedback, inputs.left_feedback
     if machine.state in (State.TRACKING, State.TELEOP) and fb_r is not None and fb_l is not None:
         v_m_s, omega_rad_s = machine.geometry.forward(fb_r.speed_rad_s, fb_l.speed_rad_s)

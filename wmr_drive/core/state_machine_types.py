@@ -17,6 +17,7 @@ from enum import StrEnum
 from typing import Any, Final, Protocol
 
 from drivers.base import DriveStatus, LinkStatus, WheelFeedback
+from wmr_drive.core.kinematics import DiffDriveGeometry
 from wmr_drive.core.localization.fix import PoseFix
 from wmr_drive.core.localization.params import LocalizationParams
 from wmr_drive.core.samples import CycleSample
@@ -46,6 +47,7 @@ __all__ = [
     "State",
     "Stop",
     "TrajectorySource",
+    "WheelTest",
 ]
 
 
@@ -153,13 +155,35 @@ class CmdVel:
     omega_rad_s: float
     stamp_s: float
 
+    def wheel_speeds(self, geometry: DiffDriveGeometry) -> tuple[float, float]:
+        """The wheel speeds (right, left) [rad/s] the limiter is asked for."""
+        return geometry.inverse(self.v_m_s, self.omega_rad_s)
 
-Command = StartTrajectory | Stop | EStop | Reset | SetPose | CmdVel
+
+# A wheel test turns one wheel at a time, slowly: at most this rim speed [m/s] (commissioning).
+WHEEL_TEST_MAX_RIM_SPEED_M_S: Final = 0.15
+
+
+@dataclass(frozen=True, slots=True)
+class WheelTest:
+    """Per-wheel target speeds [rad/s] (commissioning: one wheel turning, the other held at zero),
+    stamped on arrival [s, loop clock]. Applied as a teleop setpoint (state TELEOP): through the
+    limiter, under every safety check, ended by the cmd_vel timeout; a stop ramps both to zero."""
+
+    right_rad_s: float
+    left_rad_s: float
+    stamp_s: float
+
+    def wheel_speeds(self, geometry: DiffDriveGeometry) -> tuple[float, float]:
+        return self.right_rad_s, self.left_rad_s
+
+
+Command = StartTrajectory | Stop | EStop | Reset | SetPose | CmdVel | WheelTest
 # The commands' names in replies and logs (a table, not ClassVars: mypyc's dataclasses, `make
 # fast`, take a ClassVar for a field).
 COMMAND_NAMES: Final[dict[type, str]] = {
     StartTrajectory: "trajectory", Stop: "stop", EStop: "estop", Reset: "reset", SetPose: "pose",
-    CmdVel: "cmd_vel",
+    CmdVel: "cmd_vel", WheelTest: "wheel_test",
 }
 
 
