@@ -88,3 +88,19 @@ def test_scales_and_track_from_pivots_a_spin_and_straights() -> None:
         solve_geometry(moves[:-1])
     with pytest.raises(ValueError, match="pivot"):
         solve_geometry([moves[0], moves[-1]])
+
+
+def test_speeds_are_scaled_within_every_limit() -> None:
+    from wmr_drive.tools.commission.steps import SpeedLimits, dynamics_amplitudes, safe_speeds, step_plan
+
+    lim = SpeedLimits(wheel_speed_rad_s=20.0, linear_speed_m_s=1.5, angular_speed_rad_s=6.0,
+                      right_radius_m=0.11, left_radius_m=0.1, track_half_width_m=0.32)
+    right, left = safe_speeds(5.0, -5.0, lim)  # 0.55 m/s at the rim: capped at 0.15 m/s
+    assert right * 0.11 <= 0.15 and right / left == pytest.approx(-1.0)
+    assert safe_speeds(0.5, 0.0, lim) == (0.5, 0.0)  # already within
+    tight = SpeedLimits(1.0, 0.01, 6.0, 0.11, 0.11, 0.32)
+    r, _ = safe_speeds(1.2, 0.0, tight)
+    assert r <= 1.0 and r * 0.11 / 2 <= 0.01  # the linear limit binds: v = rim / 2 for a pivot
+    low, high = dynamics_amplitudes(0.11, lim)
+    assert high * 0.11 == pytest.approx(0.12) and low == high / 2
+    assert [s for s, _ in step_plan(low, high, 0.8)] == [low, 0.0, -low, 0.0, high, 0.0, -high, 0.0]
