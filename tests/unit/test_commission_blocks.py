@@ -126,5 +126,6 @@ def test_apply_changes_sets_dotted_keys_on_a_copy() -> None:
     out = apply_changes(doc, {"drives.right.node_id": 1, "drives.left.node_id": 0, "robot.track_half_width_m": 0.31})
     assert out == {"drives": {"right": {"node_id": 1}, "left": {"node_id": 0}}, "robot": {"track_half_width_m": 0.31}}
     assert doc["drives"]["right"]["node_id"] == 0
-    with pytest.raises(KeyError, match="sim"):
-        apply_changes(doc, {"sim.wiring.right.direction": 1})
+    assert apply_changes(doc, {"sim.x": 1})["sim"] == {"x": 1}  # a section the document lacks is made
+    with pytest.raises(KeyError, match="drives.right.node_id"):
+        apply_changes(doc, {"drives.right.node_id.x": 1})

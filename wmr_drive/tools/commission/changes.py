@@ -94,15 +94,16 @@ def track_change(track_half_width_m: float, robot: Mapping[str, Any]) -> dict[st
 
 
 def apply_changes(doc: Mapping[str, Any], changes: Mapping[str, Any]) -> dict[str, Any]:
-    """A deep copy of the config document with each dotted key set; KeyError naming a key whose
-    parent is missing or not a mapping (the changes only touch keys the config has sections for)."""
+    """A deep copy of the config document with each dotted key set (a missing section is made);
+    KeyError naming a key whose parent is not a mapping."""
     out: dict[str, Any] = copy.deepcopy(dict(doc))
     for dotted, value in changes.items():
         keys = dotted.split(".")
         node: Any = out
         for i, key in enumerate(keys[:-1]):
-            node = node.get(key) if isinstance(node, dict) else None
-            if not isinstance(node, dict):
+            child = node.setdefault(key, {})
+            if not isinstance(child, dict):
                 raise KeyError(f"{dotted}: {'.'.join(keys[: i + 1])} is not a section of the config")
+            node = child
         node[keys[-1]] = value
     return out
