@@ -119,7 +119,7 @@ def write_report(out_dir: str, result: SessionResult, mode: str, records: list[R
     written = [root / "summary.txt", root / "commission.json"]
     written[0].write_text(summary(result, mode) + "\n", encoding="utf-8")
     written[1].write_text(json.dumps(result_json(result, mode), indent=2) + "\n", encoding="utf-8")
-    drive_of = {r.wheel: r.drive for r in result.roles} if result.roles else {}
+    drive_of: dict[str, str] = {r.wheel: r.drive for r in result.roles} if result.roles else {}
     for wheel, fit in result.dynamics.items():
         start, end = result.windows[wheel]
         if not math.isfinite(fit.time_constant_s):
