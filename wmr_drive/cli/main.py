@@ -35,6 +35,8 @@ _PLUGIN_COMMANDS = {
     "plot": ("wmr_drive.tools.plot", "plot a simulate or record CSV"),
     "calibrate": ("wmr_drive.tools.calibrate",
                   "calibrate the odometry: UMBmark without fixes (umbmark) or a guided run with pose fixes (fixes)"),
+    "commission": ("wmr_drive.tools.commission.command",
+                   "check a robot's wiring, scales and dynamics (on blocks or on the floor) and correct its config"),
 }
 
 

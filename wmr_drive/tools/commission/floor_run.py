@@ -15,6 +15,7 @@ from collections.abc import Callable
 
 from wmr_drive.tools.commission.findings import DriveRole, Finding, Wheel, mapping_findings
 from wmr_drive.tools.commission.floor import (
+    BOX_HALF_M,
     Guard,
     MoveObservation,
     Pose,
@@ -160,18 +161,23 @@ def _measure_moves(f: _Floor, roles: tuple[DriveRole, DriveRole], result: Sessio
     return moves
 
 
-def run_floor(robot: Robot, result: SessionResult, say: Say) -> None:
-    """The probes, the measuring moves, and their findings; result.roles and result.geometry set."""
+def run_floor(robot: Robot, result: SessionResult, say: Say) -> Callable[[], Watch | None]:
+    """The probes, the measuring moves, and their findings; result.roles and result.geometry set.
+    Returns what guards later moves (the dynamics steps): a watch of the box around the start."""
     f = _Floor(robot, say)
-    f.origin = f.rest_pose("start")
-    say(f"start pose from the fixes: x {f.origin.x_m:+.3f} y {f.origin.y_m:+.3f} m, "
-        f"theta {math.degrees(f.origin.theta_rad):+.1f} deg; staying within 0.5 m of it")
+    origin = f.origin = f.rest_pose("start")
+    say(f"start pose from the fixes: x {origin.x_m:+.3f} y {origin.y_m:+.3f} m, "
+        f"theta {math.degrees(origin.theta_rad):+.1f} deg; staying within {BOX_HALF_M:g} m of it")
+
+    def box_guard() -> Watch | None:
+        return f.guard_watch(Guard(origin, origin))
+
     roles = _probe(f, result)
     if roles is None:
-        return
+        return box_guard
     result.roles = roles
     result.add(*mapping_findings(roles))
     moves = _measure_moves(f, roles, result)
-    if result.stopped:
-        return
-    result.geometry = solve_geometry(moves)
+    if not result.stopped:
+        result.geometry = solve_geometry(moves)
+    return box_guard
