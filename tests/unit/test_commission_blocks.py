@@ -72,6 +72,19 @@ def test_a_swapped_pair_with_one_reversed() -> None:
                                                      "drives.right.direction": -1}
 
 
+def test_in_a_swapped_pair_only_a_direction_that_must_change_is_a_reversed_wheel() -> None:
+    directions = {"right": 1, "left": -1}
+    # the right drive (+1) rolls the left wheel backward, the left drive (-1) the right wheel backward:
+    # each wheel needs the direction it already has
+    verdict = judge_answers(Answer("left", False), Answer("right", False), directions)
+    assert [f.code for f in verdict.findings] == ["swapped_pair"]
+    verdict = judge_answers(Answer("left", True), Answer("right", True), directions)
+    assert sorted((f.code, f.drive) for f in verdict.findings) == [
+        ("reversed_wheel", "left"), ("reversed_wheel", "right"), ("swapped_pair", None)]
+    assert verdict.roles is not None and wiring_changes(verdict.roles, ODRIVE) == {
+        "drives.right.node_id": 1, "drives.left.node_id": 0, "drives.right.direction": -1, "drives.left.direction": 1}
+
+
 def test_a_swapped_roboclaw_pair_swaps_the_channels() -> None:
     verdict = judge_answers(Answer("left", True), Answer("right", False))
     assert verdict.roles is not None
@@ -127,5 +140,5 @@ def test_apply_changes_sets_dotted_keys_on_a_copy() -> None:
     assert out == {"drives": {"right": {"node_id": 1}, "left": {"node_id": 0}}, "robot": {"track_half_width_m": 0.31}}
     assert doc["drives"]["right"]["node_id"] == 0
     assert apply_changes(doc, {"sim.x": 1})["sim"] == {"x": 1}  # a section the document lacks is made
-    with pytest.raises(KeyError, match="drives.right.node_id"):
+    with pytest.raises(KeyError, match=r"drives\.right\.node_id"):
         apply_changes(doc, {"drives.right.node_id.x": 1})

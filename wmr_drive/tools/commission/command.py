@@ -96,7 +96,8 @@ def _changes(result: SessionResult, cfg: Config) -> dict[str, Any]:
 def session(robot: Robot, cfg: Config, *, on_floor: bool, dynamics: bool, ask: Callable[[str], str],
             say: Callable[[str], None]) -> SessionResult:
     """Bring-up, then blocks or floor, then the dynamics; the findings and the changes."""
-    result = SessionResult()
+    drives = to_builtins(cfg)["drives"]
+    result = SessionResult(directions={w: int(drives[w].get("direction", 1)) for w in ("right", "left")})
     robot.arm(cfg.safety.arm_timeout_s + 1.0)
     result.drives = drive_info(robot.core)
     for name, info in result.drives.items():
@@ -111,8 +112,7 @@ def session(robot: Robot, cfg: Config, *, on_floor: bool, dynamics: bool, ask: C
     if dynamics and not result.stopped:
         from wmr_drive.tools.commission.dynamics_run import run_dynamics
 
-        types = {"right": str(to_builtins(cfg)["drives"]["right"].get("type")),
-                 "left": str(to_builtins(cfg)["drives"]["left"].get("type"))}
+        types = {w: str(drives[w].get("type")) for w in ("right", "left")}
         run_dynamics(robot, result, types, say, guard=guard)
     result.changes = _changes(result, cfg)
     return result

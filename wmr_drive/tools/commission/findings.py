@@ -19,6 +19,7 @@ opposite sign is a drive-side encoder configuration error, no speed at all a dri
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -98,8 +99,9 @@ class BlocksVerdict:
         return any(f.stop for f in self.findings)
 
 
-def judge_answers(right: Answer, left: Answer) -> BlocksVerdict:
-    """The answers for the drive configured as right and the one configured as left, to findings."""
+def judge_answers(right: Answer, left: Answer, directions: Mapping[str, int] | None = None) -> BlocksVerdict:
+    """The answers for the drive configured as right and the one configured as left, to findings
+    (directions: each drive's configured direction, see mapping_findings)."""
     verdict = BlocksVerdict()
     for drive, answer in (("right", right), ("left", left)):
         if answer.wheel == "none":
@@ -121,18 +123,23 @@ def judge_answers(right: Answer, left: Answer) -> BlocksVerdict:
     roles = (DriveRole("right", right.wheel, 1 if right.forward else -1),
              DriveRole("left", "right" if left.wheel == "right" else "left", 1 if left.forward else -1))
     verdict.roles = roles
-    verdict.findings.extend(mapping_findings(roles))
+    verdict.findings.extend(mapping_findings(roles, directions))
     return verdict
 
 
-def mapping_findings(roles: tuple[DriveRole, DriveRole]) -> list[Finding]:
-    """The findings a mapping means: swapped pair, reversed wheels, or all correct."""
+def mapping_findings(roles: tuple[DriveRole, DriveRole],
+                     directions: Mapping[str, int] | None = None) -> list[Finding]:
+    """The findings a mapping means: swapped pair, reversed wheels, or all correct. A wheel is
+    reversed when the direction it needs (its drive's configured direction times the sign it was
+    seen turning) is not the one configured for it (`directions`: drives.<wheel>.direction; without
+    them, when it turned backward): so in a swapped pair only a direction that must change is one."""
     out = []
     if roles[0].wheel != "right":
         out.append(Finding("swapped_pair", None, "the pair is swapped: the drive configured as right turns the "
                            "left wheel and the other the right wheel; swap their ids"))
     for role in roles:
-        if role.sign < 0:
+        needed = role.sign if directions is None else directions[role.drive] * role.sign
+        if needed != (1 if directions is None else directions[role.wheel]):
             out.append(Finding("reversed_wheel", role.wheel,
                                f"the {role.wheel} wheel turns backward when commanded forward (driven by the drive "
                                f"configured as {role.drive}): negate its direction"))

@@ -176,7 +176,7 @@ def run_floor(robot: Robot, result: SessionResult, say: Say) -> Callable[[], Wat
     if roles is None:
         return box_guard
     result.roles = roles
-    result.add(*mapping_findings(roles))
+    result.add(*mapping_findings(roles, result.directions))
     moves = _measure_moves(f, roles, result)
     if not result.stopped:
         result.geometry = solve_geometry(moves)

@@ -78,6 +78,7 @@ class SessionResult:
     windows: dict[str, tuple[int, int]] = field(default_factory=dict)  # wheel -> records [start, end)
     geometry: Any = None  # floor: floor.Geometry
     drives: dict[str, Any] = field(default_factory=dict)  # the drives' status at bring-up
+    directions: dict[str, int] | None = None  # drives.<wheel>.direction as configured
     stopped: bool = False
 
     def add(self, *findings: Finding) -> None:
@@ -160,7 +161,7 @@ def run_blocks(robot: Robot, result: SessionResult, ask: Ask, say: Say) -> Block
             result.add(*found)
             return None
         answers[drive] = ask_answer(ask, drive)
-    verdict = judge_answers(answers["right"], answers["left"])
+    verdict = judge_answers(answers["right"], answers["left"], result.directions)
     result.add(*verdict.findings)
     result.roles = verdict.roles
     return verdict
