@@ -144,7 +144,17 @@ def _write_outputs(args: argparse.Namespace, result: SessionResult, raw: dict[st
         Path(args.twin).write_text(yaml.safe_dump(twin, sort_keys=False), encoding="utf-8")
 
 
-def run(args: argparse.Namespace, ask: Callable[[str], str] = input) -> int:
+def ask_stdin(prompt: str) -> str:
+    """One line from stdin, the prompt on stderr (stdout carries the result, e.g. --json); EOFError at its end."""
+    print(prompt, end="", file=sys.stderr, flush=True)
+    line = sys.stdin.readline()
+    if not line:
+        raise EOFError
+    print(line.strip(), file=sys.stderr, flush=True)  # echoed: a piped answer shows in the transcript
+    return line
+
+
+def run(args: argparse.Namespace, ask: Callable[[str], str] = ask_stdin) -> int:
     from wmr_drive.tools.calibrate import quiet_drivers
     from wmr_drive.tools.commission.report import result_json, summary, write_log, write_report
 
