@@ -26,6 +26,7 @@ from drivers.odrive.bring_up import BringUp, FirmwareSetting, VersionRequest
 from drivers.odrive.codec06 import CMD_GET_ERROR, CMD_TX_SDO, decode_get_error, decode_tx_sdo, decode_version
 from drivers.odrive.endpoints import FlatEndpoints
 from drivers.odrive.frames import (
+    CMD_GET_BUS_VOLTAGE_CURRENT,
     CMD_GET_ENCODER_ESTIMATES,
     CMD_GET_VERSION,
     CMD_HEARTBEAT,
@@ -37,6 +38,7 @@ from drivers.odrive.frames import (
     InputMode,
     arbitration_id,
     axis_state_name,
+    decode_bus_voltage_v,
     decode_encoder_estimates,
     decode_heartbeat,
     encode_estop,
@@ -47,12 +49,13 @@ from drivers.odrive.frames import (
     encode_set_limits,
     split_arbitration_id,
 )
+from drivers.odrive.messages import request_frame
 
 __all__ = ["OdriveAxis"]
 
 _LOG = logging.getLogger(__name__)
 _COUNTERS = ("bad_frames", "heartbeats", "encoder_frames", "send_failures", "version_replies", "error_replies",
-             "tx_sdo_frames", "ignored_frames", "refused_before_detection")
+             "tx_sdo_frames", "ignored_frames", "refused_before_detection", "bus_voltage_replies")
 _RESTART_WINDOW_REV = 1.0  # a rebooted axis reports pos_estimate within this of 0 [motor rev] ...
 _RESTART_MARGIN_REV = 0.25  # ... after a step this much beyond what its velocity explains
 
@@ -149,6 +152,8 @@ class OdriveAxis:
         self._input_vel_id = arbitration_id(node_id, CMD_SET_INPUT_VEL)
         port.register(self.heartbeat_id, self._on_heartbeat)
         port.register(self.encoder_id, self._on_encoder_estimates)
+        port.register(arbitration_id(node_id, CMD_GET_BUS_VOLTAGE_CURRENT), self._on_bus_voltage)
+        self.bus_voltage_v: float | None = None  # the last Get_Bus_Voltage_Current reply [V] (request_bus_voltage)
         if firmware != "0.5":
             port.register(arbitration_id(node_id, CMD_GET_VERSION), self._on_version)
             port.register(arbitration_id(node_id, CMD_GET_ERROR), self._on_get_error)
@@ -233,6 +238,11 @@ class OdriveAxis:
         """
 
     # --- ODrive extras -----------------------------------------------------------------------
+    def request_bus_voltage(self, now_s: float) -> None:
+        """Ask Get_Bus_Voltage_Current (a request: it sets nothing, the same on 0.5 and 0.6); the reply
+        lands in `bus_voltage_v` [V]. Sent only when asked (by `commission` at bring-up), never by `run`."""
+        self._send(request_frame(self.node_id, CMD_GET_BUS_VOLTAGE_CURRENT, remote=self._bring_up.remote_requests))
+
     def estop(self, now_s: float) -> None:
         """Send Estop: the drive goes IDLE and latches ESTOP_REQUESTED until Clear_Errors."""
         self._drop_enable()
@@ -297,6 +307,17 @@ class OdriveAxis:
         self._counters["version_replies"] += 1
         self._bring_up.on_version(version, now_s)
         self._advance(now_s)
+
+    def _on_bus_voltage(self, msg: can.Message, now_s: float) -> None:
+        if len(msg.data) != 8:  # a request (another host's, or ours echoed): not a reply
+            self._counters["ignored_frames"] += 1
+            return
+        volts = decode_bus_voltage_v(msg.data)
+        if volts is None:
+            self._counters["bad_frames"] += 1
+            return
+        self._counters["bus_voltage_replies"] += 1
+        self.bus_voltage_v = volts
 
     def _on_get_error(self, msg: can.Message, now_s: float) -> None:
         if self.firmware != "0.6":

@@ -33,6 +33,7 @@ __all__ = [
     "AXIS_STATE_NAMES",
     "CMD_CLEAR_ERRORS",
     "CMD_ESTOP",
+    "CMD_GET_BUS_VOLTAGE_CURRENT",
     "CMD_GET_ENCODER_ERROR",
     "CMD_GET_ENCODER_ESTIMATES",
     "CMD_GET_MOTOR_ERROR",
@@ -54,6 +55,7 @@ __all__ = [
     "InputMode",
     "arbitration_id",
     "axis_state_name",
+    "decode_bus_voltage_v",
     "decode_encoder_estimates",
     "decode_heartbeat",
     "describe_bits",
@@ -81,6 +83,7 @@ CMD_SET_CONTROLLER_MODE: Final = 0x0B  # host -> drive, u32 control_mode, u32 in
 CMD_SET_INPUT_VEL: Final = 0x0D  # host -> drive, f32 vel [rev/s], f32 torque_ff [Nm]
 CMD_SET_LIMITS: Final = 0x0F  # host -> drive, f32 vel_limit [rev/s], f32 current_limit [A]
 CMD_REBOOT: Final = 0x16  # 0.5: reboots, payload ignored; 0.6: u8 action (0 reboot, 1 save, ...)
+CMD_GET_BUS_VOLTAGE_CURRENT: Final = 0x17  # a request; drive -> host f32 bus voltage [V], f32 bus current [A]
 CMD_CLEAR_ERRORS: Final = 0x18  # host -> drive; 0.5: no payload (any payload ignored); 0.6: u8 identify
 
 SAME_MEANING_CMDS: Final = frozenset({
@@ -92,6 +95,7 @@ SAME_MEANING_CMDS: Final = frozenset({
     CMD_SET_INPUT_VEL,
     CMD_SET_LIMITS,
     0x11, 0x12, 0x13,  # Set_Traj_Vel_Limit, Set_Traj_Accel_Limits, Set_Traj_Inertia
+    CMD_GET_BUS_VOLTAGE_CURRENT,  # a request, answered alike by 0.5.6 and 0.6.10 (both DBCs)
     CMD_CLEAR_ERRORS,  # as the 0.6 one-byte form with identify 0: 0.5 ignores the payload
     0x1A, 0x1B,  # Set_Pos_Gain, Set_Vel_Gains
 })
@@ -285,6 +289,14 @@ def decode_encoder_estimates(data: bytes | bytearray) -> tuple[float, float]:
     if not (math.isfinite(pos_rev) and math.isfinite(vel_rev_s)):
         raise BadFrame(f"encoder estimates not finite: pos={pos_rev!r} rev, vel={vel_rev_s!r} rev/s")
     return pos_rev, vel_rev_s
+
+
+def decode_bus_voltage_v(data: bytes | bytearray) -> float | None:
+    """The bus voltage [V] of a Get_Bus_Voltage_Current (0x17) reply; None unless 8 bytes and finite."""
+    if len(data) != _F32_F32.size:
+        return None
+    volts, _current_a = _F32_F32.unpack(data)
+    return volts if math.isfinite(volts) else None
 
 
 def axis_state_name(state: int) -> str:

@@ -20,7 +20,7 @@ from wmr_drive.tools.commission.floor import Pose, pivot_role
 REPO = Path(__file__).resolve().parents[2]
 FAMILIES = {  # config, extra overrides, how a swapped pair is wired in the simulator
     "odrive-0.5": ("sim.yaml", [], "{right: {node_id: 1}, left: {node_id: 0}}"),
-    "odrive-0.6": ("sim.yaml", ["sim.odrive_firmware=0.6"], "{right: {node_id: 1}, left: {node_id: 0}}"),
+    "odrive-0.6": ("sim.yaml", ['sim.odrive_firmware="0.6"'], "{right: {node_id: 1}, left: {node_id: 0}}"),
     "cia402": ("sim-cia402.yaml", [], "{right: {node_id: 2}, left: {node_id: 1}}"),
     "roboclaw": ("sim-roboclaw.yaml", [], "{right: {channel: M2}, left: {channel: M1}}"),
 }
@@ -41,8 +41,9 @@ def truth_answer(log: Path, drive: str, config: str) -> str:
     moving = [i for i, r in enumerate(rows) if abs(float(r[column])) > 1e-6 and r["state"] == "TELEOP"]
     spin = [i for i in moving if i <= moving[0] + 300]  # this drive's first spin (2 s plus the ramp)
     pose = [Pose(float(rows[i]["true_x_m"]), float(rows[i]["true_y_m"]), float(rows[i]["true_theta_rad"]))
-            for i in (spin[0] - 1, spin[-1] + 60)]
-    role, finding = pivot_role(drive, pose[0], pose[1], 0.1, load(str(REPO / "config" / config)).robot.track_half_width_m)  # type: ignore[arg-type]
+            for i in (spin[0] - 1, min(spin[-1] + 60, len(rows) - 1))]
+    half_track_m = load(str(REPO / "config" / config)).robot.track_half_width_m
+    role, finding = pivot_role(drive, pose[0], pose[1], 0.1, half_track_m)  # type: ignore[arg-type]
     assert finding is None and role is not None
     return f"{role.wheel} {'forward' if role.sign > 0 else 'backward'}"
 
@@ -84,8 +85,8 @@ def test_blocks_find_a_swapped_pair(family: str, capsys: pytest.CaptureFixture[s
 def test_blocks_stop_on_a_dead_answer_and_change_nothing(capsys: pytest.CaptureFixture[str],
                                                         monkeypatch: pytest.MonkeyPatch) -> None:
     code, out = commission(capsys, monkeypatch, "sim.yaml", [], answers="none\nleft forward\n")
-    assert code == 1 and out["changes"] == {} and out["dynamics"] == {} and out["stopped"]
-    assert [f["code"] for f in out["findings"]] == ["dead_drive"]
+    assert code == 1 and out == {"findings": out["findings"], "changes": {}, "dynamics": {}}
+    assert [(f["code"], f["stop"]) for f in out["findings"]] == [("dead_drive", True)]
 
 
 def test_blocks_end_cleanly_when_stdin_ends(capsys: pytest.CaptureFixture[str],
@@ -104,8 +105,9 @@ def test_the_floor_finds_swap_reversal_and_gear_and_the_fixed_config_tracks(
         capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     fixed, log = tmp_path / "fixed.yaml", tmp_path / "session.csv"
     code, out = commission(capsys, monkeypatch, "sim.yaml", FLOOR_TRUTH, "--on-floor", "--yes", "--write", str(fixed),
-                           "--log", str(log), "--no-dynamics")
+                           "--log", str(log))
     assert code == 0, out
+    assert set(out) == {"findings", "changes", "dynamics"} and set(out["dynamics"]) == {"right", "left"}
     assert sorted(f["code"] for f in out["findings"]) == ["reversed_wheel", "swapped_pair"]
     changes = out["changes"]
     assert changes["drives.right.node_id"] == 1 and changes["drives.left.node_id"] == 0
@@ -115,6 +117,8 @@ def test_the_floor_finds_swap_reversal_and_gear_and_the_fixed_config_tracks(
     # the robot never left the 1 m box around its start
     rows = list(csv.DictReader(log.open()))
     assert max(max(abs(float(r["true_x_m"])), abs(float(r["true_y_m"]))) for r in rows) < 0.5
+    # every move at most 0.15 m/s at either rim (the config's radius 0.11 m)
+    assert max(max(abs(float(r["right_cmd_rad_s"])), abs(float(r["left_cmd_rad_s"]))) for r in rows) * 0.11 <= 0.15
     # the corrected config, same truth, localization off: the paper's 1 m diagonal
     cfg = load(str(fixed), ["localization.enabled=false"])
     track = tmp_path / "diagonal.csv"

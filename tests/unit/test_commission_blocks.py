@@ -142,3 +142,12 @@ def test_apply_changes_sets_dotted_keys_on_a_copy() -> None:
     assert apply_changes(doc, {"sim.x": 1})["sim"] == {"x": 1}  # a section the document lacks is made
     with pytest.raises(KeyError, match=r"drives\.right\.node_id"):
         apply_changes(doc, {"drives.right.node_id.x": 1})
+
+
+def test_the_bus_voltage_line_says_what_the_drive_reported() -> None:
+    from wmr_drive.tools.commission.command import bus_voltage_text
+
+    assert bus_voltage_text(True, 24.04) == "bus 24.0 V"
+    assert "LOW" in bus_voltage_text(True, 9.5) and "LOW" not in bus_voltage_text(True, 12.0)
+    assert "no answer" in bus_voltage_text(True, None)
+    assert "not reported" in bus_voltage_text(False, None)

@@ -207,7 +207,7 @@ def test_other_nodes_unknown_commands_and_extended_ids_are_ignored(rig: Rig) -> 
     before = rig.port.counters()["ignored_frames"]
     rig.heartbeat(2, WATCHDOG_0_5, IDLE)  # node 2's heartbeat: not this axis
     rig.encoder(2, 50.0, 5.0)
-    rig.raw(0x037, struct.pack("<ff", 24.0, 1.0))  # 1<<5|0x17 Get_Bus_Voltage_Current: not handled
+    rig.raw(0x034, struct.pack("<ff", 2.0, 1.0))  # 1<<5|0x14 Get_Iq: not handled
     rig.raw(0x021, struct.pack("<IB3x", WATCHDOG_0_5, IDLE), extended=True)  # 29-bit id 0x21
     rig.port.poll(0.5)
     assert axis.status().armed
@@ -308,3 +308,23 @@ def test_can_log_holds_frames_of_both_directions(tmp_path: Path, suffix: str) ->
     assert logged[5][1] == struct.pack("<ff", 1.0, 0.5)
     if suffix == ".asc":  # the CSV format has no direction column
         assert [is_rx for _, _, is_rx in logged] == [False] * 4 + [True] * 2 + [False]
+
+
+def test_bus_voltage_is_asked_only_on_request_and_read_from_the_reply(rig: Rig) -> None:
+    axis = _armed_axis(rig, node_id=1)
+    assert axis.bus_voltage_v is None
+    axis.request_bus_voltage(0.1)
+    rig.port.poll(0.01)
+    sent = []
+    while (msg := rig.drive.recv(timeout=0)) is not None:
+        sent.append((msg.arbitration_id, msg.is_remote_frame, bytes(msg.data)))
+    assert sent == [(0x037, True, b"")]  # 1<<5|0x17 Get_Bus_Voltage_Current, a remote request
+    rig.raw(0x037, b"")  # another host's request: not a reply
+    rig.port.poll(0.01)
+    assert axis.bus_voltage_v is None
+    rig.raw(0x037, struct.pack("<ff", 11.5, 0.75))
+    rig.port.poll(0.01)
+    assert axis.bus_voltage_v == pytest.approx(11.5)
+    rig.raw(0x037, struct.pack("<ff", math.nan, 0.0))  # a broken reply keeps the last good one
+    rig.port.poll(0.01)
+    assert axis.bus_voltage_v == pytest.approx(11.5) and axis.status().armed

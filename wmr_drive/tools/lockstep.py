@@ -99,6 +99,21 @@ class LockstepSession:
             raise RuntimeError(f"the daemon faulted in simulation at t = {t:.2f} s: {self.core.fault}")
         return t
 
+    def shut_down(self, timeout_s: float = 0.5) -> None:
+        """Zero and IDLE to both drives, as the daemon ends (request_shutdown), stepped until it has sent
+        them (at most timeout_s [s]) and one period more, so that the simulated drives take them in;
+        after a fault too (then the loop already stopped the drives: this only lets them see it)."""
+        self.core.request_shutdown()
+        for _ in range(max(1, round(timeout_s / self.period_s))):
+            if self.core.stopped.is_set():
+                break
+            t = self._k * self.period_s
+            self.clock.t_s = t
+            self.robot.advance_to(t)
+            self.core.cycle(t)
+            self._k += 1
+        self.robot.advance_to(self._k * self.period_s)
+
     def run_for(self, seconds: float, on_cycle: Callable[[float], None] | None = None) -> None:
         """Step for `seconds` of simulated time [s]."""
         for _ in range(math.floor(seconds / self.period_s + 1e-9)):

@@ -100,8 +100,11 @@ def session(robot: Robot, cfg: Config, *, on_floor: bool, dynamics: bool, ask: C
     result = SessionResult(directions={w: int(drives[w].get("direction", 1)) for w in ("right", "left")})
     robot.arm(cfg.safety.arm_timeout_s + 1.0)
     result.drives = drive_info(robot.core)
+    volts = robot.bus_voltages()
     for name, info in result.drives.items():
-        say(f"{name} drive armed: state {info.get('state')}, error {info.get('error')} {info.get('info') or ''}")
+        info["bus_voltage"] = bus_voltage_text(name in volts, volts.get(name))
+        say(f"{name} drive armed: state {info.get('state')}, error {info.get('error')}, "
+            f"{info['bus_voltage']}{'; ' + info['info'] if info.get('info') else ''}")
     guard: Callable[[], Any] = _no_guard
     if on_floor:
         from wmr_drive.tools.commission.floor_run import run_floor
@@ -116,6 +119,19 @@ def session(robot: Robot, cfg: Config, *, on_floor: bool, dynamics: bool, ask: C
         run_dynamics(robot, result, types, say, guard=guard)
     result.changes = _changes(result, cfg)
     return result
+
+
+LOW_BUS_VOLTAGE_V = 12.0  # below this an ODrive board is out of its specified supply range [V]
+
+
+def bus_voltage_text(asked: bool, volts: float | None) -> str:
+    """The bring-up line's bus voltage: the reading (a warning when low), no answer, or not reported."""
+    if not asked:
+        return "bus voltage not reported by this drive type"
+    if volts is None:
+        return "bus voltage: no answer to Get_Bus_Voltage_Current"
+    low = f" (LOW: below {LOW_BUS_VOLTAGE_V:g} V; check the supply)" if volts < LOW_BUS_VOLTAGE_V else ""
+    return f"bus {volts:.1f} V{low}"
 
 
 def _no_guard() -> None:
@@ -186,7 +202,7 @@ def run(args: argparse.Namespace, ask: Callable[[str], str] = ask_stdin) -> int:
             write_log(args.log, robot.records, _log_extra(run_cfg))
     if code == 0 and result.stopped:
         code = 1
-    print(json.dumps(result_json(result, mode), indent=2) if args.json else summary(result, mode))
+    print(json.dumps(result_json(result), indent=2) if args.json else summary(result, mode))
     if args.report:
         write_report(args.report, result, mode, robot.records, robot.period_s)
     _write_outputs(args, result, raw, ask)

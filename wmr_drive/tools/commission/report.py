@@ -16,24 +16,29 @@ from typing import Any
 from wmr_drive.tools.commission.procedure import SessionResult
 from wmr_drive.tools.commission.robot import Recorded
 
-__all__ = ["GEAR_NOTE", "result_json", "summary", "write_log", "write_report"]
+__all__ = ["GEAR_NOTE", "report_json", "result_json", "summary", "write_log", "write_report"]
 
 GEAR_NOTE = ("a wheel's scale cannot tell a gear ratio error from a radius error (both are travel per motor "
              "turn): the gear ratio is corrected; measure the wheel radius with a tape measure")
 
 
 def dynamics_json(result: SessionResult) -> dict[str, dict[str, float]]:
+    """Per wheel: its own dead time, the total with the loop's latency beside it, the lag, the gain, the fit error."""
     return {wheel: {"delay_s": round(fit.delay_s, 4), "total_delay_s": round(fit.total_delay_s, 4),
                     "time_constant_s": round(fit.time_constant_s, 4), "gain": round(fit.gain, 4),
-                    "fit_rms_rad_s": round(fit.fit_rms_rad_s, 4),
-                    "one_step_rms_rad_s": round(fit.one_step_rms_rad_s, 4), "samples": fit.samples}
+                    "fit_rms_rad_s": round(fit.fit_rms_rad_s, 4)}
             for wheel, fit in result.dynamics.items()}
 
 
-def result_json(result: SessionResult, mode: str) -> dict[str, Any]:
-    out: dict[str, Any] = {"mode": mode, "findings": [f.to_json() for f in result.findings],
-                           "changes": dict(result.changes), "dynamics": dynamics_json(result),
-                           "stopped": result.stopped}
+def result_json(result: SessionResult) -> dict[str, Any]:
+    """`--json`: exactly {"findings", "changes", "dynamics"} (a stop is a finding with "stop": true)."""
+    return {"findings": [f.to_json() for f in result.findings], "changes": dict(result.changes),
+            "dynamics": dynamics_json(result)}
+
+
+def report_json(result: SessionResult, mode: str) -> dict[str, Any]:
+    """The report's commission.json: the --json result with the mode, the geometry and the drives at bring-up."""
+    out: dict[str, Any] = {"mode": mode, **result_json(result), "stopped": result.stopped}
     g = result.geometry
     if g is not None:
         out["geometry"] = {"right_scale": round(g.right_scale, 5), "left_scale": round(g.left_scale, 5),
@@ -48,6 +53,7 @@ def summary(result: SessionResult, mode: str) -> str:
     for name, info in result.drives.items():
         lines.append(f"  {name} drive: state {info.get('state')}, error {info.get('error')}"
                      f"{' (' + str(info.get('error_text')) + ')' if info.get('error_text') else ''}"
+                     f"{', ' + str(info.get('bus_voltage')) if info.get('bus_voltage') else ''}"
                      f"{', ' + str(info.get('info')) if info.get('info') else ''}")
     lines.append("found:")
     lines.extend(f"  - {'STOP: ' if f.stop else ''}{f.text}" for f in result.findings)
@@ -118,7 +124,7 @@ def write_report(out_dir: str, result: SessionResult, mode: str, records: list[R
     root.mkdir(parents=True, exist_ok=True)
     written = [root / "summary.txt", root / "commission.json"]
     written[0].write_text(summary(result, mode) + "\n", encoding="utf-8")
-    written[1].write_text(json.dumps(result_json(result, mode), indent=2) + "\n", encoding="utf-8")
+    written[1].write_text(json.dumps(report_json(result, mode), indent=2) + "\n", encoding="utf-8")
     drive_of: dict[str, str] = {r.wheel: r.drive for r in result.roles} if result.roles else {}
     for wheel, fit in result.dynamics.items():
         start, end = result.windows[wheel]

@@ -67,6 +67,26 @@ class _Base:
     def sample(self) -> CycleSample | None:
         return self.core.latest_sample()
 
+    def bus_voltages(self, wait_s: float = 0.2) -> dict[str, float | None]:
+        """Each drive's bus voltage [V] where the drive reports it on request (ODrive: Get_Bus_Voltage_Current,
+        asked once from the control thread, answered within wait_s [s]); None when it did not answer,
+        and no entry for a drive that has no such request."""
+        drives = {name: d for name, d in (("right", self.core.right), ("left", self.core.left))
+                  if callable(getattr(d, "request_bus_voltage", None))}
+        if not drives:
+            return {}
+        asked = [False]
+
+        def ask(sample: CycleSample) -> None:
+            if not asked[0]:
+                asked[0] = True
+                for drive in drives.values():
+                    getattr(drive, "request_bus_voltage")(sample.t_s)  # noqa: B009 (not every WheelDrive has it)
+
+        self.core.sample_call(0.0, ask)
+        self._wait(wait_s, "bring-up")
+        return {name: getattr(d, "bus_voltage_v", None) for name, d in drives.items()}
+
     def _check(self, label: str) -> None:
         core = self.core
         if core.startup_failure is not None:
@@ -135,7 +155,10 @@ class LockstepRobot(_Base):
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
-        self.session.close()
+        try:
+            self.session.shut_down()  # zero and IDLE reach the simulated drives, whatever happened
+        finally:
+            self.session.close()
 
     @property
     def t_s(self) -> float:
