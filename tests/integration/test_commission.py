@@ -96,21 +96,33 @@ def test_blocks_end_cleanly_when_stdin_ends(capsys: pytest.CaptureFixture[str],
     assert code == 2 and "input ended" in capsys.readouterr().err
 
 
-FLOOR_TRUTH = ["sim.wiring={right: {node_id: 1, direction: -1, gear_ratio: 1.0}, "
-               "left: {node_id: 0, direction: -1, gear_ratio: 1.08}}",
-               "sim.pose_fixes={rate_hz: 10, sigma_xy_m: 0.002, sigma_theta_rad: 0.002}"]
+FIXES = "sim.pose_fixes={rate_hz: 10, sigma_xy_m: 0.002, sigma_theta_rad: 0.002}"
+# the drives swapped, the one now on the right wheel reversed, 8 % more gear on the left wheel
+FLOOR_WIRING = {
+    "odrive-0.5": ("node_id", 1, 0),
+    "odrive-0.6": ("node_id", 1, 0),
+    "cia402": ("node_id", 2, 1),
+    "roboclaw": ("channel", "M2", "M1"),
+}
 
 
+@pytest.mark.parametrize("family", FLOOR_WIRING)
 def test_the_floor_finds_swap_reversal_and_gear_and_the_fixed_config_tracks(
-        capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+        family: str, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    config, extra, _ = FAMILIES[family]
+    key, right_id, left_id = FLOOR_WIRING[family]
+    wiring = (f"sim.wiring={{right: {{{key}: {right_id}, direction: -1, gear_ratio: 1.0}}, "
+              f"left: {{{key}: {left_id}, direction: -1, gear_ratio: 1.08}}}}")
+    dynamics = [] if family == "odrive-0.5" else ["--no-dynamics"]  # the dynamics on the floor: once
     fixed, log = tmp_path / "fixed.yaml", tmp_path / "session.csv"
-    code, out = commission(capsys, monkeypatch, "sim.yaml", FLOOR_TRUTH, "--on-floor", "--yes", "--write", str(fixed),
-                           "--log", str(log))
+    code, out = commission(capsys, monkeypatch, config, [*extra, wiring, FIXES], "--on-floor", "--yes",
+                           "--write", str(fixed), "--log", str(log), *dynamics)
     assert code == 0, out
-    assert set(out) == {"findings", "changes", "dynamics"} and set(out["dynamics"]) == {"right", "left"}
+    assert set(out) == {"findings", "changes", "dynamics"}
+    assert set(out["dynamics"]) == (set() if dynamics else {"right", "left"})
     assert sorted(f["code"] for f in out["findings"]) == ["reversed_wheel", "swapped_pair"]
     changes = out["changes"]
-    assert changes["drives.right.node_id"] == 1 and changes["drives.left.node_id"] == 0
+    assert changes[f"drives.right.{key}"] == right_id and changes[f"drives.left.{key}"] == left_id
     assert changes["drives.right.direction"] == -1 and "drives.left.direction" not in changes
     assert changes["drives.left.gear_ratio"] == pytest.approx(1.08, rel=0.01)
     assert "drives.right.gear_ratio" not in changes  # within the noise of 1.0
