@@ -34,9 +34,9 @@ def commission(capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPat
     return code, json.loads(capsys.readouterr().out)
 
 
-def wheel_speeds(log: Path) -> dict[str, list[float]]:
+def wheel_speeds(log: Path, column: str = "{}_rad_s") -> dict[str, list[float]]:
     rows = list(csv.DictReader(log.open()))
-    return {w: [float(r[f"{w}_rad_s"]) for r in rows] for w in ("right", "left")}
+    return {w: [float(r[column.format(w)]) for r in rows] for w in ("right", "left")}
 
 
 def relative_rms(model: list[float], measured: list[float]) -> float:
@@ -85,6 +85,7 @@ def test_the_twin_reproduces_the_measured_wheel_speeds(capsys: pytest.CaptureFix
         code, _ = commission(capsys, monkeypatch, path, [], "--log", str(replay_log))
         assert code == 0
         replays[name] = wheel_speeds(replay_log)
+        assert wheel_speeds(replay_log, "{}_cmd_rad_s") == wheel_speeds(log, "{}_cmd_rad_s")  # the same commands
     measured = wheel_speeds(log)
     for wheel in ("right", "left"):
         assert relative_rms(replays["twin"][wheel], measured[wheel]) < 0.10, wheel
