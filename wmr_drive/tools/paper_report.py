@@ -111,8 +111,8 @@ def _header(result: PaperResult) -> list[str]:
         "feed-forward; Kanayama: the spec's defaults. Rows starting A, B, C are the paper's controllers "
         "under the paper's conditions: only they carry published values.",
         "",
-        f"**Published values**: from `{result.published.source}` (the paper's Tables II-V and the figures in "
-        "its Section V text, as printed). A value the paper does not give reads `n/a`; none is invented. The "
+        "**Published values**: the paper's Tables II-V and the figures in its Section V text, as printed, "
+        f"from {result.published.source}. A value the paper does not give reads `n/a`; none is invented. The "
         "verdicts compare the full 14.1 m run (with `--short` the run is 1 m and the comparison is indicative).",
         "",
         "**Definitions** (the spec defines no convergence time; `wmr_drive/tools/run_metrics.py`): t = 0 at the "
