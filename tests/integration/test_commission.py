@@ -147,10 +147,6 @@ def test_the_floor_finds_swap_reversal_and_gear_and_the_fixed_config_tracks(
 @pytest.mark.parametrize("firmware", ["0.5", "0.6"])
 def test_bring_up_shows_each_odrive_bus_voltage(firmware: str, capsys: pytest.CaptureFixture[str],
                                                 monkeypatch: pytest.MonkeyPatch) -> None:
-    from wmr_drive.config import SimConfig
-
-    if "bus_voltage_v" not in SimConfig.__struct_fields__:
-        pytest.skip("the emulated ODrive answers Get_Bus_Voltage_Current from branch wt-scan on")
     monkeypatch.setattr("sys.stdin", io.StringIO("right forward\nleft forward\n"))
     sets = ["--set", f'sim.odrive_firmware="{firmware}"', "--set", "sim.bus_voltage_v=11.2"]
     assert main(["commission", "--config", str(REPO / "config" / "sim.yaml"), *sets, "--no-dynamics"]) == 0
