@@ -1,6 +1,6 @@
 """`wmr-drive commission` ends every stop with zero speed and both drives disabled, on the lock-step
 simulator (the emulated ODrive axes' own state is judged): a drive fault in a move, a wheel that does
-not move, an encoder whose sign disagrees with its command, Ctrl-C; and every move stays within the
+not move, an encoder whose sign disagrees with its command, an e-stop, Ctrl-C; and every move stays within the
 limits and at most 0.15 m/s at the rim."""
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ import pytest
 
 from sim_bus.odrive.axis import OdriveAxisSim
 from wmr_drive.cli.main import main
+from wmr_drive.core.state_machine_types import EStop
 from wmr_drive.tools.commission import command
 from wmr_drive.tools.commission.robot import LockstepRobot
 
@@ -108,6 +109,21 @@ def test_an_encoder_against_its_command_is_reported_whatever_the_answer(
     assert [(f["code"], f["drive"], f["stop"]) for f in out["findings"]] == [("encoder_sign", "right", True)]
     rows = assert_stopped_and_disabled(robots[0], log)
     assert all(float(r["left_cmd_rad_s"]) == 0.0 for r in rows)  # stopped before the left drive's turn
+
+
+def test_an_e_stop_in_a_move_ends_in_zero_and_disabled_drives(
+        capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    def estop(robot: LockstepRobot, label: str) -> None:
+        if label == "right steps" and robot.core.state.value == "TELEOP":
+            robot.core.submit(EStop())  # as `wmr-drive send <robot> estop` would, mid-step
+
+    robots = watched(monkeypatch, estop)
+    log = tmp_path / "session.csv"
+    code, out = commission(capsys, monkeypatch, "--log", str(log))
+    assert code == 3 and out["changes"] == {} and out["dynamics"] == {}
+    assert [(f["code"], f["stop"]) for f in out["findings"]] == [("wiring_ok", False), ("aborted", True)]
+    rows = assert_stopped_and_disabled(robots[0], log)
+    assert "ESTOP" in {r["state"] for r in rows}
 
 
 def test_ctrl_c_in_a_move_ends_in_zero_and_disabled_drives(

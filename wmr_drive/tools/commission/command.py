@@ -94,10 +94,13 @@ def _changes(result: SessionResult, cfg: Config) -> dict[str, Any]:
 
 
 def session(robot: Robot, cfg: Config, *, on_floor: bool, dynamics: bool, ask: Callable[[str], str],
-            say: Callable[[str], None]) -> SessionResult:
-    """Bring-up, then blocks or floor, then the dynamics; the findings and the changes."""
+            say: Callable[[str], None], result: SessionResult | None = None) -> SessionResult:
+    """Bring-up, then blocks or floor, then the dynamics; the findings and the changes, in `result`
+    as they come (so that an abort keeps what was found before it; the changes are made last)."""
     drives = to_builtins(cfg)["drives"]
-    result = SessionResult(directions={w: int(drives[w].get("direction", 1)) for w in ("right", "left")})
+    if result is None:
+        result = SessionResult()
+    result.directions = {w: int(drives[w].get("direction", 1)) for w in ("right", "left")}
     robot.arm(cfg.safety.arm_timeout_s + 1.0)
     result.drives = drive_info(robot.core)
     volts = robot.bus_voltages()
@@ -188,11 +191,12 @@ def run(args: argparse.Namespace, ask: Callable[[str], str] = ask_stdin) -> int:
     code = 0
     try:
         with robot:
+            result = SessionResult()
             try:
-                result = session(robot, run_cfg, on_floor=args.on_floor, dynamics=not args.no_dynamics,
-                                 ask=ask, say=say)
+                session(robot, run_cfg, on_floor=args.on_floor, dynamics=not args.no_dynamics, ask=ask, say=say,
+                        result=result)
             except RunAborted as exc:
-                result = SessionResult()
+                result.changes = {}
                 result.add(Finding("aborted", None, f"{exc}; the robot was stopped", stop=True))
                 code = 3
             except InputEnded as exc:
