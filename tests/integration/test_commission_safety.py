@@ -15,7 +15,8 @@ from typing import Any
 
 import pytest
 
-from sim_bus.odrive.axis import OdriveAxisSim
+import sim_bus.roboclaw.robot as sim_roboclaw_robot
+import sim_bus.robot as sim_robot
 from wmr_drive.cli.main import main
 from wmr_drive.core.state_machine_types import EStop
 from wmr_drive.tools.commission import command
@@ -54,11 +55,14 @@ def commission(capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPat
 
 
 def assert_stopped_and_disabled(robot: LockstepRobot, log: Path) -> list[dict[str, str]]:
-    """Both emulated axes released (IDLE, not armed), the daemon's drives disabled, the last command zero."""
-    axes = robot.session.robot.axes
-    assert {n: (a.armed, a.state_name) for n, a in axes.items()} == {  # type: ignore[union-attr]
-        "right": (False, "IDLE"), "left": (False, "IDLE")}
-    assert not any(d["armed"] for d in robot.core.status().drives.values())
+    """Both emulated drives released (an ODrive axis IDLE, a CiA 402 drive out of OPERATION ENABLED;
+    a RoboClaw, which has no idle state in speed mode, holding a zero target), the last command zero."""
+    sim = robot.session.robot
+    if hasattr(sim, "axes"):
+        assert {n: a.armed for n, a in sim.axes.items()} == {"right": False, "left": False}
+        assert not any(d["armed"] for d in robot.core.status().drives.values())
+    else:
+        assert [sim.wheel_command_counts_s(w) for w in ("right", "left")] == [0, 0]
     rows = list(csv.DictReader(log.open()))
     assert float(rows[-1]["right_cmd_rad_s"]) == 0.0 and float(rows[-1]["left_cmd_rad_s"]) == 0.0
     return rows
@@ -93,18 +97,38 @@ def test_a_wheel_that_does_not_move_stops_the_session_at_once(
     assert 0.5 < left_moving_s < 1.2  # judged from 0.6 s into the 2 s spin, then stopped (the ramp down)
 
 
+ENCODER_FAMILIES = {
+    "odrive-0.5": ("sim.yaml", []),
+    "odrive-0.6": ("sim.yaml", ['sim.odrive_firmware="0.6"']),
+    "cia402": ("sim-cia402.yaml", []),
+    "roboclaw": ("sim-roboclaw.yaml", []),
+}
+
+
+@pytest.mark.parametrize("family", ENCODER_FAMILIES)
 def test_an_encoder_against_its_command_is_reported_whatever_the_answer(
-        capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
-    payload = OdriveAxisSim.encoder_frame_payload
+        family: str, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    sampler_fn = Callable[..., Callable[[], tuple[float, float]]]
 
-    def flipped(axis: OdriveAxisSim, position_rev: float, speed_rad_s: float) -> bytes:
-        sign = -1.0 if axis.name == "right" else 1.0  # the right drive's encoder counts against its motor
-        return payload(axis, sign * position_rev, sign * speed_rad_s)
+    def flipped(make: sampler_fn) -> sampler_fn:
+        def sampler(plant: Any, name: str) -> Callable[[], tuple[float, float]]:
+            sample = make(plant, name)
+            if name != "right":
+                return sample
+            return lambda: tuple(-v for v in sample())  # type: ignore[return-value]
 
-    monkeypatch.setattr(OdriveAxisSim, "encoder_frame_payload", flipped)
+        return sampler
+
+    # what the right drive reads of its wheel counts against its motor (a drive-side encoder setting)
+    monkeypatch.setattr(sim_robot, "motor_sampler", flipped(sim_robot.motor_sampler))
+    monkeypatch.setattr(sim_roboclaw_robot, "angle_sampler", flipped(sim_roboclaw_robot.angle_sampler))
     robots = watched(monkeypatch)
+    config, extra = ENCODER_FAMILIES[family]
     log = tmp_path / "session.csv"
-    code, out = commission(capsys, monkeypatch, "--log", str(log))
+    sets = [a for o in extra for a in ("--set", o)]
+    monkeypatch.setattr("sys.stdin", io.StringIO("right forward\nleft forward\n"))
+    code = main(["commission", "--config", str(REPO / "config" / config), *sets, "--json", "--log", str(log)])
+    out = json.loads(capsys.readouterr().out)
     assert code == 1 and out["changes"] == {}
     assert [(f["code"], f["drive"], f["stop"]) for f in out["findings"]] == [("encoder_sign", "right", True)]
     rows = assert_stopped_and_disabled(robots[0], log)
