@@ -38,6 +38,8 @@ _PLUGIN_COMMANDS = {
     "identify": ("wmr_drive.tools.identify.command",
                  "fit each wheel's dead time, time constant and gain from a recorded run (CSV or MCAP)"),
     "scan": ("wmr_drive.tools.scan.command", "list what is on the bus (ODrive, CiA 402, RoboClaw), changing nothing"),
+    "commission": ("wmr_drive.tools.commission.command",
+                   "check a robot's wiring, scales and dynamics (on blocks or on the floor) and correct its config"),
 }
 
 
