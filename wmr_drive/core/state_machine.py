@@ -248,8 +248,7 @@ class StateMachine:
                 self.trajectory = None
                 self.set_state(State.IDLE)
                 return self._update_armed(inputs, dt_s)
-            # period_s: the feed-forward gets the mean acceleration over the next period.
-            ref = self.trajectory.sample(t_s, period_s=self.period_s)
+            ref = self.trajectory.sample(t_s, period_s=self.period_s)  # a: the mean over the next period (feed-forward)
             if self.localizer is not None:  # after a re-anchoring the reference starts from rest
                 sm_loc.ramp_reference(self, self.localizer, ref, now_s, dt_s)
             err = tracking_errors(x, y, th, ref)
