@@ -27,6 +27,18 @@ class SlipEventConfig(Section, frozen=True):
     fraction: Annotated[float, msgspec.Meta(ge=0.0, le=1.0), doc("share of the wheel's ground travel lost meanwhile")]
 
 
+_Offset = Annotated[float, msgspec.Meta(ge=-1.0e4, le=1.0e4)]  # in the fix frame
+
+
+class FrameShiftConfig(Section, frozen=True):
+    """From simulated time at_s on, every fix in a frame rotated by theta_rad about the origin, then moved."""
+
+    at_s: Annotated[SimSeconds, doc("when the fix frame moves (simulated time)")]
+    x_m: Annotated[_Offset, doc("the move along the fix frame's x")] = 0.0
+    y_m: Annotated[_Offset, doc("the move along the fix frame's y")] = 0.0
+    theta_rad: Annotated[float, msgspec.Meta(ge=-10.0, le=10.0), doc("the rotation about the fix frame's origin")] = 0.0
+
+
 class PoseFixesConfig(Section, frozen=True):
     """A simulated external pose reference fed by ground truth (sim_bus/pose_fixes.py).
 
@@ -52,6 +64,12 @@ class PoseFixesConfig(Section, frozen=True):
     std_theta_rad: Annotated[Annotated[float, msgspec.Meta(gt=0.0, le=10.0)] | None, doc(
         "reported; None: the true")] = None
     source: Annotated[str, msgspec.Meta(max_length=64), doc("the `source` field of each fix")] = "sim"
+    first_offset_m: Annotated[tuple[_Offset, _Offset], doc(
+        "offset (x, y) added to the first first_offset_count fixes")] = (0.0, 0.0)
+    first_offset_count: Annotated[int, msgspec.Meta(ge=0, le=1_000_000), doc(
+        "how many of the first fixes are moved by first_offset_m")] = 0
+    frame_shift: Annotated[FrameShiftConfig | None, doc(
+        "a move of the fix frame during the run; None: it never moves")] = None
 
     def __post_init__(self) -> None:
         # A window that ends before it starts would give no fix at all, silently.

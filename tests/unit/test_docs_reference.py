@@ -67,6 +67,14 @@ def test_an_option_without_help_is_found(monkeypatch: pytest.MonkeyPatch) -> Non
 # --- the docs name only commands and flags that exist ---------------------------------------
 
 
+def test_every_wmr_drive_command_and_flag_in_the_docs_exists() -> None:
+    parser = build_parser()
+    lines = [(page.name, line) for page in _pages() for line in examples.shell_commands(page.read_text("utf-8"))]
+    assert len(lines) > 20  # the pages do show commands: the scan below reads them
+    problems = [f"{name}: {p}" for name, line in lines for p in examples.check_command(line, parser)]
+    assert problems == []
+
+
 def test_a_removed_flag_or_command_named_by_a_page_is_reported() -> None:
     parser = build_parser()
     page = "Run it:\n\n```sh\n$ wmr-drive simulate --config x.yaml \\\n  --no-such-flag 3\n```\n" \

@@ -22,7 +22,6 @@ from typing import Annotated, Any, TypeVar, cast
 
 import msgspec
 
-from wmr_drive.config_base import doc
 from wmr_drive.runtime.api import CycleSample, StatusSnapshot
 from wmr_drive.runtime.trajectory_specs import KINDS as TRAJECTORY_KINDS
 
@@ -30,6 +29,12 @@ MAX_COMMAND_BYTES = 1 << 20  # 1 MiB: larger payloads are rejected before parsin
 MAX_NESTING = 32  # a trajectory mapping is shallow; deeper JSON is rejected as malformed
 
 T = TypeVar("T")
+
+
+def doc(description: str) -> msgspec.Meta:
+    """A payload field's description, beside it: `Annotated[T, doc("...")]` (the docs' Zenoh reference)."""
+    return msgspec.Meta(description=description)
+
 
 # An upper bound also rejects inf; every comparison rejects NaN (msgspec.json never yields NaN).
 FiniteCoordinate = Annotated[float, msgspec.Meta(ge=-1.0e6, le=1.0e6)]
