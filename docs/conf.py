@@ -30,7 +30,8 @@ myst_enable_extensions = ["colon_fence", "deflist"]
 
 html_theme = "furo"
 html_title = "wmr-drive"
-html_static_path: list[str] = []
+html_static_path = ["_static"]
+html_css_files = ["wmr.css"]
 html_copy_source = False
 html_show_sourcelink = False
 # No request leaves the machine: no web fonts, no external scripts.

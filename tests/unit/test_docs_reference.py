@@ -130,10 +130,11 @@ def test_every_yaml_block_that_is_a_robot_config_passes_check_config(tmp_path: P
 
 def test_the_config_reference_lists_every_key_with_its_unit_and_bounds() -> None:
     text = config_ref.render()
-    assert "| `robot.wheel_radius_m` | float | `0.11` | m | > 0.0, ≤ 100.0 |" in text
-    assert "## drives.<wheel> with type: odrive" in text and "## drives.<wheel> with type: roboclaw" in text
-    for path, struct in walk(Config):
-        for r in rows(struct, path):
+    assert "`robot.wheel_radius_m` (float, m)\n: default `0.11`; > 0.0, ≤ 100.0. Nominal R" in text
+    assert "## `drives.<wheel>` with `type: odrive`" in text and "## `drives.<wheel>` with `type: roboclaw`" in text
+    assert "`drives.<wheel>.node_id` (int)\n: required; ≥ 0, ≤ 63. The axis' CANSimple node id" in text  # odrive
+    for _, _, section in config_ref.config_rows():
+        for r in section:
             assert f"`{r.path}`" in text
 
 

@@ -8,10 +8,12 @@ test fails on any.
 
 from __future__ import annotations
 
+import re
+
 import msgspec.inspect as mi
 
 from wmr_drive.config import Config
-from wmr_drive.tools.docs_ref.markdown import code, table
+from wmr_drive.tools.docs_ref.markdown import code
 from wmr_drive.tools.docs_ref.schema_walk import FieldRow, rows, walk
 
 _INTRO = """\
@@ -30,7 +32,11 @@ errors. Validate a file with `wmr-drive check-config FILE`; `--set key.path=valu
 
 def config_rows() -> list[tuple[str, mi.StructType, list[FieldRow]]]:
     """(section path, struct, its rows) for every section of the config, in document order."""
-    return [(path.rstrip("."), struct, list(rows(struct, path))) for path, struct in walk(Config)]
+    out = []
+    for path, struct in walk(Config):
+        shown = re.sub(r"\[[^\]]*\]", "", path)  # the heading names the drive type: drives.<wheel>.node_id
+        out.append((shown.rstrip("."), struct, list(rows(struct, shown))))
+    return out
 
 
 def undocumented() -> list[str]:
@@ -43,8 +49,22 @@ def _title(path: str, struct: mi.StructType) -> str:
         return "Top level"
     tag = struct.cls.__struct_config__.tag
     if tag is not None:
-        return f"{path.split('[')[0]} with type: {tag}"
-    return path
+        return f"`{path}` with `type: {tag}`"
+    return f"`{path}`"
+
+
+def _default(text: str) -> str:
+    return text if text.startswith("(") else code(text)  # (required), (section): words, not values
+
+
+def entry(r: FieldRow) -> str:
+    """One key as a definition: the key with its type and unit, then default, bounds and description."""
+    unit = f", {r.unit}" if r.unit else ""
+    facts = "required" if r.required else f"default {_default(r.default)}"
+    if r.bounds:
+        facts += f"; {r.bounds}"
+    text = r.description[:1].upper() + r.description[1:] if r.description else "(no description)"
+    return f"{code(r.path)} ({r.type}{unit})\n: {facts}. {text}\n"
 
 
 def render() -> str:
@@ -54,7 +74,5 @@ def render() -> str:
         doc = (struct.cls.__doc__ or "").strip().split("\n\n")[0]
         if doc and struct.cls.__module__.startswith("wmr_drive"):
             parts.append(" ".join(doc.split()) + "\n\n")
-        parts.append(table(("key", "type", "default", "unit", "bounds", "description"),
-                           ((code(r.path), r.type, code(r.default), r.unit, r.bounds, r.description)
-                            for r in section)))
+        parts.append("\n".join(entry(r) for r in section))
     return "".join(parts)
