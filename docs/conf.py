@@ -38,3 +38,5 @@ html_show_sourcelink = False
 html_theme_options = {"navigation_with_keys": True}
 
 nitpicky = True
+# `--set` stays two hyphens (no en dash) and quotes stay straight: the pages show commands to type.
+smartquotes = False

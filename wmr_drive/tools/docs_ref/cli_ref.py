@@ -94,8 +94,7 @@ def render() -> str:
         parts.append(f"\n{'#' * min(depth + 1, 3) if depth else '##'} {code(full)}\n\n")
         if help_text:
             parts.append(help_text[0].upper() + help_text[1:].rstrip(".") + ".\n\n")
-        usage = " ".join(parser.format_usage().split())
-        parts.append(f"```text\n{usage}\n```\n\n")
+        parts.append(f"```text\n{parser.format_usage().strip()}\n```\n\n")
         opts = _options(parser)
         if opts:
             parts.append(table(("option", "argument", "default", "what"), (
