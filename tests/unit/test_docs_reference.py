@@ -7,16 +7,19 @@ pages render what the code has.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import msgspec
+import msgspec.inspect as mi
 import pytest
 
 from wmr_drive.cli.main import build_parser, main
 from wmr_drive.config import Config
 from wmr_drive.config_base import Section, doc
-from wmr_drive.telemetry.schema import KEY_SPACE
+from wmr_drive.runtime.trajectory_specs import parse_trajectory
+from wmr_drive.telemetry.schema import KEY_SPACE, decode_command, decode_trajectory
 from wmr_drive.tools.docs_ref import can_ref, cli_ref, config_ref, examples, zenoh_ref
 from wmr_drive.tools.docs_ref.schema_walk import rows, walk
 from wmr_drive.tools.docs_ref.units import unit_of
@@ -180,3 +183,39 @@ def test_the_state_machine_picture_has_every_state_and_transition() -> None:
     assert picture.count("marker-end=") == len(state_ref.edges())
     assert not allowed(State.STOPPING, State.IDLE) and not allowed(State.FAULT, State.TRACKING)
     assert allowed(State.FAULT, State.IDLE) and allowed(State.TRACKING, State.FAULT)
+
+
+def _json_examples(body: str) -> list[Any]:
+    """A JSON block's values: one document, or one per line (JSON lines)."""
+    try:
+        return [json.loads(body)]
+    except json.JSONDecodeError:
+        return [json.loads(line) for line in body.splitlines() if line.strip()]
+
+
+def test_every_json_example_decodes_as_its_payload_or_trajectory() -> None:
+    """A JSON example with a trajectory `kind` is a valid trajectory; one whose keys are a payload's
+    (all its required fields, no others) decodes as that payload."""
+    payloads = []
+    for key in KEY_SPACE:
+        if isinstance(key.payload, type):
+            info = mi.type_info(key.payload)
+            assert isinstance(info, mi.StructType)
+            payloads.append((key.payload, {f.encode_name for f in info.fields},
+                             {f.encode_name for f in info.fields if f.required}))
+    checked = 0
+    for page in _pages():
+        for info_string, body in examples.fenced_blocks(page.read_text("utf-8")):
+            if info_string != "json":
+                continue
+            for value in _json_examples(body):
+                if not isinstance(value, dict):
+                    continue
+                if "kind" in value:
+                    parse_trajectory(decode_trajectory(json.dumps(value).encode()))
+                    checked += 1
+                for cls, fields, required in payloads:
+                    if required and required <= value.keys() <= fields:
+                        decode_command(json.dumps(value).encode(), cls)  # RejectedCommand names what is wrong
+                        checked += 1
+    assert checked >= 2  # localization.md's fix, the README's trajectories
