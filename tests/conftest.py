@@ -3,7 +3,9 @@
 A real-time test (a daemon subprocess, the socketcand hub, wall-clock timeouts) judges what happens
 within deadlines of tens of milliseconds, which a busy neighbour on a 2-core machine can stretch;
 everything else (unit, lock-step, simulated time) is independent of the clock and runs under
-pytest-xdist. A module may also mark itself with `pytestmark = pytest.mark.realtime`.
+pytest-xdist. A module or test elsewhere may mark itself `realtime`; a test or module in a
+realtime location that does not depend on the wall clock (lock-step, or judging no timing) is
+marked `clock_free` and stays in the parallel phase.
 """
 
 from __future__ import annotations
@@ -15,12 +17,10 @@ import pytest
 TESTS = Path(__file__).resolve().parent
 REALTIME_DIRS = ("system",)  # every test there runs the daemon or telemetry in real time
 REALTIME_MODULES = frozenset({  # modules elsewhere whose tests wait on real time
-    "integration/test_cia402_stack.py",
     "integration/test_drive_side_protection.py",
     "integration/test_link_loss_over_hub.py",
     "integration/test_odrive06_over_hub.py",
     "integration/test_process_endings.py",
-    "integration/test_roboclaw_stack.py",
     "integration/test_run_over_hub.py",
     "sim/test_clock_runner.py",
     "sim/test_hub.py",
@@ -38,5 +38,5 @@ def is_realtime(path: Path) -> bool:
 @pytest.hookimpl(tryfirst=True)  # before -m selects: the marker must be there when it does
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     for item in items:
-        if is_realtime(item.path):
+        if is_realtime(item.path) and item.get_closest_marker("clock_free") is None:
             item.add_marker(pytest.mark.realtime)

@@ -216,6 +216,7 @@ def rpdo(f: Frame) -> tuple[int, int, int] | None:
     return None
 
 
+@pytest.mark.realtime
 def test_sigterm_quick_stops_and_disables_both_drives_within_0_2_s_then_exits_0(sim_hub: int) -> None:
     observer = Observer(sim_hub)
     daemon = start(["run", "--config", str(SIM_YAML), "--no-telemetry", "--set", "bus.interface=socketcand",
@@ -254,6 +255,7 @@ def test_sigterm_quick_stops_and_disables_both_drives_within_0_2_s_then_exits_0(
         observer.close()
 
 
+@pytest.mark.realtime
 def test_run_with_the_embedded_simulator_arms_cia402_drives_and_stops_on_sigterm() -> None:
     channel = f"wmr-cia402-{uuid.uuid4().hex[:8]}"
     daemon = start(["run", "--config", str(SIM_YAML), "--no-telemetry", "--set", f"bus.channel={channel}",

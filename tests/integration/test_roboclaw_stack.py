@@ -211,6 +211,7 @@ def wait_until(predicate: Callable[[], bool], timeout_s: float) -> bool:
     return predicate()
 
 
+@pytest.mark.realtime
 def test_the_realtime_daemon_keeps_100_hz_over_a_pty_at_115200_baud_and_survives_an_unplug(tmp_path: Path) -> None:
     from sim_bus.roboclaw import PtyRoboclawServer, RoboclawSimRobot
     from wmr_drive.backends.roboclaw import sim_params_from
@@ -275,6 +276,7 @@ def test_the_realtime_daemon_keeps_100_hz_over_a_pty_at_115200_baud_and_survives
     assert robot.wheel_command_counts_s("right") == 0  # shutdown commanded zero
 
 
+@pytest.mark.realtime
 def test_wmr_drive_run_with_the_embedded_pty_simulator_arms_and_commands_at_100_hz() -> None:
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen([sys.executable, "-m", "wmr_drive.cli", "run", "--config", str(SIM_YAML),

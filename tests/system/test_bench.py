@@ -20,6 +20,7 @@ from wmr_drive.tools.bench_report import evaluate_targets, median_results, rende
 
 REPO = Path(__file__).resolve().parents[2]
 SECTIONS = ("loop", "cpu", "telemetry", "simulate", "startup")
+pytestmark = pytest.mark.clock_free  # judges no timing (generous floors only): beside lock-step tests is fine
 
 
 def _finite_numbers(section: dict[str, Any]) -> dict[str, float]:

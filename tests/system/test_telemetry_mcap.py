@@ -58,6 +58,7 @@ def _check_channels(summary: Any, with_truth: bool) -> None:
         assert json.loads(schema.data) == specs[topic].schema
 
 
+@pytest.mark.clock_free
 def test_simulate_writes_mcap_with_every_cycle_and_the_csv_s_numbers(tmp_path: Path) -> None:
     cfg = load(th.REPO / "config" / "sim.yaml")
     mcap_path, csv_path = tmp_path / "run.mcap", tmp_path / "run.csv"
@@ -100,6 +101,7 @@ def test_simulate_writes_mcap_with_every_cycle_and_the_csv_s_numbers(tmp_path: P
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.clock_free
 def test_simulate_csv_output_is_unchanged_by_the_mcap_option(tmp_path: Path) -> None:
     """The format follows the extension only: a .csv log stays the CSV of before."""
     cfg = load(th.REPO / "config" / "sim.yaml")
