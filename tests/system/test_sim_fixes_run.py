@@ -103,7 +103,7 @@ def test_the_embedded_simulator_publishes_fixes_the_daemon_fuses(config: str, tm
     assert proc.returncode == 0, out[-3000:]
     assert "simulated pose fixes (sim.pose_fixes) published on wmr/sim1/fix" in out
     # the supervising thread logs the localization's mode changes (runtime/localization_log.py)
-    assert "localization: fused (dead_reckoning -> fused): first fix accepted" in out, out[-3000:]
+    assert "localization: fused (dead_reckoning -> fused): first pose from agreeing fixes" in out, out[-3000:]
 
 
 def test_the_simulator_in_its_own_process_publishes_fixes_to_the_daemon(tmp_path: Path) -> None:

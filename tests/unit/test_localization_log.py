@@ -71,7 +71,7 @@ def test_every_mode_change_is_one_line_naming_both_modes(caplog: pytest.LogCaptu
     assert [m.split(" (")[1].split(")")[0] for _, m in mode_lines] == [
         "dead_reckoning -> fused", "fused -> dead_reckoning", "dead_reckoning -> fused", "fused -> lost",
         "lost -> fused"]
-    assert "first fix accepted" in mode_lines[0][1] and "first" not in mode_lines[2][1]
+    assert "first pose from agreeing fixes" in mode_lines[0][1] and "first" not in mode_lines[2][1]
     assert [lvl for lvl, _ in mode_lines] == [logging.INFO, logging.WARNING, logging.INFO, logging.WARNING,
                                               logging.INFO]
     assert "last accepted fix 1.4 s old" in mode_lines[1][1]

@@ -91,7 +91,7 @@ class LocalizationReporter:
         elif new == "fused":
             first = self._accepted == 0
             self._log.info("localization: fused (%s -> fused): %s", before,
-                           "first fix accepted, the controller tracks the fused pose" if first
+                           "first pose from agreeing fixes, the controller tracks the fused pose" if first
                            else "fixes accepted again")
         else:
             self._log.warning("localization: %s (%s -> %s): no fix accepted within localization.fused_timeout_s%s; "
