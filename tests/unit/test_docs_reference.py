@@ -36,6 +36,10 @@ def _pages() -> list[Path]:
 # --- every key, flag and field has a description -------------------------------------------
 
 
+def test_every_config_key_has_a_description() -> None:
+    assert config_ref.undocumented() == []
+
+
 def test_every_cli_option_has_a_help_text() -> None:
     assert cli_ref.undocumented() == []
 
@@ -219,3 +223,10 @@ def test_every_json_example_decodes_as_its_payload_or_trajectory() -> None:
                         decode_command(json.dumps(value).encode(), cls)  # RejectedCommand names what is wrong
                         checked += 1
     assert checked >= 2  # localization.md's fix, the README's trajectories
+
+
+def test_angle_brackets_of_the_code_stay_text_outside_code_spans() -> None:
+    from wmr_drive.tools.docs_ref.markdown import cell, prose
+
+    assert prose("on <prefix>/fix, `wmr/<robot.id>` kept") == "on \\<prefix>/fix, `wmr/<robot.id>` kept"
+    assert cell("a | <b>") == "a \\| \\<b>"

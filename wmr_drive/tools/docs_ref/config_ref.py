@@ -13,7 +13,7 @@ import re
 import msgspec.inspect as mi
 
 from wmr_drive.config import Config
-from wmr_drive.tools.docs_ref.markdown import code
+from wmr_drive.tools.docs_ref.markdown import code, prose
 from wmr_drive.tools.docs_ref.schema_walk import FieldRow, rows, walk
 
 _INTRO = """\
@@ -64,7 +64,7 @@ def entry(r: FieldRow) -> str:
     if r.bounds:
         facts += f"; {r.bounds}"
     text = r.description[:1].upper() + r.description[1:] if r.description else "(no description)"
-    return f"{code(r.path)} ({r.type}{unit})\n: {facts}. {text}\n"
+    return f"{code(r.path)} ({prose(r.type)}{unit})\n: {facts}. {prose(text)}\n"
 
 
 def render() -> str:
