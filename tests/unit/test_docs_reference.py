@@ -17,7 +17,7 @@ import pytest
 
 from wmr_drive.cli.main import build_parser, main
 from wmr_drive.config import Config
-from wmr_drive.config_base import Section, doc
+from wmr_drive.config.base import Section, doc
 from wmr_drive.runtime.trajectory_specs import parse_trajectory
 from wmr_drive.telemetry.schema import KEY_SPACE, decode_command, decode_trajectory
 from wmr_drive.tools.docs_ref import can_ref, cli_ref, config_ref, examples, zenoh_ref

@@ -11,27 +11,30 @@ typed seam (base.py):
   for `run`, yielding an `EmbeddedSim` (or None when the config does not ask for one);
 - `serve_sim(stop_event) -> int`: `wmr-drive sim`.
 A backend is built from the validated Config and hands plain values to the drivers and the
-simulator; each one owns its `drives.<wheel>` schema in `<name>_schema.py` beside it (msgspec
-only, so the config can import it without the protocol libraries), and `wmr_drive.config` builds
-the `drives` union from the registry.
+simulator. The dependency runs one way: the backends import the config; the config, schemas
+included, imports no backend (its `drives.<wheel>` schemas are in wmr_drive/config/drives/, and it
+builds the `drives` union from `wmr_drive.config.drives.DRIVE_SCHEMAS`).
 
-Modules: base.py (the seam), registry.py (the drive types), sim_params.py (the `sim` section as
-simulator parameters), can_family.py (what the CAN types share: bus, CanPort, SimRobot),
-odrive.py, cia402.py, roboclaw.py (one backend each) and their *_schema.py.
+Modules: base.py (the seam), registry.py (the drive types: schema tag -> backend class),
+sim_params.py (the `sim` section as simulator parameters), can_family.py (what the CAN types
+share: bus, CanPort, SimRobot), odrive.py, cia402.py, roboclaw.py (one backend each).
 
 Adding a drive type `foo` (its driver in drivers/ and its emulation in sim_bus/ exist):
-1. `wmr_drive/backends/foo_schema.py`: `class FooDriveConfig(DriveSection, frozen=True, tag="foo",
-   tag_field="type")` (from wmr_drive.config_base) with its keys, bounds and defaults; override
-   `check_pair(self, left, bus)` for rules across both wheels (raise ValueError("drives.left.x: ...")).
-   Import only msgspec and wmr_drive.config_base (CAN types: can_schema.check_can_pair).
+1. `wmr_drive/config/drives/foo.py`: `class FooDriveConfig(DriveSection, frozen=True, tag="foo",
+   tag_field="type")` (from wmr_drive.config.base) with its keys, bounds and defaults, each with
+   its `doc("...")`; override `check_pair(self, left, bus)` for rules across both wheels (raise
+   ValueError("drives.left.x: ...")). Import only msgspec and wmr_drive.config.base (CAN types:
+   wmr_drive.config.drives.can.check_can_pair); add it to `DRIVE_SCHEMAS` in
+   wmr_drive/config/drives/__init__.py.
 2. `wmr_drive/backends/foo.py`: `class FooBackend(Backend)` (or `CanBackend` for a CAN drive: then
    only `_open_drive` and `_sim_mount`) implementing `__init__(cfg)` (take the drives with
    `own_drives(cfg, FooDriveConfig)`), `build_hardware`, `lockstep_sim`, `embedded_sim` and
    `serve_sim`; define its own `SimLink` subclasses for the ways its drives reach the simulator.
    Import the driver and the simulator here only (the simulator inside the sim methods, so real
    hardware does not load it).
-3. One line in `registry.DRIVE_TYPES`: `DriveType(FooDriveConfig, "wmr_drive.backends.foo:FooBackend")`.
-Then add an example `config/foo.yaml` and tests; nothing else (config.py, cli/app.py) changes.
+3. One line in `registry.BACKENDS`: `"foo": "wmr_drive.backends.foo:FooBackend"`.
+Then add an example `config/foo.yaml` and tests; nothing else (the config's sections, cli/app.py)
+changes.
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ from contextlib import AbstractContextManager
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol, TypeVar, runtime_checkable
 
-from wmr_drive.config_base import ConfigError, DriveSection, WheelName
+from wmr_drive.config.base import ConfigError, DriveSection, WheelName
 
 if TYPE_CHECKING:  # wmr_drive.config imports this package: only type names from it and from drivers
     from drivers.base import Port, WheelDrive

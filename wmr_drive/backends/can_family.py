@@ -47,8 +47,8 @@ from wmr_drive.backends.sim_params import (
     sim_wiring,
 )
 from wmr_drive.config import Config, ConfigError
-from wmr_drive.config_base import WheelName
-from wmr_drive.config_sim import WheelTruth
+from wmr_drive.config.base import WheelName
+from wmr_drive.config.sim import WheelTruth
 
 if TYPE_CHECKING:
     from sim_bus.cia402 import Cia402Mount

@@ -9,10 +9,10 @@ from drivers.can_port import CanPort
 from drivers.cia402 import DEFAULT_EDS_PATH, Cia402Drive
 from wmr_drive.backends.base import own_drives
 from wmr_drive.backends.can_family import CanBackend
-from wmr_drive.backends.cia402_schema import Cia402DriveConfig
 from wmr_drive.config import Config, ConfigError
-from wmr_drive.config_base import WheelName
-from wmr_drive.config_sim import WheelTruth
+from wmr_drive.config.base import WheelName
+from wmr_drive.config.drives.cia402 import Cia402DriveConfig
+from wmr_drive.config.sim import WheelTruth
 
 if TYPE_CHECKING:
     from sim_bus.cia402 import Cia402Mount

@@ -9,10 +9,10 @@ from drivers.can_port import CanPort
 from drivers.odrive import OdriveAxis
 from wmr_drive.backends.base import own_drives, sim_of
 from wmr_drive.backends.can_family import CanBackend
-from wmr_drive.backends.odrive_schema import OdriveDriveConfig
 from wmr_drive.config import Config
-from wmr_drive.config_base import ConfigError, WheelName
-from wmr_drive.config_sim import WheelTruth
+from wmr_drive.config.base import ConfigError, WheelName
+from wmr_drive.config.drives.odrive import OdriveDriveConfig
+from wmr_drive.config.sim import WheelTruth
 
 if TYPE_CHECKING:
     from sim_bus.odrive import AxisMount

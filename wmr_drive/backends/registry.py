@@ -1,8 +1,9 @@
-"""The drive types: one line each, tying a `drives.<wheel>.type` name to its schema and its backend class.
+"""The drive types: one line each, tying a `drives.<wheel>.type` name to its backend class.
 
-The schemas are small msgspec structs imported here (wmr_drive.config builds the `drives` union
-from them); a backend class, with its protocol libraries (python-can, canopen, pyserial) and its
-simulator, is imported only when a config asks for that drive type.
+The schemas belong to the config (wmr_drive/config/drives/, listed in `DRIVE_SCHEMAS`; the config
+builds the `drives` union from them and knows nothing of the backends); this module maps each
+schema's tag to where its backend lives. A backend class, with its protocol libraries (python-can,
+canopen, pyserial) and its simulator, is imported only when a config asks for that drive type.
 """
 
 from __future__ import annotations
@@ -12,10 +13,8 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from wmr_drive.backends.base import Backend
-from wmr_drive.backends.cia402_schema import Cia402DriveConfig
-from wmr_drive.backends.odrive_schema import OdriveDriveConfig
-from wmr_drive.backends.roboclaw_schema import RoboclawDriveConfig
-from wmr_drive.config_base import ConfigError, DriveSection
+from wmr_drive.config.base import ConfigError, DriveSection
+from wmr_drive.config.drives import DRIVE_SCHEMAS
 
 if TYPE_CHECKING:
     from wmr_drive.config import Config
@@ -33,18 +32,30 @@ class DriveType:
         return str(self.schema.__struct_config__.tag)
 
 
-# One line per drive type (the first one's schema is the default of `drives`).
-DRIVE_TYPES: tuple[DriveType, ...] = (
-    DriveType(OdriveDriveConfig, "wmr_drive.backends.odrive:OdriveBackend"),
-    DriveType(Cia402DriveConfig, "wmr_drive.backends.cia402:Cia402Backend"),
-    DriveType(RoboclawDriveConfig, "wmr_drive.backends.roboclaw:RoboclawBackend"),
-)
+# One line per drive type: the `type:` tag of a schema in DRIVE_SCHEMAS -> its backend class.
+BACKENDS: dict[str, str] = {
+    "odrive": "wmr_drive.backends.odrive:OdriveBackend",
+    "cia402": "wmr_drive.backends.cia402:Cia402Backend",
+    "roboclaw": "wmr_drive.backends.roboclaw:RoboclawBackend",
+}
+
+
+def _drive_types() -> tuple[DriveType, ...]:
+    """DRIVE_SCHEMAS (in their order) with their backends; a schema without a backend, or a backend
+    without a schema, is a programming error caught at import."""
+    tags = [str(s.__struct_config__.tag) for s in DRIVE_SCHEMAS]
+    if sorted(tags) != sorted(BACKENDS):
+        raise RuntimeError(f"drive schemas {tags} and backends {sorted(BACKENDS)} differ (backends/registry.py)")
+    return tuple(DriveType(s, BACKENDS[tag]) for s, tag in zip(DRIVE_SCHEMAS, tags, strict=True))
+
+
+DRIVE_TYPES: tuple[DriveType, ...] = _drive_types()
 
 REGISTRY: dict[str, DriveType] = {t.name: t for t in DRIVE_TYPES}
 
 
 def drive_schemas() -> tuple[type[DriveSection], ...]:
-    """Every registered `drives.<wheel>` schema, in registry order."""
+    """Every registered `drives.<wheel>` schema, in registry order (the config's DRIVE_SCHEMAS)."""
     return tuple(t.schema for t in DRIVE_TYPES)
 
 

@@ -35,7 +35,6 @@ from wmr_drive.backends.base import (
     own_drives,
     sim_of,
 )
-from wmr_drive.backends.roboclaw_schema import RoboclawDriveConfig
 from wmr_drive.backends.sim_params import (
     fix_publishing,
     fixes_on_monotonic,
@@ -47,7 +46,8 @@ from wmr_drive.backends.sim_params import (
     sim_wiring,
 )
 from wmr_drive.config import Config, ConfigError
-from wmr_drive.config_base import WheelName
+from wmr_drive.config.base import WheelName
+from wmr_drive.config.drives.roboclaw import RoboclawDriveConfig
 
 if TYPE_CHECKING:
     from sim_bus.roboclaw import PtyRoboclawServer, RoboclawSimParams

@@ -7,8 +7,8 @@ from contextlib import AbstractContextManager, nullcontext
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
-from wmr_drive.config_base import ConfigError, WheelName
-from wmr_drive.config_sim import WheelTruth, wiring_truth
+from wmr_drive.config.base import ConfigError, WheelName
+from wmr_drive.config.sim import WheelTruth, wiring_truth
 
 if TYPE_CHECKING:  # the simulator is imported when a simulated robot is built, never for real drives
     from sim_bus.faults import FaultParams
@@ -17,7 +17,7 @@ if TYPE_CHECKING:  # the simulator is imported when a simulated robot is built, 
     from sim_bus.pose_fixes import PoseFixParams
     from wmr_drive.backends.base import FixPublishing
     from wmr_drive.config import Config, SimConfig
-    from wmr_drive.config_sim import PoseFixesConfig
+    from wmr_drive.config.sim import PoseFixesConfig
 
 
 def sim_wheel_params(sim: SimConfig, wheel: WheelName, gear_ratio: float, encoder_counts_per_rev: int) -> WheelParams:

@@ -19,8 +19,8 @@ from wmr_drive.tools.docs_ref.schema_walk import FieldRow, rows, walk
 _INTRO = """\
 # Config reference
 
-Every key of a robot config file (YAML), generated from the schema in `wmr_drive/config*.py` and
-the drive schemas in `wmr_drive/backends/*_schema.py` when the documentation is built: the type,
+Every key of a robot config file (YAML), generated from the schema in `wmr_drive/config/` (the
+drive schemas in `wmr_drive/config/drives/`) when the documentation is built: the type,
 the default, the unit (every quantity's name ends in its unit), the bounds that `check-config`
 enforces and the key's description, which is written once, beside the field. Unknown keys are
 errors. Validate a file with `wmr-drive check-config FILE`; `--set key.path=value` overrides one key.

@@ -7,8 +7,8 @@ from typing import Annotated, Literal
 
 import msgspec
 
-from wmr_drive.backends.can_schema import check_can_pair
-from wmr_drive.config_base import Direction, DriveSection, GearRatio, doc
+from wmr_drive.config.base import Direction, DriveSection, GearRatio, doc
+from wmr_drive.config.drives.can import check_can_pair
 
 
 class Cia402DriveConfig(DriveSection, frozen=True, tag="cia402", tag_field="type"):

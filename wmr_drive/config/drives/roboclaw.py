@@ -7,7 +7,7 @@ from typing import Annotated, Literal
 
 import msgspec
 
-from wmr_drive.config_base import Direction, DriveSection, GearRatio, doc
+from wmr_drive.config.base import Direction, DriveSection, GearRatio, doc
 
 
 class RoboclawDriveConfig(DriveSection, frozen=True, tag="roboclaw", tag_field="type"):

@@ -1,9 +1,13 @@
 """The one config schema: typed, frozen, with defaults and units, validated with msgspec.
 
 Only the entry point (cli.py) loads a file; everything else receives these frozen structs or
-plain values taken from them. Key names are the stable, documented user interface. Each drive
-type's `drives.<wheel>` schema lives beside its backend (wmr_drive/backends/*_schema.py); the
-`drives` section is the union of the registered ones.
+plain values taken from them. Key names are the stable, documented user interface.
+
+The package is the schema and knows nothing of the backends (import-linter contract
+`config-knows-no-backends`): the building blocks are in base.py, the `localization` and `sim`
+sections' parts in localization.py and sim.py, each drive type's `drives.<wheel>` schema in
+drives/<type>.py; the `drives` section is the union of `drives.DRIVE_SCHEMAS`. The backends
+import the config, and their registry maps each schema's `type` to its backend class.
 
 Errors name the file, the key path and what was expected, e.g.
 ``robot.yaml: robot.wheel_radius_m: Expected `float` > 0.0``.
@@ -21,16 +25,16 @@ import msgspec
 import yaml
 
 # The drive schemas and ConfigError are re-exported: `from wmr_drive.config import ...` keeps working.
-from wmr_drive.backends.cia402_schema import Cia402DriveConfig as Cia402DriveConfig
-from wmr_drive.backends.odrive_schema import OdriveDriveConfig as OdriveDriveConfig
-from wmr_drive.backends.registry import drive_schemas
-from wmr_drive.backends.roboclaw_schema import RoboclawDriveConfig as RoboclawDriveConfig
-from wmr_drive.config_base import ConfigError as ConfigError
-from wmr_drive.config_base import DriveSection, doc
-from wmr_drive.config_base import Section as _Section
-from wmr_drive.config_base import WheelName as WheelName
-from wmr_drive.config_localization import LocalizationConfig
-from wmr_drive.config_sim import PoseFixesConfig, SlipEventConfig, WiringConfig, wiring_truth
+from wmr_drive.config.base import ConfigError as ConfigError
+from wmr_drive.config.base import DriveSection, doc
+from wmr_drive.config.base import Section as _Section
+from wmr_drive.config.base import WheelName as WheelName
+from wmr_drive.config.drives import DRIVE_SCHEMAS
+from wmr_drive.config.drives import Cia402DriveConfig as Cia402DriveConfig
+from wmr_drive.config.drives import OdriveDriveConfig as OdriveDriveConfig
+from wmr_drive.config.drives import RoboclawDriveConfig as RoboclawDriveConfig
+from wmr_drive.config.localization import LocalizationConfig
+from wmr_drive.config.sim import PoseFixesConfig, SlipEventConfig, WiringConfig, wiring_truth
 
 # Bounded types: an upper bound also rejects inf; every comparison rejects NaN.
 PositiveLength = Annotated[float, msgspec.Meta(gt=0.0, le=100.0)]
@@ -114,13 +118,13 @@ class SafetyConfig(_Section, frozen=True):
     stop_timeout_s: Annotated[PositiveSeconds, doc("shutdown: zero and IDLE must be sent within this")] = 0.2
 
 
-# `drives.<wheel>`: one schema per drive type, each beside its backend (wmr_drive/backends/*_schema.py);
-# msgspec decodes the tagged union of the registered ones. Type checkers see their common base:
-# code that needs a drive type's keys narrows with isinstance (the backends do).
+# `drives.<wheel>`: one schema per drive type (config/drives/<type>.py); msgspec decodes the tagged
+# union of DRIVE_SCHEMAS. Type checkers see their common base: code that needs a drive type's keys
+# narrows with isinstance (the backends do).
 if TYPE_CHECKING:
     DriveConfig: TypeAlias = DriveSection
 else:
-    DriveConfig = Union[drive_schemas()]  # noqa: UP007 (a union built at run time)
+    DriveConfig = Union[DRIVE_SCHEMAS]  # noqa: UP007 (a union built at run time)
 
 
 class DrivesConfig(_Section, frozen=True):

@@ -11,8 +11,8 @@ from typing import Annotated, Literal
 
 import msgspec
 
-from wmr_drive.config_base import Section as _Section
-from wmr_drive.config_base import doc
+from wmr_drive.config.base import Section as _Section
+from wmr_drive.config.base import doc
 
 __all__ = ["LocalizationConfig"]
 

@@ -1,8 +1,8 @@
-"""Building blocks of the config schema, shared by `wmr_drive.config` and the backends' drive schemas.
+"""Building blocks of the config schema, shared by its sections and the drive schemas (config/drives/).
 
-It imports msgspec only, so `wmr_drive.config` (which assembles the `drives` union from the
-backends registry) and each backend's `drives.<wheel>` schema can both import it without an
-import cycle.
+It imports msgspec only, so every module of the config package (`wmr_drive.config`, which
+assembles the `drives` union, and each drive type's `drives.<wheel>` schema) can import it without
+an import cycle.
 """
 
 from __future__ import annotations
@@ -37,9 +37,9 @@ class Section(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=T
 class DriveSection(Section, frozen=True):
     """Base of one drive type's `drives.<wheel>` schema.
 
-    A subclass is a tagged struct (`tag="<type>", tag_field="type"`) registered in
-    `wmr_drive.backends.registry`; the config's `drives.right`/`drives.left` are the union of all
-    registered ones.
+    A subclass is a tagged struct (`tag="<type>", tag_field="type"`) in `wmr_drive/config/drives/`,
+    listed in `wmr_drive.config.drives.DRIVE_SCHEMAS`; the config's `drives.right`/`drives.left` are
+    the union of those. `wmr_drive.backends.registry` maps each tag to its backend class.
     """
 
     def check_pair(self, left: Self, bus: Mapping[str, object]) -> None:

@@ -13,7 +13,7 @@ from typing import Annotated, Any, Literal
 
 import msgspec
 
-from wmr_drive.config_base import Direction, DriveSection, GearRatio, Section, WheelName, doc
+from wmr_drive.config.base import Direction, DriveSection, GearRatio, Section, WheelName, doc
 
 SimSeconds = Annotated[float, msgspec.Meta(ge=0.0, le=1.0e6)]  # simulated time
 
