@@ -1,4 +1,4 @@
-"""The backend seam: one registry of drive types, schemas beside their backends, lazy protocol libraries."""
+"""The backend seam: one registry of drive types (the config's schemas -> backends), lazy protocol libraries."""
 
 from __future__ import annotations
 
@@ -38,6 +38,16 @@ def test_every_registered_drive_type_decodes_as_its_own_schema_and_builds_its_ba
         assert issubclass(cls, Backend)
         backend = backend_for(cfg)
         assert type(backend) is cls and isinstance(backend, Backend)
+
+
+def test_the_registry_gives_each_config_drive_schema_its_backend(monkeypatch: pytest.MonkeyPatch) -> None:
+    from wmr_drive.backends import registry
+    from wmr_drive.config.drives import DRIVE_SCHEMAS
+
+    assert tuple(t.schema for t in DRIVE_TYPES) == DRIVE_SCHEMAS  # the config's order: odrive is the default
+    monkeypatch.setattr(registry, "DRIVE_SCHEMAS", DRIVE_SCHEMAS[:2])  # a backend without its schema
+    with pytest.raises(RuntimeError, match=r"drive schemas \['odrive', 'cia402'\] and backends .* differ"):
+        registry._drive_types()
 
 
 def test_an_unregistered_type_is_refused_by_the_schema() -> None:
@@ -101,10 +111,13 @@ def test_the_config_and_a_backend_load_only_the_libraries_of_that_drive_type() -
         "import wmr_drive.config as c\n"
         "heavy = ('can', 'canopen', 'serial', 'sim_bus', 'drivers')\n"
         "print(sorted(m for m in heavy if m in sys.modules))\n"
+        "print(sorted(m for m in sys.modules if m.startswith('wmr_drive.') and m != 'wmr_drive.config'"
+        " and not m.startswith('wmr_drive.config.')))\n"
         "from wmr_drive.backends import backend_for\n"
         f"backend_for(c.load({str(REPO / 'config' / 'sim.yaml')!r}))\n"
         "print(sorted(m for m in heavy if m in sys.modules))\n"
     )
     out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True,
                          timeout=60).stdout.splitlines()
-    assert out == ["[]", "['can', 'drivers']"]  # odrive: python-can; no canopen, no serial, no simulator
+    assert out[1] == "[]"  # the config (schemas included) loads nothing else of wmr_drive: no backend
+    assert [out[0], out[2]] == ["[]", "['can', 'drivers']"]  # odrive: python-can; no canopen, no serial, no sim

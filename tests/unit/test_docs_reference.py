@@ -17,7 +17,7 @@ import pytest
 
 from wmr_drive.cli.main import build_parser, main
 from wmr_drive.config import Config
-from wmr_drive.config.base import Section, doc
+from wmr_drive.config.base import DriveSection, Section, doc
 from wmr_drive.runtime.trajectory_specs import parse_trajectory
 from wmr_drive.telemetry.schema import KEY_SPACE, decode_command, decode_trajectory
 from wmr_drive.tools.docs_ref import can_ref, cli_ref, config_ref, examples, zenoh_ref
@@ -61,6 +61,56 @@ class _Outer(Section, frozen=True):
 def test_a_field_without_a_description_is_found_at_any_depth() -> None:
     found = [r.path for path, struct in walk(_Outer) for r in rows(struct, path) if not r.description]
     assert found == ["maybe", "inner.bare"]
+
+
+# A config in the shapes of the real one: a tagged drive union on a pair of wheels alike
+# (`drives.<wheel>`), an optional section, a list of sections, three levels down.
+class _Leaf(Section, frozen=True):
+    documented: Annotated[int, doc("has one")] = 0
+    bare_leaf: int = 0
+
+
+class _Mid(Section, frozen=True):
+    leaves: Annotated[list[_Leaf], doc("a list of sections")] = msgspec.field(default_factory=list)
+    bare_mid: Annotated[float, msgspec.Meta(ge=0.0)] = 0.0  # bounds, but no description
+
+
+class _DriveA(DriveSection, frozen=True, tag="a", tag_field="type"):
+    node_id: Annotated[int, doc("has one")] = 0
+    bare_a: str | None = None
+
+
+class _DriveB(DriveSection, frozen=True, tag="b", tag_field="type"):
+    bare_b: int = 0
+
+
+class _Pair(Section, frozen=True):
+    right: Annotated[_DriveA | _DriveB, doc("the right one")] = _DriveA()
+    left: Annotated[_DriveA | _DriveB, doc("the left one")] = _DriveA()
+
+
+class _Root(Section, frozen=True):
+    drives: Annotated[_Pair, doc("two wheels")] = _Pair()
+    sim: Annotated[_Mid | None, doc("optional")] = None
+    bare_top: bool = False
+
+
+def test_the_config_check_finds_a_field_without_a_description_in_every_shape(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(config_ref, "Config", _Root)
+    assert config_ref.undocumented() == [
+        "bare_top", "drives.<wheel>.bare_a", "drives.<wheel>.bare_b", "sim.bare_mid", "sim.leaves.bare_leaf"]
+
+
+def test_no_type_alias_of_the_config_carries_a_description() -> None:
+    assert config_ref.described_aliases() == []
+
+
+def test_a_type_alias_with_a_description_is_found() -> None:
+    described = Annotated[float, msgspec.Meta(ge=0.0, description="s")]
+    namespace = {"Plain": Annotated[float, msgspec.Meta(ge=0.0)], "Described": described,
+                 "Optional": described | None, "Number": float, "Config": Config}
+    assert config_ref.aliases_with_description(namespace) == ["Described", "Optional"]
 
 
 def test_an_option_without_help_is_found(monkeypatch: pytest.MonkeyPatch) -> None:

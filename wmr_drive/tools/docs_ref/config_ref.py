@@ -3,15 +3,24 @@
 Every key of every section with its type, default, unit (from the key's name), bounds (what msgspec
 checks) and its one-line description, which lives once beside the field in the schema
 (`Annotated[T, msgspec.Meta(description=...)]`). `undocumented()` lists the keys without one: a
-test fails on any.
+test fails on any, and `described_aliases()` the shared type aliases that carry a description
+(which would document every key using them, however little it says about each).
 """
 
 from __future__ import annotations
 
+import importlib
+import pkgutil
 import re
+import typing
+from collections.abc import Mapping
+from types import ModuleType
+from typing import Annotated
 
+import msgspec
 import msgspec.inspect as mi
 
+import wmr_drive.config
 from wmr_drive.config import Config
 from wmr_drive.tools.docs_ref.markdown import code, prose
 from wmr_drive.tools.docs_ref.schema_walk import FieldRow, rows, walk
@@ -42,6 +51,31 @@ def config_rows() -> list[tuple[str, mi.StructType, list[FieldRow]]]:
 def undocumented() -> list[str]:
     """The key paths whose field has no description."""
     return [r.path for _, _, section in config_rows() for r in section if not r.description]
+
+
+def _carries_description(t: object) -> bool:
+    """`Annotated[..., msgspec.Meta(description=...)]`, also as a member of a union (`X | None`)."""
+    if typing.get_origin(t) is Annotated:
+        return any(isinstance(m, msgspec.Meta) and m.description for m in t.__metadata__)  # type: ignore[attr-defined]
+    return any(_carries_description(a) for a in typing.get_args(t))
+
+
+def aliases_with_description(namespace: Mapping[str, object]) -> list[str]:
+    """The names in `namespace` bound to a type alias that carries a description."""
+    return [name for name, value in namespace.items() if _carries_description(value)]
+
+
+def _config_modules() -> list[ModuleType]:
+    pkg = wmr_drive.config
+    found = pkgutil.walk_packages(pkg.__path__, f"{pkg.__name__}.")
+    return [pkg, *(importlib.import_module(m.name) for m in found)]
+
+
+def described_aliases() -> list[str]:
+    """Type aliases of the config package (`Seconds = Annotated[float, msgspec.Meta(...)]`) that carry a
+    description: it would document every key using the alias, and a key added with it and no doc()
+    of its own would pass `undocumented()`. Descriptions go beside the field; aliases carry bounds."""
+    return [f"{m.__name__}.{name}" for m in _config_modules() for name in aliases_with_description(vars(m))]
 
 
 def _title(path: str, struct: mi.StructType) -> str:
