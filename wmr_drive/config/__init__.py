@@ -160,13 +160,15 @@ class FaultsConfig(_Section, frozen=True):
     corrupt_fraction: Annotated[Fraction, doc("share of device frames sent corrupted")] = 0.0
     corrupt_mode: Annotated[Literal["length", "nan"], doc("how a corrupted frame is broken")] = "nan"
     slip_events: Annotated[list[SlipEventConfig], doc(
-        "the exception to 'switchable at run time': a schedule in simulated time, fixed at start",
-    )] = msgspec.field(default_factory=list)
+        "wheel slips (patches of ice): the exception to 'switchable at run time', a schedule in simulated "
+        "time, fixed at start")] = msgspec.field(default_factory=list)
 
 
 class SimConfig(_Section, frozen=True):
-    right_wheel_radius_m: Annotated[PositiveLength, doc("true radii; a worn wheel is one value")] = 0.11
-    left_wheel_radius_m: Annotated[PositiveLength, doc("true left wheel radius")] = 0.11
+    right_wheel_radius_m: Annotated[PositiveLength, doc(
+        "true right wheel radius (a worn wheel: one of the two radii differs)")] = 0.11
+    left_wheel_radius_m: Annotated[PositiveLength, doc(
+        "true left wheel radius (a worn wheel: one of the two radii differs)")] = 0.11
     motor_time_constant_s: Annotated[Seconds, doc("first-order motor velocity lag")] = 0.0
     right_motor_time_constant_s: Annotated[Seconds | None, doc("None: motor_time_constant_s")] = None
     left_motor_time_constant_s: Annotated[Seconds | None, doc("None: motor_time_constant_s")] = None
