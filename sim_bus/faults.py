@@ -1,6 +1,6 @@
 """Fault injection for the simulated robot, switchable at run time.
 
-The names match the config's ``sim.faults`` keys (wmr_drive/config.py, FaultsConfig), but this
+The names match the config's ``sim.faults`` keys (wmr_drive/config/__init__.py, FaultsConfig), but this
 module never imports the config: it takes plain values (`FaultParams`) and is switched through
 `FaultInjector` attributes or `FaultInjector.set(name, value)` (the hub's out-of-band command).
 

@@ -195,7 +195,7 @@ def test_params_and_injector_take_the_config_fault_names() -> None:
 
     names = set(FaultInjector().snapshot())
     assert names == {n for n in get_type_hints(FaultParams) if n != "seed"}
-    # The config's sim.faults keys (wmr_drive/config.py FaultsConfig) are the same names, but for
+    # The config's sim.faults keys (wmr_drive/config/__init__.py FaultsConfig) are the same names, but for
     # slip_events: a schedule in simulated time for the plant (sim_bus/ground.py), not a frame fault.
     config = pytest.importorskip("wmr_drive.config")
     assert names == set(config.FaultsConfig.__struct_fields__) - {"slip_events"}
