@@ -1,6 +1,6 @@
 # A real robot: two ODrive axes (firmware 0.5.x, CANSimple) on SocketCAN interface can0.
 # Copy to /etc/wmr-drive/robot1.yaml and adjust; check it with `wmr-drive check-config FILE`.
-# Every key is optional unless noted; omitted keys take the defaults shown in the README.
+# Every key is optional unless noted; omitted keys take their defaults (docs: the config reference).
 
 robot:
   id: robot1                    # names the Zenoh key prefix wmr/robot1 (letters, digits, - and _)
@@ -62,6 +62,6 @@ telemetry:
   # key_prefix: wmr/robot1      # default wmr/<robot.id>
   zenoh:                        # inserted into zenoh.Config key by key
     mode: peer
-    listen/endpoints: ["tcp/127.0.0.1:7447"]   # LAN access: see README "Zenoh on a network"
+    listen/endpoints: ["tcp/127.0.0.1:7447"]   # LAN access: docs/telemetry.md, "Zenoh on a network"
     scouting/multicast/enabled: false
   # zenoh_config_file: /etc/wmr-drive/zenoh.json5   # a full Zenoh config (TLS, auth, routers) instead

@@ -78,6 +78,6 @@ telemetry:
   # key_prefix: wmr/robot1      # default wmr/<robot.id>
   zenoh:                        # inserted into zenoh.Config key by key
     mode: peer
-    listen/endpoints: ["tcp/127.0.0.1:7447"]   # LAN access: see README "Zenoh on a network"
+    listen/endpoints: ["tcp/127.0.0.1:7447"]   # LAN access: docs/telemetry.md, "Zenoh on a network"
     scouting/multicast/enabled: false
   # zenoh_config_file: /etc/wmr-drive/zenoh.json5   # a full Zenoh config (TLS, auth, routers) instead

@@ -1,6 +1,6 @@
 # A real robot: one Basicmicro RoboClaw (packet serial) driving both wheels over USB.
 # Copy to /etc/wmr-drive/robot1.yaml and adjust; check it with `wmr-drive check-config FILE`.
-# Every key is optional unless noted; omitted keys take the defaults shown in the README.
+# Every key is optional unless noted; omitted keys take their defaults (docs: the config reference).
 # In Basicmicro Motion Studio first: packet serial mode at address 0x80, the baud rate below,
 # encoders on both channels and a tuned velocity PID with QPPS set (the driver sends speeds in
 # encoder counts per second with command 37 and leaves the controller's own PID to hold them).
@@ -86,6 +86,6 @@ telemetry:
   # key_prefix: wmr/robot1      # default wmr/<robot.id>
   zenoh:                        # inserted into zenoh.Config key by key
     mode: peer
-    listen/endpoints: ["tcp/127.0.0.1:7447"]   # LAN access: see README "Zenoh on a network"
+    listen/endpoints: ["tcp/127.0.0.1:7447"]   # LAN access: docs/telemetry.md, "Zenoh on a network"
     scouting/multicast/enabled: false
   # zenoh_config_file: /etc/wmr-drive/zenoh.json5   # a full Zenoh config (TLS, auth, routers) instead

@@ -53,8 +53,8 @@ telemetry:
     listen/endpoints: ["tcp/127.0.0.1:7447"]
     scouting/multicast/enabled: false
 
-# External pose fixes and online calibration of C_r, C_l, l_a (README "Localization and online
-# calibration"). Off: the daemon tracks its odometry, as without this section.
+# External pose fixes and online calibration of C_r, C_l, l_a (docs/localization.md,
+# "In short"). Off: the daemon tracks its odometry, as without this section.
 # localization:
 #   enabled: true
 #   latency_s: 0.1            # fixes without t_capture_s: stamped at arrival minus this

@@ -2,7 +2,7 @@
 
 Off by default: with `enabled: false` the daemon behaves exactly as without the section. The
 meaning of each key and the defaults' origin: docs/calibration.md (the research note's §1.10)
-and the README's "Localization and online calibration". Units are in the names.
+and docs/localization.md ("In short"). Units are in the names.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ class LocalizationConfig(_Section, frozen=True):
     enabled: Annotated[bool, doc(
         "take external pose fixes on <prefix>/fix and calibrate the geometry online (off: as without the "
         "section)")] = False
-    # --- the fixes (`<prefix>/fix`, JSON; see the README)
+    # --- the fixes (`<prefix>/fix`, JSON; see docs/localization.md)
     latency_s: Annotated[_Seconds, doc("a fix without t_capture_s is stamped at arrival minus this")] = 0.1
     fix_std_xy_m: Annotated[_Positive, doc("1-sigma position noise of a fix that gives no std_xy_m")] = 0.01
     fix_std_theta_rad: Annotated[_Positive | None, doc(

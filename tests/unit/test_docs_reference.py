@@ -222,7 +222,7 @@ def test_every_json_example_decodes_as_its_payload_or_trajectory() -> None:
                     if required and required <= value.keys() <= fields:
                         decode_command(json.dumps(value).encode(), cls)  # RejectedCommand names what is wrong
                         checked += 1
-    assert checked >= 2  # localization.md's fix, the README's trajectories
+    assert checked >= 2  # localization.md's fix, controllers.md's trajectories
 
 
 def test_angle_brackets_of_the_code_stay_text_outside_code_spans() -> None:

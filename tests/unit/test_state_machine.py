@@ -1,5 +1,5 @@
-"""The pure state machine: every state and transition of the README and every fault path (the reset
-rules, rejections and STOPPING follow in test_state_machine_reset.py).
+"""The pure state machine: every state and transition that docs/architecture.md names ("States:") and
+every fault path (the reset rules, rejections and STOPPING follow in test_state_machine_reset.py).
 
 No drives, no ports, no clock: each test hands `StateMachine.step` the readings of one cycle and
 checks what the step asks the loop to do. Readings are fresh and both drives armed and alive
@@ -139,9 +139,10 @@ def status(*, armed: bool = True, state: str = "CLOSED_LOOP", code: int = 0, tex
 
 
 # ---------------------------------------------------------------------------- the state list itself
-def test_the_states_are_exactly_those_the_readme_names() -> None:
-    text = (REPO / "README.md").read_text(encoding="utf-8")
-    paragraph = text[text.index("States:"):text.index("### Safety")]
+def test_the_states_are_exactly_those_the_docs_name() -> None:
+    text = (REPO / "docs" / "architecture.md").read_text(encoding="utf-8")
+    start = text.index("States:")
+    paragraph = text[start:text.index("\n#", start)]  # to the next heading
     named = set(re.findall(r"`([A-Z]+)`", paragraph))
     assert named == {s.value for s in State} == set(STATES)
 

@@ -1,6 +1,6 @@
 """The daemon's state machine: one `step(inputs, commands) -> outputs` per control cycle. Pure.
 
-States (README, "States:" and "### Safety"): STARTING (arming the drives) -> IDLE / TRACKING /
+States (docs/architecture.md, "States:", and docs/safety.md): STARTING (arming the drives) -> IDLE / TRACKING /
 TELEOP (armed) -> FAULT / ESTOP (zero sent, drives IDLE, still reading and publishing) ->
 STOPPING (shutdown). The machine owns odometry, the controller, the limiter, the active and
 the queued trajectory, the arming timer, the fault text and the counters. It does no I/O and

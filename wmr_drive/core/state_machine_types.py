@@ -52,7 +52,7 @@ __all__ = [
 
 
 class State(StrEnum):
-    """The daemon's states (README, "States:"); a StrEnum, so `state == "FAULT"` holds."""
+    """The daemon's states (docs/architecture.md, "States:"); a StrEnum, so `state == "FAULT"` holds."""
 
     STARTING = "STARTING"  # arming the drives
     IDLE = "IDLE"  # armed, standing still

@@ -5,7 +5,7 @@
 #
 # Controllers: A = conventional, B = position-orientation, C = proposed.
 # Scenario: the diagonal (0, 0) -> (10, 10), plotted every 10 ms, with the gains of Table VI.
-# Wheel 1 is the right wheel and wheel 2 the left one (README, "Controllers": Table I's labels
+# Wheel 1 is the right wheel and wheel 2 the left one (docs/controllers.md, "Choosing a controller": Table I's labels
 # contradict the paper's own kinematic equations, which hold as printed with this choice).
 #
 # Loaded by wmr_drive.tools.paper_published; `wmr-drive paper --published FILE` reads another

@@ -20,8 +20,8 @@
 # - Anti-windup: notify_applied() sets w_cmd to the commands the limiter let through, and
 #   while the limiter is cutting the output int(E dt) is frozen (conditional integration).
 # - Every state is clamped to a finite bound so finite inputs always give finite outputs.
-# Repair (issue 16; reasoning, poles and the default of Kn in the README, "The proposed
-# controller"): the orientation loop steers to a corrected heading theta_c = theta_d + delta,
+# Repair (issue 16; reasoning, poles and the default of Kn in docs/controllers.md, "The
+# proposed controller as shipped"): the orientation loop steers to a corrected heading theta_c = theta_d + delta,
 #   delta = atan(Kn e_n v_r / (v_r^2 + V_F^2)),  V_F = LATERAL_FADE_SPEED_M_S,
 # and the compensator's reference follows it: E_ref = 2 l_a (theta_c - theta_0). The lateral
 # error steers the heading as Kanayama's Ky term does; Kn [1/s] is the rate at which e_n decays
