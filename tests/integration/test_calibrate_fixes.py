@@ -11,8 +11,8 @@ import pytest
 from wmr_drive.cli.main import main
 from wmr_drive.config import load
 from wmr_drive.runtime.calibration_store import load_calibration
-from wmr_drive.tools import calibrate
-from wmr_drive.tools.calibrate_guided import run_fixes
+from wmr_drive.tools.calibrate import command as calibrate
+from wmr_drive.tools.calibrate.guided import run_fixes
 
 REPO = Path(__file__).resolve().parents[2]
 CONFIG = str(REPO / "config" / "sim.yaml")

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from wmr_drive.cli.main import EXIT_CONFIG, main
-from wmr_drive.tools import calibrate_live
+from wmr_drive.tools.calibrate import live as calibrate_live
 
 REPO = Path(__file__).resolve().parents[2]
 CONFIG = str(REPO / "config" / "sim.yaml")

@@ -11,9 +11,9 @@ import pytest
 
 from wmr_drive.cli.main import main
 from wmr_drive.config import ConfigError, load
-from wmr_drive.tools.calibrate_runs import FileMeasurer, SimRunner, prompt_measurement, simulated_truth
-from wmr_drive.tools.calibrate_umbmark import RunEnd, UmbmarkOptions, run_umbmark
-from wmr_drive.tools.umbmark import Odometry, return_error, square_points, umbmark_correction
+from wmr_drive.tools.calibrate.runs import FileMeasurer, SimRunner, prompt_measurement, simulated_truth
+from wmr_drive.tools.calibrate.umbmark import RunEnd, UmbmarkOptions, run_umbmark
+from wmr_drive.tools.calibrate.umbmark_formulas import Odometry, return_error, square_points, umbmark_correction
 
 REPO = Path(__file__).resolve().parents[2]
 CONFIG = str(REPO / "config" / "sim.yaml")
@@ -117,7 +117,7 @@ def test_live_runs_drive_the_robot_in_real_time_and_take_the_operator_s_measurem
     # as real drives), the operator confirming each placement and typing each measured end.
     import uuid
 
-    from wmr_drive.tools.calibrate_live import LiveRunner
+    from wmr_drive.tools.calibrate.live import LiveRunner
 
     cfg = load(CONFIG, [f"bus.channel=wmr-live-{uuid.uuid4().hex[:8]}", "telemetry.enabled=false",
                         "sim.right_wheel_radius_m=0.09"])

@@ -1,4 +1,4 @@
-"""Issue 14's acceptance figures, judged on ground truth (wmr_drive/tools/calibration_scenarios.py).
+"""Issue 14's acceptance figures, judged on ground truth (wmr_drive/tools/bench/calibration_scenarios.py).
 
 `make test` runs every scenario that has a check over 3 seeds; `pytest -m calibration_long` runs
 the benchmark's 20 seeds (what `wmr-drive bench --calibration` reports; about half an hour on
@@ -13,8 +13,8 @@ from typing import Any
 
 import pytest
 
-from wmr_drive.tools.bench_calibration import run_scenario, summarise
-from wmr_drive.tools.calibration_scenarios import SCENARIOS, scenario
+from wmr_drive.tools.bench.calibration import run_scenario, summarise
+from wmr_drive.tools.bench.calibration_scenarios import SCENARIOS, scenario
 
 CHECKED = [s.name for s in SCENARIOS if s.checks]
 _RUNS: dict[tuple[str, tuple[int, ...]], list[dict[str, float]]] = {}

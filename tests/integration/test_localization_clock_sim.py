@@ -1,6 +1,6 @@
 """A fix source whose clock is not the robot's, in lock-step through the whole stack, judged on ground truth.
 
-The benchmark's set-up (wmr_drive/tools/calibration_scenarios.py: worn right wheel, fixes 5 Hz /
+The benchmark's set-up (wmr_drive/tools/bench/calibration_scenarios.py: worn right wheel, fixes 5 Hz /
 10 mm / 100 ms +- 20 ms, capture-stamped) on a 6 m diagonal, the simulated source's stamps
 `sim.pose_fixes.clock_offset_s` ahead of the robot's clock. With `localization.source_clock:
 unsynchronised` (and min_latency_s 0.08, the smallest latency the source has) the run must match
@@ -15,8 +15,8 @@ from typing import Any
 
 import pytest
 
-from wmr_drive.tools.bench_calibration import record_run, run_figures, scenario_config
-from wmr_drive.tools.calibration_scenarios import WORN_RIGHT, Scenario
+from wmr_drive.tools.bench.calibration import record_run, run_figures, scenario_config
+from wmr_drive.tools.bench.calibration_scenarios import WORN_RIGHT, Scenario
 
 LINE = ((0.0, 0.0), (6.0, 6.0))
 SHORT_DIAGONAL: dict[str, Any] = {"kind": "line", "start": [0.0, 0.0], "end": [6.0, 6.0], "speed": 0.1}

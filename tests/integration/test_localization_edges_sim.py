@@ -12,8 +12,8 @@ from functools import cache
 
 import pytest
 
-from wmr_drive.tools.bench_calibration import run_scenario
-from wmr_drive.tools.calibration_scenarios import scenario
+from wmr_drive.tools.bench.calibration import run_scenario
+from wmr_drive.tools.bench.calibration_scenarios import scenario
 
 SEED = 7
 

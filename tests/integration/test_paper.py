@@ -18,8 +18,8 @@ import numpy as np
 import pytest
 
 from wmr_drive.cli import main as cli
-from wmr_drive.tools.paper import GROUPS
-from wmr_drive.tools.paper_published import load_published
+from wmr_drive.tools.paper.command import GROUPS
+from wmr_drive.tools.paper.published import load_published
 
 HAS_MATPLOTLIB = importlib.util.find_spec("matplotlib") is not None
 needs_matplotlib = pytest.mark.skipif(not HAS_MATPLOTLIB, reason="matplotlib (the `plot` extra) is not installed")

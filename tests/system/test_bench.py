@@ -15,8 +15,8 @@ from typing import Any
 
 import pytest
 
-from wmr_drive.tools.bench_probes import PhasedLoopStats
-from wmr_drive.tools.bench_report import evaluate_targets, median_results, render_table
+from wmr_drive.tools.bench.probes import PhasedLoopStats
+from wmr_drive.tools.bench.report import evaluate_targets, median_results, render_table
 
 REPO = Path(__file__).resolve().parents[2]
 SECTIONS = ("loop", "cpu", "telemetry", "simulate", "startup")

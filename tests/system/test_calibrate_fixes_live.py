@@ -29,8 +29,8 @@ from wmr_drive.cli.main import main
 from wmr_drive.config import load
 from wmr_drive.runtime.calibration_store import load_calibration
 from wmr_drive.telemetry.session import close_session, open_session
-from wmr_drive.tools.calibrate_fixes import GuidedOptions, run_guided
-from wmr_drive.tools.calibrate_fixes_live import LiveFixSession
+from wmr_drive.tools.calibrate.fixes import GuidedOptions, run_guided
+from wmr_drive.tools.calibrate.fixes_live import LiveFixSession
 
 REPO = Path(__file__).resolve().parents[2]
 CONFIG = str(REPO / "config" / "sim.yaml")

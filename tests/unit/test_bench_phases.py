@@ -1,4 +1,4 @@
-"""The bench's cycle split (wmr_drive.tools.bench_phases): boundaries and python-can's share, on a
+"""The bench's cycle split (wmr_drive.tools.bench.phases): boundaries and python-can's share, on a
 fake core with a fake clock (no timing of real code here)."""
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ from typing import Any
 
 import pytest
 
-from wmr_drive.tools.bench_phases import PhaseTimer
+from wmr_drive.tools.bench.phases import PhaseTimer
 
 
 class FakeClock:

@@ -5,8 +5,8 @@ from __future__ import annotations
 import dataclasses
 
 from tests.unit.test_localization_log import fake_status
-from wmr_drive.tools.calibrate_fixes import GuidedOptions, GuidedReport, format_guided
-from wmr_drive.tools.umbmark import Odometry
+from wmr_drive.tools.calibrate.fixes import GuidedOptions, GuidedReport, format_guided
+from wmr_drive.tools.calibrate.umbmark_formulas import Odometry
 
 
 def _report() -> GuidedReport:

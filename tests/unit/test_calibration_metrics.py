@@ -1,4 +1,4 @@
-"""The calibration benchmark's figures on hand-made traces (wmr_drive/tools/calibration_metrics.py)."""
+"""The calibration benchmark's figures on hand-made traces (wmr_drive/tools/bench/calibration_metrics.py)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from wmr_drive.tools.calibration_metrics import (
+from wmr_drive.tools.bench.calibration_metrics import (
     Trace,
     controller_cross_track_m,
     cross_track_m,

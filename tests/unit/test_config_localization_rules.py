@@ -13,7 +13,7 @@ import pytest
 from wmr_drive.cli.localization_setup import localization_params_from
 from wmr_drive.cli.main import EXIT_CONFIG, main
 from wmr_drive.config import ConfigError, load
-from wmr_drive.tools.calibrate_guided import guided_config
+from wmr_drive.tools.calibrate.guided import guided_config
 
 REPO = Path(__file__).resolve().parents[2]
 SIM = str(REPO / "config" / "sim.yaml")

@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from wmr_drive.tools.estimator_cost import estimator_cost
+from wmr_drive.tools.bench.estimator_cost import estimator_cost
 
 
 def test_estimator_cost_times_predictions_and_200_ms_old_fixes_that_are_accepted() -> None:

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from wmr_drive.tools import paper_published as pp
+from wmr_drive.tools.paper import published as pp
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parents[2]
 def test_the_default_is_the_package_data_next_to_the_module() -> None:
     pub = pp.load_published()
     assert "package data" in pub.source
-    resource = resources.files("wmr_drive.tools").joinpath(pp.PACKAGE_TABLES)
+    resource = resources.files("wmr_drive.tools.paper").joinpath(pp.PACKAGE_TABLES)
     assert resource.is_file()
     assert Path(pp.__file__).with_name(pp.PACKAGE_TABLES).is_file()
     # a few values as the paper prints them (Tables II, III, IV, V and the Section V text)
@@ -32,8 +32,8 @@ def test_the_default_is_the_package_data_next_to_the_module() -> None:
 def test_pyproject_ships_the_data_file_in_a_non_editable_install() -> None:
     with (ROOT / "pyproject.toml").open("rb") as f:
         package_data = tomllib.load(f)["tool"]["setuptools"]["package-data"]["wmr_drive"]
-    assert f"tools/{pp.PACKAGE_TABLES}" in package_data
-    assert (ROOT / "wmr_drive" / "tools" / pp.PACKAGE_TABLES).is_file()
+    assert f"tools/paper/{pp.PACKAGE_TABLES}" in package_data
+    assert (ROOT / "wmr_drive" / "tools" / "paper" / pp.PACKAGE_TABLES).is_file()
 
 
 def test_another_file_laid_out_the_same_way_replaces_the_default(tmp_path: Path) -> None:

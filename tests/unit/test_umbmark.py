@@ -11,7 +11,13 @@ import math
 
 import pytest
 
-from wmr_drive.tools.umbmark import Odometry, return_error, square_points, straight_correction, umbmark_correction
+from wmr_drive.tools.calibrate.umbmark_formulas import (
+    Odometry,
+    return_error,
+    square_points,
+    straight_correction,
+    umbmark_correction,
+)
 
 NOMINAL = Odometry(1.0, 1.0, 0.32)
 

@@ -174,7 +174,7 @@ def ask_stdin(prompt: str) -> str:
 
 
 def run(args: argparse.Namespace, ask: Callable[[str], str] = ask_stdin) -> int:
-    from wmr_drive.tools.calibrate import quiet_drivers
+    from wmr_drive.tools.calibrate.command import quiet_drivers
     from wmr_drive.tools.commission.report import result_json, summary, write_log, write_report
 
     quiet_drivers(args)

@@ -6,7 +6,7 @@ lock-step, `<prefix>/fix` over Zenoh in real time), and move the wheels only thr
 state machine's wheel test (per-wheel speeds as a teleop setpoint: the limiter, the limits, the
 cmd_vel timeout, at most 0.15 m/s at the rim). Every ending of a move that is not its own end (a
 watch's verdict, a fault, an e-stop, Ctrl-C) stops the wheels; leaving the `with` block sends
-zero and disables both drives (in real time: tools/calibrate_live.RealtimeDaemon).
+zero and disables both drives (in real time: tools/calibrate/live.RealtimeDaemon).
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from wmr_drive.core.localization import PoseFix
 from wmr_drive.core.samples import CycleSample
 from wmr_drive.core.state_machine_types import ARMED_STATES, State, Stop, WheelTest
 from wmr_drive.runtime.control import ControlCore
-from wmr_drive.tools.calibrate_live import RunAborted
+from wmr_drive.tools.calibrate.live import RunAborted
 
 __all__ = ["LiveRobot", "LockstepRobot", "Recorded", "RunAborted", "Watch"]
 
@@ -180,7 +180,7 @@ class LiveRobot(_Base):
     pose fixes are needed (the `<prefix>/fix` subscriber)."""
 
     def __init__(self, cfg: Config, *, fixes: bool) -> None:
-        from wmr_drive.tools.calibrate_live import RealtimeDaemon
+        from wmr_drive.tools.calibrate.live import RealtimeDaemon
 
         self._stack = ExitStack()
         self.daemon = self._stack.enter_context(RealtimeDaemon(cfg, telemetry=fixes))

@@ -21,7 +21,7 @@ import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]
 RESULT_TAG = "BENCH-RESULT "  # a child's result line: the tag, then one JSON object
 CLOCK_TICKS_PER_S = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
 # How children start: this interpreter, and with `use_compiled` the compiled copy of `make fast`

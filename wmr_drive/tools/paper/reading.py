@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from wmr_drive.tools.paper_report import PaperResult, RunResult
+from wmr_drive.tools.paper.report import PaperResult, RunResult
 
 __all__ = ["reading"]
 

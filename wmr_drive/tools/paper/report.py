@@ -1,7 +1,7 @@
 """The Markdown report of `wmr-drive paper`: Tables II-V with the published values, errors, reading.
 
 Every measured number comes from the runs' metrics (wmr_drive.tools.run_metrics); every
-published one from paper_published.yaml (wmr_drive.tools.paper_published), never invented.
+published one from published.yaml (wmr_drive.tools.paper.published), never invented.
 """
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from wmr_drive.tools import paper_published as pp
-from wmr_drive.tools.paper_runs import GROUPS, NOMINAL_RADIUS_M, TRACK_HALF_WIDTH_M, PaperRun
+from wmr_drive.tools.paper import published as pp
+from wmr_drive.tools.paper.runs import GROUPS, NOMINAL_RADIUS_M, TRACK_HALF_WIDTH_M, PaperRun
 from wmr_drive.tools.run_metrics import (
     CONVERGENCE_DISTANCE_M,
     SETTLE_DISTANCE_M,

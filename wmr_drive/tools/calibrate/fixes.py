@@ -7,7 +7,7 @@ so l_a too), one loop at a time until the sigmas are below the acceptance thresh
 fixes' NIS per dof is in [0.8, 1.3] (the noise model fits) and no parameter hit a bound.
 
 The run drives a `GuidedSession`: the lock-step simulation (tools/lockstep.LockstepSession) or
-the robot in real time with fixes over Zenoh (tools/calibrate_fixes_live.LiveFixSession).
+the robot in real time with fixes over Zenoh (tools/calibrate/fixes_live.LiveFixSession).
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from wmr_drive.core.samples import CycleSample
-from wmr_drive.tools.umbmark import Odometry
+from wmr_drive.tools.calibrate.umbmark_formulas import Odometry
 
 
 class GuidedSession(Protocol):

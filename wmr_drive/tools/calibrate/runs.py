@@ -19,9 +19,9 @@ import msgspec
 import yaml
 
 from wmr_drive.config import Config, ConfigError
-from wmr_drive.tools.calibrate_umbmark import RunEnd
+from wmr_drive.tools.calibrate.umbmark import RunEnd
+from wmr_drive.tools.calibrate.umbmark_formulas import Odometry, Point
 from wmr_drive.tools.lockstep import LockstepSession
-from wmr_drive.tools.umbmark import Odometry, Point
 
 
 class InputEnded(ConfigError):

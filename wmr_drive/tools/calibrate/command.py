@@ -13,9 +13,9 @@ there: worn wheels, track, slip noise; the fixes from `sim.pose_fixes`); `--from
 UMBmark's measurements from ground truth, otherwise the operator types each run's measured end
 (or gives them all in `--measurements`). `umbmark --live` drives the robot of the config (real
 drives, or the embedded simulator) in real time instead, the operator putting it on the mark
-before each run (tools/calibrate_live.py); `fixes --live` drives the guided run on it in real
+before each run (tools/calibrate/live.py); `fixes --live` drives the guided run on it in real
 time, the fixes arriving on `<prefix>/fix` over Zenoh from the user's source, or from the
-embedded simulator's `sim.pose_fixes` (tools/calibrate_fixes_live.py). Neither may run while the
+embedded simulator's `sim.pose_fixes` (tools/calibrate/fixes_live.py). Neither may run while the
 daemon does (it owns the bus). Exit codes: 0 done (accepted), 1 not converged (not accepted),
 2 usage or config error, or the operator's input (stdin) ended before a run's confirmation or
 measurement (every run's daemon is stopped before its measurement is asked for), 3 a
@@ -33,8 +33,8 @@ from dataclasses import asdict
 from typing import Any
 
 from wmr_drive.config import ConfigError, load
-from wmr_drive.tools.calibrate_guided import add_fixes_arguments, run_fixes
-from wmr_drive.tools.calibrate_runs import (
+from wmr_drive.tools.calibrate.guided import add_fixes_arguments, run_fixes
+from wmr_drive.tools.calibrate.runs import (
     FileMeasurer,
     InputEnded,
     SimRunner,
@@ -44,8 +44,8 @@ from wmr_drive.tools.calibrate_runs import (
     simulated_truth,
     write_measurements,
 )
-from wmr_drive.tools.calibrate_umbmark import RunEnd, UmbmarkOptions, UmbmarkReport, format_report, run_umbmark
-from wmr_drive.tools.umbmark import Point
+from wmr_drive.tools.calibrate.umbmark import RunEnd, UmbmarkOptions, UmbmarkReport, format_report, run_umbmark
+from wmr_drive.tools.calibrate.umbmark_formulas import Point
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -140,7 +140,7 @@ def run(args: argparse.Namespace) -> int:
                                        else _Prompt())
     runner: Any
     if live:
-        from wmr_drive.tools.calibrate_live import LiveRunner, press_enter
+        from wmr_drive.tools.calibrate.live import LiveRunner, press_enter
 
         runner = LiveRunner(cfg, press_enter)
     else:

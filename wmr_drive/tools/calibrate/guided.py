@@ -1,8 +1,8 @@
-"""`wmr-drive calibrate fixes`: the command around the guided run (tools/calibrate_fixes.py).
+"""`wmr-drive calibrate fixes`: the command around the guided run (tools/calibrate/fixes.py).
 
 The config's robot with `localization.enabled` forced on and the fixes of `sim.pose_fixes`, in a
 lock-step simulation, or with `--live` the robot of the config in real time, the fixes arriving on
-`<prefix>/fix` over Zenoh (tools/calibrate_fixes_live.py); the result printed with its sigmas and
+`<prefix>/fix` over Zenoh (tools/calibrate/fixes_live.py); the result printed with its sigmas and
 NIS, and written to the state file (`--state-file`, else `localization.state_file` or its default)
 on `--yes` or confirmation.
 """
@@ -21,8 +21,8 @@ from typing import Any
 import msgspec
 
 from wmr_drive.config import Config, ConfigError, check_localization
-from wmr_drive.tools.calibrate_fixes import GuidedOptions, GuidedReport, format_guided, run_guided
-from wmr_drive.tools.calibrate_runs import configured_odometry, simulated_truth
+from wmr_drive.tools.calibrate.fixes import GuidedOptions, GuidedReport, format_guided, run_guided
+from wmr_drive.tools.calibrate.runs import configured_odometry, simulated_truth
 from wmr_drive.tools.lockstep import LockstepSession
 
 
@@ -103,7 +103,7 @@ def _guided_run(args: argparse.Namespace, cfg: Config, opts: GuidedOptions,
     if not args.live:
         with LockstepSession(cfg) as session:
             return run_guided(session, opts, progress)
-    from wmr_drive.tools.calibrate_fixes_live import LiveFixSession
+    from wmr_drive.tools.calibrate.fixes_live import LiveFixSession
 
     with LiveFixSession(cfg, init_timeout_s=args.init_timeout, fix_timeout_s=args.fix_timeout,
                         progress=progress) as live:
@@ -114,7 +114,7 @@ def _guided_run(args: argparse.Namespace, cfg: Config, opts: GuidedOptions,
 def run_fixes(args: argparse.Namespace, cfg: Config, ask: Callable[[str], str] = input) -> int:
     """Exit 0 accepted, 1 not accepted, 3 a live run aborted (the robot stopped); ConfigError: 2."""
     from wmr_drive.cli.localization_setup import state_file_path
-    from wmr_drive.tools.calibrate_live import RunAborted
+    from wmr_drive.tools.calibrate.live import RunAborted
 
     opts = _options(args)
     run_cfg = guided_config(cfg, args.seed, live=args.live)

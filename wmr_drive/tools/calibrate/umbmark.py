@@ -37,7 +37,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-from wmr_drive.tools.umbmark import (
+from wmr_drive.tools.calibrate.umbmark_formulas import (
     Odometry,
     Point,
     StraightResult,

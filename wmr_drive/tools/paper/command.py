@@ -6,9 +6,9 @@ ideal actuators and exact encoders (docs/controllers.md §8) and limits opened w
 bind (the paper's controllers ask for up to ~206 rad/s at a wheel for one cycle).
 Writes DIR/report.md, DIR/report.json, DIR/runs/<run>.csv and the figures DIR/fig8.png,
 DIR/fig9.png and DIR/diagonal.png (PNG, when matplotlib is installed).
-The experiments: wmr_drive.tools.paper_runs; metric definitions: wmr_drive.tools.run_metrics;
-the published values and verdicts: wmr_drive.tools.paper_published; the report:
-wmr_drive.tools.paper_report and paper_reading.
+The experiments: wmr_drive.tools.paper.runs; metric definitions: wmr_drive.tools.run_metrics;
+the published values and verdicts: wmr_drive.tools.paper.published; the report:
+wmr_drive.tools.paper.report and wmr_drive.tools.paper.reading.
 """
 
 from __future__ import annotations
@@ -26,10 +26,10 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from wmr_drive.tools import paper_published
-from wmr_drive.tools.paper_reading import reading
-from wmr_drive.tools.paper_report import PaperResult, RunResult, render_report
-from wmr_drive.tools.paper_runs import BASE_OVERRIDES, GROUPS, SPEED_M_S, PaperRun, paper_runs
+from wmr_drive.tools.paper import published as paper_published
+from wmr_drive.tools.paper.reading import reading
+from wmr_drive.tools.paper.report import PaperResult, RunResult, render_report
+from wmr_drive.tools.paper.runs import BASE_OVERRIDES, GROUPS, SPEED_M_S, PaperRun, paper_runs
 from wmr_drive.tools.run_metrics import (
     CONVERGENCE_DISTANCE_M,
     SETTLE_DISTANCE_M,
@@ -49,7 +49,7 @@ __all__ = [
     "run",
 ]
 
-DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "config" / "sim.yaml"
+DEFAULT_CONFIG = Path(__file__).resolve().parents[3] / "config" / "sim.yaml"
 FULL_END_M = (10.0, 10.0)
 FULL_DURATION_S = 150.0  # the 141.4 s line plus 8.6 s at rest
 SHORT_END_M = (math.sqrt(0.5), math.sqrt(0.5))  # a 1 m diagonal (10 s) for tests
@@ -81,7 +81,7 @@ def reproduce(
 ) -> PaperResult:
     """Run every experiment, compute the tables, draw the figures, write report.md/.json.
 
-    published: a YAML file of the paper's values laid out as wmr_drive/tools/paper_published.yaml
+    published: a YAML file of the paper's values laid out as wmr_drive/tools/paper/published.yaml
     (default: that file, shipped as package data).
     """
     wall0 = time.perf_counter()
@@ -208,7 +208,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--readme-figure", help="also write the small trajectories PNG here")
     parser.add_argument("--published",
                         help="another file of the paper's transcribed values, laid out as the default "
-                             f"(default: wmr_drive/tools/{paper_published.PACKAGE_TABLES}, package data)")
+                             f"(default: wmr_drive/tools/paper/{paper_published.PACKAGE_TABLES}, package data)")
 
 
 def run(args: argparse.Namespace) -> int:

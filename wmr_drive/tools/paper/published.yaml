@@ -8,7 +8,7 @@
 # Wheel 1 is the right wheel and wheel 2 the left one (README, "Controllers": Table I's labels
 # contradict the paper's own kinematic equations, which hold as printed with this choice).
 #
-# Loaded by wmr_drive.tools.paper_published; `wmr-drive paper --published FILE` reads another
+# Loaded by wmr_drive.tools.paper.published; `wmr-drive paper --published FILE` reads another
 # file laid out the same way.
 
 table_2_position:  # Table II, position trajectory (x and y rows)

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from wmr_drive.config import Config, load
-from wmr_drive.tools.calibration_metrics import (
+from wmr_drive.tools.bench.calibration_metrics import (
     Trace,
     controller_cross_track_m,
     cross_track_m,
@@ -30,10 +30,10 @@ from wmr_drive.tools.calibration_metrics import (
     value_at,
     window_stats,
 )
-from wmr_drive.tools.calibration_scenarios import BASE, FIGURE8_LOOP_S, SCENARIOS, Scenario
+from wmr_drive.tools.bench.calibration_scenarios import BASE, FIGURE8_LOOP_S, SCENARIOS, Scenario
 from wmr_drive.tools.lockstep import LockstepSession
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]
 SIM_CONFIG = REPO / "config" / "sim.yaml"
 SETTLE_S = 2.0  # simulated after the trajectory ends
 Progress = Callable[[str], None]
@@ -45,7 +45,7 @@ def scenario_config(s: Scenario, seed: int) -> Config:
 
 def truth_of(cfg: Config) -> tuple[float, float, float]:
     """The simulated (C_r, C_l, l_a) relative to the believed nominal radius."""
-    from wmr_drive.tools.calibrate_runs import simulated_truth
+    from wmr_drive.tools.calibrate.runs import simulated_truth
 
     t = simulated_truth(cfg)
     return (t.right_radius_multiplier, t.left_radius_multiplier, t.track_half_width_m)
@@ -150,8 +150,8 @@ def run_figures(s: Scenario, cfg: Config, trace: Trace) -> dict[str, float]:
 
 def umbmark_figures(cfg: Config, seed: int) -> dict[str, float]:
     """`calibrate umbmark --from-truth` from the config's (nominal) parameters."""
-    from wmr_drive.tools.calibrate_runs import SimRunner, TruthMeasurer, configured_odometry, simulated_truth
-    from wmr_drive.tools.calibrate_umbmark import UmbmarkOptions, run_umbmark
+    from wmr_drive.tools.calibrate.runs import SimRunner, TruthMeasurer, configured_odometry, simulated_truth
+    from wmr_drive.tools.calibrate.umbmark import UmbmarkOptions, run_umbmark
 
     report = run_umbmark(SimRunner(cfg, seed=seed * 1000), TruthMeasurer(), configured_odometry(cfg),
                          UmbmarkOptions())
@@ -215,8 +215,8 @@ def summarise(results: dict[str, list[dict[str, float]]]) -> dict[str, Any]:
 
 
 def cost_figures(repeats: int = 300) -> dict[str, Any]:
-    """The estimator's cost on this machine (wmr_drive.tools.estimator_cost) and its budget checks."""
-    from wmr_drive.tools.estimator_cost import estimator_cost
+    """The estimator's cost on this machine (wmr_drive.tools.bench.estimator_cost) and its budget checks."""
+    from wmr_drive.tools.bench.estimator_cost import estimator_cost
 
     cost = estimator_cost(repeats=repeats)
     figures = {"predict_us": cost["predict_us_median"], "predict_us_p99": cost["predict_us_p99"],
@@ -228,7 +228,7 @@ def cost_figures(repeats: int = 300) -> dict[str, Any]:
               {"text": "a 200 ms-old fix <= 1 ms (median)", "metric": "fix_200ms_us", "aggregate": "median",
                "value": figures["fix_200ms_us"], "limit": 1000.0, "relative_to": None,
                "passed": figures["fix_200ms_us"] <= 1000.0}]
-    return {"text": "the estimator alone, timed on this machine (tools/estimator_cost.py)", "seeds": 1,
+    return {"text": "the estimator alone, timed on this machine (tools/bench/estimator_cost.py)", "seeds": 1,
             "stats": stats, "checks": checks}
 
 

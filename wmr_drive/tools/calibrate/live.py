@@ -9,7 +9,7 @@ starts at the origin. The drives are zeroed and disabled on every ending, Ctrl-C
 The daemon must not be running meanwhile (it owns the bus): stop the service first.
 
 `RealtimeDaemon` is that daemon in real time (also `calibrate fixes --live`'s,
-tools/calibrate_fixes_live.py): built from the config, its control loop on its own thread, and
+tools/calibrate/fixes_live.py): built from the config, its control loop on its own thread, and
 stopped safely (zero and IDLE on both drives) whenever its `with` block ends.
 """
 
@@ -31,10 +31,10 @@ from wmr_drive.config import Config
 from wmr_drive.core.samples import CycleSample
 from wmr_drive.runtime.control import ControlCore
 from wmr_drive.runtime.runners import RealtimeRunner
-from wmr_drive.tools.calibrate_runs import InputEnded, with_odometry
-from wmr_drive.tools.calibrate_umbmark import RunEnd
+from wmr_drive.tools.calibrate.runs import InputEnded, with_odometry
+from wmr_drive.tools.calibrate.umbmark import RunEnd
+from wmr_drive.tools.calibrate.umbmark_formulas import Odometry
 from wmr_drive.tools.lockstep import start_trajectory
-from wmr_drive.tools.umbmark import Odometry
 
 
 class RunAborted(RuntimeError):

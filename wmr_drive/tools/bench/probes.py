@@ -1,4 +1,4 @@
-"""The child programs of `wmr-drive bench`, run as `python -m wmr_drive.tools.bench_probes MODE ...`.
+"""The child programs of `wmr-drive bench`, run as `python -m wmr_drive.tools.bench.probes MODE ...`.
 
 - ``baseline --rate-hz R --seconds S [--start-unix-s T]``: a bare sleep-to-deadline loop with the real-time runner's
   deadline logic and nothing else, run beside the daemon as the machine's own timing floor.
@@ -9,7 +9,7 @@
   stamped just before each put: with ``subscribe`` it gives the transport's own latency.
 - ``daemon --stats-out FILE -- <wmr-drive args>``: `wmr-drive run` itself, with the control
   core's `LoopStats` swapped for `PhasedLoopStats` (same `record`, so the same hot path) and a
-  (with ``--phases``) a `bench_phases.PhaseTimer` splitting each cycle into read / update /
+  (with ``--phases``) a `phases.PhaseTimer` splitting each cycle into read / update /
   write / publish and python-can's own time: SIGUSR2 marks the start of the measured phase and
   at exit the phase's loop statistics go to FILE.
 
@@ -34,8 +34,8 @@ import numpy as np
 
 from wmr_drive.runtime.loop_stats import LoopStats
 from wmr_drive.runtime.process import ProcessGuard
-from wmr_drive.tools.bench_phases import PhaseTimer
-from wmr_drive.tools.bench_procs import RESULT_TAG
+from wmr_drive.tools.bench.phases import PhaseTimer
+from wmr_drive.tools.bench.procs import RESULT_TAG
 
 SMALL_RCVBUF_BYTES = 4096  # the frozen subscriber's socket buffer: its backlog fills within seconds
 
@@ -92,7 +92,7 @@ def bare_loop(rate_hz: float, seconds: float) -> dict[str, float]:
 
 
 def _baseline(argv: Sequence[str]) -> int:
-    p = argparse.ArgumentParser(prog="bench_probes baseline")
+    p = argparse.ArgumentParser(prog="bench.probes baseline")
     p.add_argument("--rate-hz", type=float, required=True)
     p.add_argument("--seconds", type=float, required=True)
     p.add_argument("--start-unix-s", type=float, default=0.0, help="begin at this UNIX time (the daemon's phase)")
@@ -149,7 +149,7 @@ def _subscribe(argv: Sequence[str]) -> int:
 
     from wmr_drive.telemetry.session import client_mapping, close_session, open_session
 
-    p = argparse.ArgumentParser(prog="bench_probes subscribe")
+    p = argparse.ArgumentParser(prog="bench.probes subscribe")
     p.add_argument("--endpoint", required=True)
     p.add_argument("--key", required=True)
     p.add_argument("--small-rcvbuf", action="store_true", help="a tiny TCP receive buffer (frozen run)")
@@ -278,7 +278,7 @@ def _daemon(argv: Sequence[str]) -> int:
 
     name_os_threads()
 
-    p = argparse.ArgumentParser(prog="bench_probes daemon")
+    p = argparse.ArgumentParser(prog="bench.probes daemon")
     p.add_argument("--stats-out", required=True)
     p.add_argument("--phases", action="store_true",
                    help="split each cycle into read/update/write/publish (costs the cycle a few µs)")
@@ -337,7 +337,7 @@ def _publish(argv: Sequence[str]) -> int:
     from wmr_drive.telemetry.schema import Pose
     from wmr_drive.telemetry.session import close_session, open_session
 
-    p = argparse.ArgumentParser(prog="bench_probes publish")
+    p = argparse.ArgumentParser(prog="bench.probes publish")
     p.add_argument("--listen", required=True, help="endpoint this peer listens on")
     p.add_argument("--key", required=True)
     p.add_argument("--rate-hz", type=float, required=True)
@@ -369,7 +369,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     modes = {"baseline": _baseline, "subscribe": _subscribe, "daemon": _daemon, "publish": _publish}
     if not argv or argv[0] not in modes:
-        print(f"usage: python -m wmr_drive.tools.bench_probes {{{','.join(modes)}}} ...", file=sys.stderr)
+        print(f"usage: python -m wmr_drive.tools.bench.probes {{{','.join(modes)}}} ...", file=sys.stderr)
         return 2
     return modes[argv[0]](argv[1:])
 

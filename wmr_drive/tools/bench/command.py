@@ -15,7 +15,7 @@ Then the transport's own latency (a bare publisher process to the same subscribe
 end) as a factor of real time, of the loop and of the whole process.
 
 `wmr-drive bench --calibration [--seeds N] [--scenario NAME ...] [--json]` runs the issue-14
-calibration acceptance benchmark instead (wmr_drive/tools/bench_calibration.py): every scenario
+calibration acceptance benchmark instead (wmr_drive/tools/bench/calibration.py): every scenario
 over N seeds in lock-step, judged on ground truth; exit 1 if a check fails.
 """
 
@@ -38,8 +38,9 @@ from contextlib import ExitStack
 from pathlib import Path
 from typing import Any
 
-from wmr_drive.tools import bench_procs, bench_report, compiled_build
-from wmr_drive.tools.bench_procs import (
+from wmr_drive.tools import compiled_build
+from wmr_drive.tools.bench import procs, report
+from wmr_drive.tools.bench.procs import (
     REPO,
     RESULT_TAG,
     Child,
@@ -105,24 +106,24 @@ def run(args: argparse.Namespace) -> int:
             return 2
     repeats = [measure(seconds, progress=None if args.json else _progress, compiled=compiled)
                for _ in range(args.repeat)]
-    results = repeats[0] if len(repeats) == 1 else bench_report.median_results(repeats)
+    results = repeats[0] if len(repeats) == 1 else report.median_results(repeats)
     if args.json:
         print(json.dumps(results, indent=2))
     else:
-        print(bench_report.render_table(results))
+        print(report.render_table(results))
     return 0
 
 
 def _run_calibration(args: argparse.Namespace) -> int:
-    from wmr_drive.tools import bench_calibration, bench_calibration_report
-    from wmr_drive.tools.calibrate import quiet_drivers
+    from wmr_drive.tools.bench import calibration, calibration_report
+    from wmr_drive.tools.calibrate.command import quiet_drivers
 
     quiet_drivers(args)
     if args.seeds < 1:
         print("bench: --seeds must be >= 1", file=sys.stderr)
         return 2
     try:
-        result = bench_calibration.run_benchmark(range(1, args.seeds + 1), args.scenario,
+        result = calibration.run_benchmark(range(1, args.seeds + 1), args.scenario,
                                                  progress=None if args.json else _progress)
     except KeyError as exc:
         print(f"bench: {exc.args[0]}", file=sys.stderr)
@@ -130,7 +131,7 @@ def _run_calibration(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(result, indent=2, default=str))
     else:
-        print(bench_calibration_report.render(result))
+        print(calibration_report.render(result))
     passed = all(c["passed"] for sc in result["scenarios"].values() for c in sc["checks"])
     return 0 if passed else 1
 
@@ -143,12 +144,12 @@ def measure(seconds: float, progress: Any = None, compiled: Path | None = None) 
     """Every section's numbers (see the module docstring); times carry their unit in the key.
     `compiled`: the tree of `make fast` that every child runs on (None: the pure sources)."""
     say = progress or (lambda text: None)
-    results: dict[str, Any] = {"machine": bench_report.machine_info(), "seconds": seconds,
+    results: dict[str, Any] = {"machine": report.machine_info(), "seconds": seconds,
                                "build": "compiled" if compiled else "pure"}
     say(f"simulate: the diagonal, {SIMULATE_S:g} s of robot time")
     if compiled is not None:
         pure = simulate_speed()  # the pure sources, in the same run: the compiled copy's ratio
-    bench_procs.use_compiled(compiled)
+    procs.use_compiled(compiled)
     try:
         results["simulate"] = simulate_speed()
         if compiled is not None:
@@ -163,12 +164,12 @@ def measure(seconds: float, progress: Any = None, compiled: Path | None = None) 
             split = ("" if kind != PHASES_RUN else "--phases" if compiled is None else "--can-share")
             runs[kind] = realtime_run(kind, seconds, split)
     finally:
-        bench_procs.use_compiled(None)
+        procs.use_compiled(None)
     say("telemetry transport alone: bare publisher -> subscriber")
     transport = transport_latency(min(seconds, 5.0))
     results.update(sections(runs, transport))
     results["runs"] = runs
-    results["targets"] = bench_report.evaluate_targets(results)
+    results["targets"] = report.evaluate_targets(results)
     return results
 
 
@@ -200,7 +201,7 @@ def sections(runs: dict[str, dict[str, Any]], transport: dict[str, float]) -> di
         "lateness_p99_ratio_to_baseline": _ratio(loop["lateness_p99_us"], base["lateness_p99_us"]),
         "status_lateness_p99_us": live["status_loop"].get("lateness_p99_us", math.nan),
         "status_cycle_p99_us": live["status_loop"].get("cycle_p99_us", math.nan),
-        # The cycle split (bench_phases), measured in the run without a subscriber: read / update /
+        # The cycle split (phases), measured in the run without a subscriber: read / update /
         # write / publish and python-can's own time, and that run's own cycle compute beside them.
         **{key: runs[PHASES_RUN]["loop"].get(key, math.nan) for key in PHASE_KEYS},
         "phases_run_cycle_p50_us": runs[PHASES_RUN]["loop"]["cycle_p50_us"],
@@ -254,7 +255,7 @@ def _ratio(a: float, b: float) -> float:
 def simulate_speed(duration_s: float = SIMULATE_S) -> dict[str, float]:
     """`wmr-drive simulate` of the diagonal in a fresh process: wall time and real-time factor,
     of the loop alone and of the whole process (interpreter start, imports, build, loop, exit)."""
-    argv, env = bench_procs.child_command(["-m", "wmr_drive.cli", "simulate", "--config", str(SIM_CONFIG),
+    argv, env = procs.child_command(["-m", "wmr_drive.cli", "simulate", "--config", str(SIM_CONFIG),
                                            "--trajectory", json.dumps(DIAGONAL), "--duration",
                                            f"{duration_s:.2f}", "--json"])
     t0_s = time.monotonic()
@@ -343,7 +344,7 @@ def realtime_run(kind: str, seconds: float, split: str = "") -> dict[str, Any]:
         # The cycle split's wrappers cost each cycle a few µs: only the run without a subscriber
         # carries them, so the live run's cycle compute is the daemon's own.
         daemon = Child(
-            ["-m", "wmr_drive.tools.bench_probes", "daemon", "--stats-out", stats_path,
+            ["-m", "wmr_drive.tools.bench.probes", "daemon", "--stats-out", stats_path,
              *([split] if split else []), "--",
              "run", "--config", str(HUB_CONFIG), "--set", f"bus.port={hub_port}",
              "--set", _zenoh_override(zenoh_port), "--set", f"telemetry.rate_hz={TELEMETRY_RATE_HZ:g}",
@@ -362,7 +363,7 @@ def realtime_run(kind: str, seconds: float, split: str = "") -> dict[str, Any]:
         if kind in ("live", "frozen"):
             key = "wmr/sim1/pose" if kind == "live" else "wmr/sim1/**"
             extra = ["--small-rcvbuf"] if kind == "frozen" else []
-            subscriber = Child(["-m", "wmr_drive.tools.bench_probes", "subscribe", "--endpoint", endpoint, "--key", key,
+            subscriber = Child(["-m", "wmr_drive.tools.bench.probes", "subscribe", "--endpoint", endpoint, "--key", key,
                                 *extra])
             stack.callback(subscriber.stop, 5.0, signal.SIGKILL if kind == "frozen" else signal.SIGTERM)
             subscriber.wait_line("READY", READY_TIMEOUT_S)
@@ -370,7 +371,7 @@ def realtime_run(kind: str, seconds: float, split: str = "") -> dict[str, Any]:
                 subscriber.send_signal(signal.SIGSTOP)
 
         start_unix_s = time.time() + WARMUP_S
-        baseline = Child(["-m", "wmr_drive.tools.bench_probes", "baseline", "--rate-hz", f"{LOOP_RATE_HZ:g}",
+        baseline = Child(["-m", "wmr_drive.tools.bench.probes", "baseline", "--rate-hz", f"{LOOP_RATE_HZ:g}",
                           "--seconds", f"{seconds:g}", "--start-unix-s", f"{start_unix_s:.6f}"])
         stack.callback(baseline.stop)
         baseline.wait_line("READY", READY_TIMEOUT_S)
@@ -431,11 +432,11 @@ def transport_latency(seconds: float) -> dict[str, float]:
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     with ExitStack() as stack:
-        publisher = Child(["-m", "wmr_drive.tools.bench_probes", "publish", "--listen", endpoint, "--key", "bench/pose",
+        publisher = Child(["-m", "wmr_drive.tools.bench.probes", "publish", "--listen", endpoint, "--key", "bench/pose",
                            "--rate-hz", f"{TELEMETRY_RATE_HZ:g}"])
         stack.callback(publisher.stop)
         publisher.wait_line("READY", READY_TIMEOUT_S)
-        subscriber = Child(["-m", "wmr_drive.tools.bench_probes", "subscribe", "--endpoint", endpoint,
+        subscriber = Child(["-m", "wmr_drive.tools.bench.probes", "subscribe", "--endpoint", endpoint,
                             "--key", "bench/pose"])
         stack.callback(subscriber.stop)
         subscriber.wait_line("READY", READY_TIMEOUT_S)

@@ -1,6 +1,6 @@
 """`calibrate fixes --live`: the guided run on the robot of the config, in real time, fixes over Zenoh.
 
-A `GuidedSession` (tools/calibrate_fixes.py) on the daemon in real time (tools/calibrate_live's
+A `GuidedSession` (tools/calibrate/fixes.py) on the daemon in real time (tools/calibrate/live's
 RealtimeDaemon: the config's drives, or its embedded simulator), localization on, the fixes
 arriving on `<prefix>/fix` from the user's source (motion capture, tags, ...) through the daemon's
 own subscriber, exactly as in `run`; with `sim.pose_fixes` the embedded simulator publishes there.
@@ -20,7 +20,7 @@ from typing import Any
 from wmr_drive.config import Config
 from wmr_drive.core.samples import CycleSample
 from wmr_drive.core.state_machine_types import ARMED_STATES
-from wmr_drive.tools.calibrate_live import RealtimeDaemon, RunAborted
+from wmr_drive.tools.calibrate.live import RealtimeDaemon, RunAborted
 
 _POLL_S = 0.05  # how often the main thread looks at the loop [s]
 

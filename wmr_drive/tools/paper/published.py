@@ -1,6 +1,6 @@
 """The paper's published numbers beside the reproduction's, with a verdict and the reason.
 
-Values come from the package data file `paper_published.yaml` next to this module (Tables II-VII
+Values come from the package data file `published.yaml` next to this module (Tables II-VII
 and the figures in the text of Section V, transcribed as printed); `load_published(path)` reads
 another file laid out the same way. A quantity the paper does not give stays "n/a"; nothing is
 invented. Verdicts compare like with like where the paper's definition allows and say why they
@@ -32,7 +32,7 @@ __all__ = [
     "text_figures",
 ]
 
-PACKAGE_TABLES = "paper_published.yaml"  # package data of wmr_drive.tools (pyproject package-data)
+PACKAGE_TABLES = "published.yaml"  # package data of wmr_drive.tools.paper (pyproject package-data)
 NA = "n/a"
 PERIOD_S = 0.01  # the control period of the paper and of this reproduction
 AGREE_REL = 0.25  # times and speeds within 25 % "agree" (the paper states no tolerance, nor thresholds)
@@ -62,7 +62,7 @@ def load_published(path: str | Path | None = None) -> Published:
     if path is None:
         source = f"wmr_drive/tools/{PACKAGE_TABLES} (package data)"
         try:
-            text = resources.files("wmr_drive.tools").joinpath(PACKAGE_TABLES).read_text(encoding="utf-8")
+            text = resources.files("wmr_drive.tools.paper").joinpath(PACKAGE_TABLES).read_text(encoding="utf-8")
         except OSError as exc:
             return Published({}, f"{source} (not readable: {exc}; every paper column reads n/a)")
     else:
