@@ -15,7 +15,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def test_the_default_is_the_package_data_next_to_the_module() -> None:
     pub = pp.load_published()
-    assert "package data" in pub.source
+    assert pub.source == f"wmr_drive/tools/paper/{pp.PACKAGE_TABLES} (package data)"  # where it really is
     resource = resources.files("wmr_drive.tools.paper").joinpath(pp.PACKAGE_TABLES)
     assert resource.is_file()
     assert Path(pp.__file__).with_name(pp.PACKAGE_TABLES).is_file()

@@ -60,7 +60,7 @@ def load_published(path: str | Path | None = None) -> Published:
     A missing or unreadable file gives no values (every cell n/a) and says why in `source`.
     """
     if path is None:
-        source = f"wmr_drive/tools/{PACKAGE_TABLES} (package data)"
+        source = f"wmr_drive/tools/paper/{PACKAGE_TABLES} (package data)"
         try:
             text = resources.files("wmr_drive.tools.paper").joinpath(PACKAGE_TABLES).read_text(encoding="utf-8")
         except OSError as exc:
