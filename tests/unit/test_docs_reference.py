@@ -115,7 +115,7 @@ def test_a_type_alias_with_a_description_is_found() -> None:
 
 def test_an_option_without_help_is_found(monkeypatch: pytest.MonkeyPatch) -> None:
     parser = build_parser()
-    run = cli_ref._sub_parsers(parser)["run"]
+    run = cli_ref.sub_parsers(parser)["run"]
     run.add_argument("--undocumented-flag")
     monkeypatch.setattr(cli_ref, "build_parser", lambda: parser)
     assert cli_ref.undocumented() == ["wmr-drive run --undocumented-flag"]

@@ -24,7 +24,8 @@ error (nothing was sent to any motor), 3 drives failed to arm at start-up, 4 run
 """
 
 
-def _sub_parsers(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+def sub_parsers(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    """The sub-commands of `parser` by name (empty for a leaf command)."""
     out: dict[str, argparse.ArgumentParser] = {}
     for action in parser._actions:
         if isinstance(action, argparse._SubParsersAction):
@@ -47,7 +48,7 @@ def commands(parser: argparse.ArgumentParser | None = None,
     parser = parser if parser is not None else build_parser()
     if prefix == "wmr-drive":
         yield prefix, parser.description or "", parser
-    for name, sub in _sub_parsers(parser).items():
+    for name, sub in sub_parsers(parser).items():
         full = f"{prefix} {name}"
         yield full, _help_of(parser, name), sub
         yield from commands(sub, full)

@@ -10,6 +10,8 @@ import argparse
 import re
 from collections.abc import Iterator
 
+from wmr_drive.tools.docs_ref.cli_ref import sub_parsers
+
 _FENCE = re.compile(r"^(`{3,}|~{3,})\s*(\S*)")
 _INLINE = re.compile(r"(?<!`)`([^`\n]+)`(?!`)")
 _INCLUDE = re.compile(r"^(`{3,})\{literalinclude\}\s+(\S+)")
@@ -67,14 +69,6 @@ def _tokens(line: str) -> list[str]:
     return out
 
 
-def _sub_parsers(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
-    out: dict[str, argparse.ArgumentParser] = {}
-    for action in parser._actions:
-        if isinstance(action, argparse._SubParsersAction):
-            out.update(action.choices)
-    return out
-
-
 def _takes_value(parser: argparse.ArgumentParser, flag: str) -> bool:
     for action in parser._actions:
         if flag in action.option_strings:
@@ -111,7 +105,7 @@ def check_command(line: str, parser: argparse.ArgumentParser) -> list[str]:
         if skip_value or token.startswith("-"):
             skip_value = False
             continue
-        subs = _sub_parsers(current)
+        subs = sub_parsers(current)
         if token in subs:
             command, current = f"{command} {token}", subs[token]
             words_left = _positionals(current)
