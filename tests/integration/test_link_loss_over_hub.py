@@ -2,9 +2,12 @@
 
 The hub drops every client and refuses connections for 2 s (`< wmrsim drop 2 >`, the path of
 a socketcand gateway restarting or a USB adapter unplugged), then listens again on the same
-port. The daemon faults naming the link, stays alive using under 5 % of a core (read from
-/proc/<pid>/stat over the outage: a bound, not a timing figure), reconnects within 3 s of the
-hub's return, sends nothing but zero until a reset, and after the reset a trajectory drives.
+port. The daemon faults naming the link, stays alive and does not spin while the link is gone
+(its CPU over the outage, compared with its own CPU while tracking just before, in the same run:
+a spinning reconnect or loop costs a whole core, a ratio this machine's load cannot fake; the
+share of a core is printed, and `wmr-drive bench` is where CPU figures are measured), reconnects
+within 3 s of the hub's return, sends nothing but zero until a reset, and after the reset a
+trajectory drives.
 Commands and status travel over Zenoh as a client would send them.
 """
 
@@ -27,14 +30,33 @@ from tests.integration.hub_helpers import REPO, Observer, free_port, sim_hub_pro
 from tests.integration.test_run_over_hub import CMD_SET_INPUT_VEL, DIAGONAL, HUB_YAML, is_moving_command
 
 DROP_S = 2.0
-CLOCK_TICKS_S = 1.0 / os.sysconf("SC_CLK_TCK")
+# The outage's CPU may be at most this fraction of the tracking daemon's: without the link the
+# daemon does less (no frames in or out), so even a noisy machine keeps it well below 1.
+MAX_LOST_TO_TRACKING_CPU = 0.9
+# A backstop whatever the tracking share: a spinning thread alone is 100 % of a core.
+MAX_LOST_CPU_SHARE = 0.25
 
 
 def cpu_s(pid: int) -> float:
-    """utime + stime of the process so far [s]."""
-    with open(f"/proc/{pid}/stat", encoding="ascii") as fh:
-        fields = fh.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) * CLOCK_TICKS_S
+    """CPU time of every live thread of the process so far [s] (/proc/<pid>/task/*/schedstat: in
+    ns, where /proc/<pid>/stat counts 10 ms ticks, 0.6 % of a core over this test's windows).
+    A thread that ends inside a window drops out of it: the rebuild attempts' short threads;
+    one that spins does not end."""
+    total_ns = 0
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        try:
+            with open(f"/proc/{pid}/task/{tid}/schedstat", encoding="ascii") as fh:
+                total_ns += int(fh.read().split()[0])
+        except (FileNotFoundError, ProcessLookupError):  # the thread ended between list and read
+            continue
+    return total_ns * 1e-9
+
+
+def cpu_share(pid: int, seconds: float) -> float:
+    """The process's CPU over the next `seconds` of wall time, as a fraction of one core."""
+    cpu0, wall0 = cpu_s(pid), time.monotonic()
+    time.sleep(seconds)
+    return (cpu_s(pid) - cpu0) / (time.monotonic() - wall0)
 
 
 def wait_until(predicate: Callable[[], bool], timeout_s: float, step_s: float = 0.02) -> bool:
@@ -103,6 +125,9 @@ def test_the_hub_gone_for_2_s_faults_idles_reconnects_and_re_arms_only_on_reset(
             pytest.fail(f"the daemon never drove the wheels: {stop(daemon)}")
         client = Zenoh(zenoh_port)
         assert wait_until(lambda: client.status.get("link") == "connected", 5.0), client.status
+        window_s = DROP_S - 0.6  # the outage's window below: 0.3 s after the fault to 0.1 s before the end
+        tracking_share = cpu_share(daemon.pid, window_s)
+        assert client.status["state"] == "TRACKING", client.status
 
         t_drop = time.monotonic()
         assert fault_command("127.0.0.1", hub, f"drop {DROP_S}") == "ok"
@@ -113,12 +138,13 @@ def test_the_hub_gone_for_2_s_faults_idles_reconnects_and_re_arms_only_on_reset(
         assert client.status["link"] in ("lost", "reconnecting")
         # The daemon while the link is gone: alive, cycling, publishing, not spinning.
         time.sleep(0.3)
-        cpu0, wall0 = cpu_s(daemon.pid), time.monotonic()
-        time.sleep(t_drop + DROP_S - 0.1 - time.monotonic())
-        share = (cpu_s(daemon.pid) - cpu0) / (time.monotonic() - wall0)
+        lost_share = cpu_share(daemon.pid, t_drop + DROP_S - 0.1 - time.monotonic())
         assert daemon.poll() is None
-        print(f"\nCPU {share:.1%} of a core while the link was lost")
-        assert share < 0.05, f"{share:.1%} of a core while the link was lost"
+        seen = (f"CPU {lost_share:.1%} of a core while the link was lost, {tracking_share:.1%} while "
+                f"tracking just before ({lost_share / tracking_share:.2f} of it)")
+        print(f"\n{seen}")
+        assert lost_share < MAX_LOST_TO_TRACKING_CPU * tracking_share, seen
+        assert lost_share < MAX_LOST_CPU_SHARE, seen
         assert client.status["state"] == "FAULT" and client.status["link"] in ("lost", "reconnecting")
 
         assert wait_until(lambda: listening(hub), 3.0), "the hub did not come back"
