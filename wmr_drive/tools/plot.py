@@ -34,7 +34,7 @@ from wmr_drive.tools.run_metrics import (
     trajectory_start_index,
 )
 
-__all__ = ["Series", "add_arguments", "layout_figure", "run", "trajectory_figure"]
+__all__ = ["Series", "add_arguments", "layout_figure", "pyplot", "run", "trajectory_figure"]
 
 PoseSource = Literal["odometry", "truth"]
 PAPER_GEOMETRY = DiffDriveGeometry(wheel_radius_m=0.11, track_half_width_m=0.32)  # Table I
@@ -55,7 +55,7 @@ class Series:
     linestyle: str = "-"
 
 
-def _pyplot() -> Any:
+def pyplot() -> Any:
     """matplotlib.pyplot on the Agg backend (imported here: matplotlib is optional)."""
     try:
         import matplotlib
@@ -212,7 +212,7 @@ def layout_figure(
     """
     if not series:
         raise ValueError("layout_figure: no series to plot")
-    plt = _pyplot()
+    plt = pyplot()
     which = "true" if pose == "truth" else "odometry"
     fig = plt.figure(figsize=(15, 19), dpi=dpi, layout="constrained")
     gs = fig.add_gridspec(5, 3)
@@ -252,7 +252,7 @@ def trajectory_figure(
     """A small two-panel PNG: whole trajectories over the reference and the first `zoom_m` m."""
     if not series:
         raise ValueError("trajectory_figure: no series to plot")
-    plt = _pyplot()
+    plt = pyplot()
     fig, (ax_all, ax_zoom) = plt.subplots(1, 2, figsize=(10, 4.6), dpi=dpi, layout="constrained")
     x_ref, y_ref = _reference_of(series)
     curves = [_curves(s, pose) for s in series]

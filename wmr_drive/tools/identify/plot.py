@@ -2,40 +2,29 @@
 
 The windows the fit used are shaded; the model is drawn only inside them (it restarts from the
 measurement at each window's start). matplotlib is optional (`pip install wmr-drive[plot]`),
-imported here lazily on the non-interactive Agg backend.
+imported lazily on the non-interactive Agg backend (`tools.plot.pyplot`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
 from wmr_drive.tools.identify.fit import WheelDynamicsFit
+from wmr_drive.tools.plot import pyplot
 
 __all__ = ["wheel_figure"]
 
 Array = npt.NDArray[np.float64]
 
 
-def _pyplot() -> Any:
-    try:
-        import matplotlib
-    except ImportError:
-        raise RuntimeError("plotting needs matplotlib: pip install 'wmr-drive[plot]'") from None
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def wheel_figure(path: str | Path, wheel: str, t_s: Array, command_rad_s: Array, measured_rad_s: Array,
                  model_rad_s: Array, windows: Sequence[tuple[int, int]], fit: WheelDynamicsFit) -> Path:
     """Write the PNG of one wheel to `path` [s, rad/s]; returns the path."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(10, 4.5), layout="constrained")
     try:
         for i0, i1 in windows:
